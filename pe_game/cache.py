@@ -1,0 +1,116 @@
+"""On-disk cache of solved tables, keyed by content.
+
+A cache file is an ``.npz`` (no pickles) named after a digest of everything the table depends on:
+the map geometry, the resolution, the visibility rule, ``pursuer_stay`` and :data:`SOLVER_VERSION`.
+It stores that key and a SHA-256 of its arrays; on load both are checked, and a file that is
+truncated, tampered with or written for other inputs is reported with a warning and rebuilt,
+never used. Files are written to a temporary name and renamed, so a crash leaves no half file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from pe_game.grid import Grid
+from pe_game.resources import cache_dir
+
+#: Bump when the visibility or solver code changes what it computes.
+SOLVER_VERSION = "1"
+
+
+class CacheWarning(UserWarning):
+    """A cache file was unusable and is being rebuilt."""
+
+
+def table_key(grid: Grid, rule: str, pursuer_stay: bool) -> str:
+    """Content digest of the inputs of a solved table."""
+    payload = {
+        "geometry": grid.map.geometry(),
+        "res": grid.res,
+        "rule": rule,
+        "pursuer_stay": bool(pursuer_stay),
+        "solver_version": SOLVER_VERSION,
+    }
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def cache_path(grid: Grid, rule: str, pursuer_stay: bool) -> Path:
+    key = table_key(grid, rule, pursuer_stay)
+    stay = "stay" if pursuer_stay else "nostay"
+    return cache_dir() / f"{grid.map.name}-r{grid.res}-{rule}-{stay}-{key[:20]}.npz"
+
+
+def _arrays_digest(E: np.ndarray, visible_bits: np.ndarray) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(E).tobytes())
+    h.update(np.ascontiguousarray(visible_bits).tobytes())
+    return h.hexdigest()
+
+
+def load(grid: Grid, rule: str, pursuer_stay: bool):
+    """The cached :class:`~pe_game.solver.Solution`, or None (missing, stale or corrupt)."""
+    from pe_game.solver import INF, Solution
+
+    path = cache_path(grid, rule, pursuer_stay)
+    if not path.exists():
+        return None
+    n = grid.n
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            key = str(data["key"])
+            E = data["E"]
+            bits = data["visible_bits"]
+            digest = str(data["digest"])
+            times = data["seconds"]
+        if key != table_key(grid, rule, pursuer_stay):
+            raise ValueError("key does not match its inputs")
+        if E.shape != (n, n) or E.dtype != np.int32:
+            raise ValueError(f"E has shape {E.shape} {E.dtype}, expected ({n}, {n}) int32")
+        if digest != _arrays_digest(E, bits):
+            raise ValueError("checksum mismatch")
+        visible = np.unpackbits(bits, count=n * n).astype(bool).reshape(n, n)
+    except Exception as exc:  # any unreadable file is rebuilt
+        warnings.warn(f"cache file {path} is unusable ({exc}); rebuilding it", CacheWarning, stacklevel=3)
+        return None
+    E = np.where(E < 0, INF, E).astype(np.int32)
+    return Solution(grid, rule, pursuer_stay, visible, E, float(times[0]), float(times[1]), True)
+
+
+def store(solution) -> Path:
+    """Write a solution to its cache file atomically; returns the path."""
+    path = cache_path(solution.grid, solution.rule, solution.pursuer_stay)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    E = solution.exported_E()
+    bits = np.packbits(solution.visible.ravel())
+    arrays = {
+        "key": np.array(table_key(solution.grid, solution.rule, solution.pursuer_stay)),
+        "E": E,
+        "visible_bits": bits,
+        "digest": np.array(_arrays_digest(E, bits)),
+        "seconds": np.array([solution.visibility_seconds, solution.solve_seconds]),
+        "cells": solution.grid.cells,
+    }
+    atomic_savez(path, compressed=True, **arrays)
+    return path
+
+
+def atomic_savez(path: Path, compressed: bool = False, **arrays) -> None:
+    """``np.savez`` to ``path`` through a temporary file in the same folder, then rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            (np.savez_compressed if compressed else np.savez)(fh, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

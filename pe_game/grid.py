@@ -1,0 +1,126 @@
+"""The discrete game board: free (sub)cells of a map at resolution ``r`` and their move tables.
+
+At resolution ``r`` each unit cell is split into ``r x r`` subcells; subcell ``(i, j)`` has centre
+``((i + 0.5) / r, (j + 0.5) / r)`` in unit coordinates. Free subcells are numbered in row-major
+order; every per-state table of the project is indexed by these numbers.
+
+Actions (thesis section 4.1): the evader must move, ``0 right, 1 up, 2 left, 3 down``; the pursuer
+may also stay, ``0 stay, 1 right, 2 up, 3 left, 4 down``. A move between two free neighbouring
+subcell centres never enters an obstacle (both subcells lie outside every obstacle's interior and
+the segment lies in their union), so legality on the grid is "the neighbour is a free subcell".
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+from functools import cached_property
+
+import numpy as np
+
+from pe_game.maps import GameMap, MapError, load_map
+
+#: Largest resolution accepted (subcells per unit side).
+MAX_RESOLUTION = 64
+
+
+class EvaderAction(IntEnum):
+    """Evader actions, thesis encoding (eq. 3.1). Deltas are ``(dy, dx)`` in subcells."""
+
+    RIGHT = 0
+    UP = 1
+    LEFT = 2
+    DOWN = 3
+
+
+class PursuerAction(IntEnum):
+    """Pursuer actions, thesis encoding (eq. 3.2). Deltas are ``(dy, dx)`` in subcells."""
+
+    STAY = 0
+    RIGHT = 1
+    UP = 2
+    LEFT = 3
+    DOWN = 4
+
+
+#: (dy, dx) per evader action, in subcell steps.
+EVADER_DELTAS = np.array([[0, 1], [-1, 0], [0, -1], [1, 0]], dtype=np.int64)
+#: (dy, dx) per pursuer action, in subcell steps (row 0 = stay).
+PURSUER_DELTAS = np.array([[0, 0], [0, 1], [-1, 0], [0, -1], [1, 0]], dtype=np.int64)
+N_EVADER_ACTIONS = 4
+N_PURSUER_ACTIONS = 5
+
+
+def check_resolution(res) -> int:
+    """Validate a resolution (an integer in ``[1, MAX_RESOLUTION]``)."""
+    if isinstance(res, bool) or not isinstance(res, int | np.integer):
+        raise MapError(f"resolution {res!r}: must be an integer >= 1")
+    if not 1 <= int(res) <= MAX_RESOLUTION:
+        raise MapError(f"resolution {res!r}: must be between 1 and {MAX_RESOLUTION}")
+    return int(res)
+
+
+class Grid:
+    """Free subcells of ``game_map`` at resolution ``res``.
+
+    Attributes:
+        map, res: the map and resolution.
+        shape: ``(height * res, width * res)`` subcells.
+        cells: ``(n, 2)`` int64 ``(row, col)`` of each free subcell, row-major order.
+        centres: ``(n, 2)`` float64 ``(y, x)`` centres in unit coordinates.
+        index: ``shape`` int64 array, free-subcell number or -1 where blocked.
+        evader_next: ``(n, 4)`` int64, neighbour number per evader action, -1 if illegal.
+        pursuer_next: ``(n, 5)`` int64, per pursuer action (column 0 = stay = self), -1 if illegal.
+    """
+
+    def __init__(self, game_map: GameMap | str, res: int = 1):
+        self.map = load_map(game_map)
+        self.res = check_resolution(res)
+        r = self.res
+        blocked = np.repeat(np.repeat(self.map.blocked_cells(), r, axis=0), r, axis=1)
+        self.shape = blocked.shape
+        self.free = ~blocked
+        self.cells = np.argwhere(self.free).astype(np.int64)
+        self.n = len(self.cells)
+        self.index = np.full(self.shape, -1, dtype=np.int64)
+        self.index[self.cells[:, 0], self.cells[:, 1]] = np.arange(self.n)
+        self.centres = (self.cells + 0.5) / r
+        self.evader_next = self._neighbours(EVADER_DELTAS)
+        self.pursuer_next = self._neighbours(PURSUER_DELTAS)
+
+    def _neighbours(self, deltas: np.ndarray) -> np.ndarray:
+        target = self.cells[:, None, :] + deltas[None, :, :]
+        rows, cols = target[..., 0], target[..., 1]
+        inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
+        out = np.full(rows.shape, -1, dtype=np.int64)
+        out[inside] = self.index[rows[inside], cols[inside]]
+        return out
+
+    @cached_property
+    def scaled_centres(self) -> np.ndarray:
+        """Centres times ``2 r`` as exact integers (``2 i + 1``), for exact geometry."""
+        return 2 * self.cells + 1
+
+    def cell_of_point(self, points: np.ndarray) -> np.ndarray:
+        """Number of the free subcell containing each ``(y, x)`` point, -1 if outside or blocked.
+
+        A point on a subcell boundary belongs to the subcell below/right of it (floor rule).
+        """
+        pts = np.asarray(points, dtype=np.float64)
+        sub = np.floor(pts * self.res).astype(np.int64)
+        rows, cols = sub[..., 0], sub[..., 1]
+        inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
+        inside &= np.isfinite(pts).all(axis=-1)
+        out = np.full(rows.shape, -1, dtype=np.int64)
+        out[inside] = self.index[rows[inside], cols[inside]]
+        return out
+
+    def index_of_cells(self, cells: np.ndarray) -> np.ndarray:
+        """Free-subcell numbers of integer ``(row, col)`` subcells (-1 where not free)."""
+        c = np.asarray(cells, dtype=np.int64)
+        inside = (c[..., 0] >= 0) & (c[..., 0] < self.shape[0]) & (c[..., 1] >= 0) & (c[..., 1] < self.shape[1])
+        out = np.full(c.shape[:-1], -1, dtype=np.int64)
+        out[inside] = self.index[c[..., 0][inside], c[..., 1][inside]]
+        return out
+
+    def __repr__(self) -> str:
+        return f"Grid({self.map.name!r}, res={self.res}, free={self.n})"

@@ -1,0 +1,269 @@
+"""The escape-length table ``E`` of the discrete game (thesis chapter 3, SPEC section 2).
+
+``E[e, p]`` (evader at free cell ``e``, pursuer at ``p``) is ``0`` where ``p`` does not see ``e``,
+otherwise ``1 + min over evader moves e' of max over pursuer replies p' of E[e', p']``, and
+infinite where the pursuer keeps sight forever. Infinity is the sentinel :data:`INF` inside the
+project and ``-1`` in exported files.
+
+Two implementations:
+
+* :func:`escape_table` -- retrograde analysis. States are decided in increasing ``E``: a
+  pursuer-to-move node ``(e', p)`` is decided (value ``k``) once all its replies have ``E <= k``,
+  counted down by a counter per node; an evader-to-move state gets ``k + 1`` from the first of
+  its successors decided. Each level is a few vectorised gathers over the frontier only, so the
+  whole table costs ``O(n^2 * moves)`` instead of Algorithm 2's ``O(n^6)``.
+* :func:`literal_algorithm2` -- Algorithm 2 of the thesis in plain Python loops, the test and
+  benchmark reference. Two readings made explicit: line 8 updates only entries that are still
+  infinite (entries set to 0 in lines 2-5 are final), and the loop stops at the first ``k`` that
+  sets nothing (no later ``k`` could set anything, since ``min max = k - 1`` needs an entry ``k - 1``).
+
+Replies: with ``pursuer_stay`` (default, thesis eqs. 3.3-3.5) the pursuer may stay; without it
+(the author's released program) it must move. An agent with no legal move at all stays put.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from pe_game.grid import Grid
+from pe_game.maps import GameMap
+from pe_game.visibility import check_rule, visibility_table
+
+#: Sentinel for an infinite escape length (larger than any finite one).
+INF = np.int32(2**30)
+
+
+def evader_moves(grid: Grid) -> np.ndarray:
+    """``(n, 4)`` successor table of the evader, -1 = illegal; a cell without moves stays."""
+    moves = grid.evader_next.copy()
+    stuck = (moves < 0).all(axis=1)
+    moves[stuck, 0] = np.flatnonzero(stuck)
+    return moves
+
+
+def pursuer_replies(grid: Grid, pursuer_stay: bool = True) -> np.ndarray:
+    """``(n, 5)`` reply table of the pursuer by action, -1 = not a reply.
+
+    Column 0 (stay) is the pursuer's own cell when ``pursuer_stay``; otherwise -1, except for a
+    cell with no legal move, which stays.
+    """
+    replies = grid.pursuer_next.copy()
+    if not pursuer_stay:
+        replies[:, 0] = -1
+        stuck = (replies < 0).all(axis=1)
+        replies[stuck, 0] = np.flatnonzero(stuck)
+    return replies
+
+
+def escape_table(
+    visible: np.ndarray,
+    grid: Grid,
+    replies: np.ndarray,
+    progress: bool = False,
+) -> np.ndarray:
+    """``E`` by level sweeps of retrograde analysis; int32 ``(n, n)``, :data:`INF` where the pursuer wins.
+
+    Level ``k`` holds ``done = (E <= k)``, stored as ``done[p, y, x]`` with the evader on the full
+    subcell grid (blocked subcells never done). A pursuer-to-move node ``(e', p)`` is lost for the
+    pursuer when every reply ``p'`` has ``done[p', e']`` (a gather of whole rows); a visible state
+    ``(e, p)`` gets ``E = k + 1`` when one evader move reaches a lost node (four shifted slices:
+    a move into a blocked subcell or off the map never reaches a lost node). Each level costs a
+    dozen passes over ``n^2`` bytes; there are ``max finite E + 1`` levels.
+
+    Args:
+        visible: ``(n, n)`` bool, ``visible[e, p]`` = pursuer at ``p`` sees evader at ``e``.
+        grid: the grid whose free cells index ``visible``; the evader moves on it (must move;
+            a cell without any legal move stays).
+        replies: ``(n, b)`` pursuer replies, -1 = not a reply (see :func:`pursuer_replies`).
+        progress: show a progress bar over decided states.
+    """
+    n = len(visible)
+    H, W = grid.shape
+    rows, cols = grid.cells[:, 0], grid.cells[:, 1]
+    vis = np.zeros((n, H, W), dtype=bool)  # vis[p, y, x]
+    vis[:, rows, cols] = visible.T
+    done = np.zeros((n + 1, H, W), dtype=bool)  # row n: sentinel for "not a reply"
+    done[:n, rows, cols] = ~visible.T
+    done[n] = True
+    undecided = vis.copy()
+    E_grid = np.zeros((n, H, W), dtype=np.int32)
+    E_grid[vis] = INF
+    rep = np.where(replies >= 0, replies, n)
+    stuck = np.zeros((H, W), dtype=bool)
+    stuck[rows, cols] = (grid.evader_next < 0).all(axis=1)
+    lost = np.empty((n, H, W), dtype=bool)
+    reach = np.empty((n, H, W), dtype=bool)
+    bar = _progress(progress, total=int(visible.sum()), desc="solve E")
+    k = 0
+    while True:
+        np.logical_and(done[rep[:, 0]], done[rep[:, 1]], out=lost)
+        for col in range(2, rep.shape[1]):
+            lost &= done[rep[:, col]]
+        reach.fill(False)
+        reach[:, :, :-1] |= lost[:, :, 1:]  # right
+        reach[:, 1:, :] |= lost[:, :-1, :]  # up
+        reach[:, :, 1:] |= lost[:, :, :-1]  # left
+        reach[:, :-1, :] |= lost[:, 1:, :]  # down
+        if stuck.any():
+            reach[:, stuck] |= lost[:, stuck]
+        reach &= undecided
+        k += 1
+        count = int(np.count_nonzero(reach))
+        if count == 0:
+            break
+        E_grid[reach] = k
+        done[:n] |= reach
+        undecided &= ~reach
+        bar.update(count)
+        bar.set_postfix(level=k)
+    bar.close()
+    return np.ascontiguousarray(E_grid[:, rows, cols].T)
+
+
+def literal_algorithm2(visible: np.ndarray, evader_next: np.ndarray, replies: np.ndarray) -> np.ndarray:
+    """Thesis Algorithm 2, loop for loop (plain Python; for tests and benchmarks only)."""
+    n = len(visible)
+    inf = int(INF)
+    vis = visible.tolist()
+    moves = [[int(m) for m in row if m >= 0] for row in evader_next]
+    reps = [[int(m) for m in row if m >= 0] for row in replies]
+    E = [[inf] * n for _ in range(n)]  # line 1
+    for e in range(n):  # lines 2-5
+        for p in range(n):
+            if not vis[e][p]:
+                E[e][p] = 0
+    for k in range(1, n * n + 1):  # line 6
+        updates = []
+        for e in range(n):  # line 7
+            row_moves = moves[e]
+            for p in range(n):
+                if E[e][p] != inf:
+                    continue
+                best = inf
+                for e2 in row_moves:  # line 8: min over e' of max over p'
+                    row = E[e2]
+                    worst = max(row[p2] for p2 in reps[p])
+                    if worst < best:
+                        best = worst
+                if best == k - 1:
+                    updates.append((e, p))
+        for e, p in updates:  # line 9
+            E[e][p] = k
+        if not updates:
+            break
+    return np.array(E, dtype=np.int32)
+
+
+def _progress(enabled: bool, total: int, desc: str):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not enabled, leave=False, unit="state")
+
+
+@dataclass
+class Solution:
+    """A solved discrete game: visibility, ``E`` and the move tables that define them."""
+
+    grid: Grid
+    rule: str
+    pursuer_stay: bool
+    visible: np.ndarray  # (n, n) bool
+    E: np.ndarray  # (n, n) int32, INF = infinite
+    visibility_seconds: float
+    solve_seconds: float
+    from_cache: bool = False
+
+    @property
+    def n(self) -> int:
+        return self.grid.n
+
+    @cached_property
+    def evader_next(self) -> np.ndarray:
+        return evader_moves(self.grid)
+
+    @cached_property
+    def replies(self) -> np.ndarray:
+        return pursuer_replies(self.grid, self.pursuer_stay)
+
+    @cached_property
+    def pursuer_set(self) -> np.ndarray:
+        """``(n, n)`` bool: pursuer data-set states, ``p`` sees ``e'`` now or after one move."""
+        out = self.visible.copy()
+        nxt = self.grid.pursuer_next
+        for col in range(1, nxt.shape[1]):
+            ok = nxt[:, col] >= 0
+            out[:, ok] |= self.visible[:, nxt[ok, col]]
+        return out
+
+    @property
+    def visible_states(self) -> int:
+        return int(self.visible.sum())
+
+    @property
+    def pursuer_states(self) -> int:
+        return int(self.pursuer_set.sum())
+
+    @property
+    def infinite_states(self) -> int:
+        return int((self.E == INF).sum())
+
+    @property
+    def max_finite(self) -> int:
+        finite = self.E[self.E != INF]
+        return int(finite.max()) if finite.size else 0
+
+    def exported_E(self) -> np.ndarray:
+        """``E`` with -1 for infinity (the SPEC 6 export convention)."""
+        return np.where(self.E == INF, -1, self.E).astype(np.int32)
+
+    def summary(self) -> dict:
+        """The numbers ``pe-game solve --json`` prints."""
+        return {
+            "map": self.grid.map.name,
+            "map_digest": self.grid.map.digest(),
+            "res": self.grid.res,
+            "rule": self.rule,
+            "pursuer_stay": self.pursuer_stay,
+            "free_cells": self.n,
+            "states": self.n * self.n,
+            "visible_states": self.visible_states,
+            "pursuer_states": self.pursuer_states,
+            "infinite_states": self.infinite_states,
+            "max_finite": self.max_finite,
+            "visibility_seconds": round(self.visibility_seconds, 6),
+            "solve_seconds": round(self.solve_seconds, 6),
+            "from_cache": self.from_cache,
+        }
+
+
+def solve(
+    game_map: GameMap | str | Grid,
+    res: int = 1,
+    rule: str = "thesis",
+    pursuer_stay: bool = True,
+    cache: bool = True,
+    progress: bool = False,
+) -> Solution:
+    """Solve a map at a resolution: visibility table, then ``E``; cached on disk by content.
+
+    ``cache=False`` recomputes (and does not touch the cache), so the reported times are true.
+    """
+    from pe_game import cache as table_cache
+
+    check_rule(rule)
+    grid = game_map if isinstance(game_map, Grid) else Grid(game_map, res)
+    if cache:
+        hit = table_cache.load(grid, rule, pursuer_stay)
+        if hit is not None:
+            return hit
+    vt = visibility_table(grid, rule)
+    t0 = time.perf_counter()
+    E = escape_table(vt.visible, grid, pursuer_replies(grid, pursuer_stay), progress)
+    solution = Solution(grid, rule, pursuer_stay, vt.visible, E, vt.seconds, time.perf_counter() - t0)
+    if cache:
+        table_cache.store(solution)
+    return solution
