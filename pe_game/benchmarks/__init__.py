@@ -1,0 +1,9 @@
+"""Benchmarks behind ``pe-game bench NAME``: each a ``run(args) -> dict`` (JSON-able).
+
+``pe_game``'s own are listed in :data:`BENCHMARKS`; other packages add theirs through the
+entry-point group ``pe_game.benchmarks`` (value ``module:function``).
+"""
+
+BENCHMARKS = {
+    "solver": "pe_game.benchmarks.solver:run",
+}

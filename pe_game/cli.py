@@ -1,0 +1,77 @@
+"""The ``pe-game`` command line.
+
+Commands live in their own modules, each exposing ``register(subparsers)`` that adds one parser
+whose ``func`` default runs it (returning an exit code). ``pe_game``'s own commands are listed in
+:data:`COMMAND_MODULES`; other packages (``learners``) add theirs through the entry-point group
+``pe_game.commands`` (a ``register`` function), so ``pe_game`` never imports them directly.
+
+User errors (bad files, fields, values) are :class:`ValueError` subclasses or :class:`UsageError`
+and print as one line ``pe-game: error: ...`` with exit code 2; ``--debug`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from importlib.metadata import entry_points
+
+COMMAND_MODULES = [
+    "pe_game.commands.solve",
+    "pe_game.commands.maps",
+    "pe_game.commands.bench",
+]
+
+
+class UsageError(ValueError):
+    """A command-line mistake the user can fix; printed without a traceback."""
+
+
+EPILOG = """examples:
+  pe-game maps                          list the built-in maps with an ASCII preview
+  pe-game solve env1                    solve the escape table of env1 at resolution 1
+  pe-game solve env3 --res 2 --json     the same, machine-readable
+  pe-game bench solver --json           solver benchmark (ours vs thesis vs literal Algorithm 2)
+
+run 'pe-game COMMAND --help' for the options and examples of each command."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pe-game",
+        description="Visibility-based pursuit-evasion tracking games: exact solver, environments, "
+        "supervised and reinforcement-learned policies, evaluation reports.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    for ep in entry_points(group="pe_game.commands"):
+        ep.load()(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in argv
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("pe-game: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, OSError) as exc:
+        if debug:
+            raise
+        print(f"pe-game: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

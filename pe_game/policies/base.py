@@ -1,0 +1,90 @@
+"""The one protocol every player implements, and the context policies are built in.
+
+A policy plays one agent (``"evader"`` or ``"pursuer"``) in a batch of games. It sees exactly the
+thesis network input of its agent as float32 ``(N, 4)`` observations in unit coordinates:
+
+* evader: ``[e_y, e_x, p_y, p_x]`` (state before the time step),
+* pursuer: ``[e'_y, e'_x, p_y, p_x]`` (the evader has already moved: ordered step),
+
+plus a ``(N, A)`` legal-action mask (``A = 4`` evader, ``5`` pursuer; nonzero = legal), and
+returns ``(N,)`` int64 actions in the thesis encoding. ``reset(n_games, seed)`` starts a new
+batch (policies with per-game state, e.g. loops, re-initialise it; stochastic ones reseed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS, Grid
+from pe_game.maps import GameMap
+
+AGENTS = ("evader", "pursuer")
+N_ACTIONS = {"evader": N_EVADER_ACTIONS, "pursuer": N_PURSUER_ACTIONS}
+
+
+class PolicyError(ValueError):
+    """A policy specification cannot be built; the message says what to fix."""
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """A batched player. See the module docstring for the observation contract."""
+
+    name: str
+    agent: str
+
+    def reset(self, n_games: int, seed: int | None = None) -> None: ...
+
+    def act(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class PolicyContext:
+    """What a policy factory may need: the game it plays in and where relative paths start."""
+
+    agent: str
+    game_map: GameMap
+    res: int
+    rule: str = "thesis"
+    pursuer_stay: bool = True
+    base_dir: Path = field(default_factory=Path.cwd)
+    source: str = "<policy>"  # where the spec came from, for error messages
+
+    @cached_property
+    def grid(self) -> Grid:
+        return Grid(self.game_map, self.res)
+
+    @cached_property
+    def solution(self):
+        """The solved table of this game (solved on demand, cached on disk)."""
+        from pe_game.solver import solve
+
+        return solve(self.grid, rule=self.rule, pursuer_stay=self.pursuer_stay, progress=True)
+
+    def resolve(self, path: str | Path) -> Path:
+        """A path from a spec, relative to the spec's folder."""
+        p = Path(path).expanduser()
+        return p if p.is_absolute() else (self.base_dir / p)
+
+
+def points_to_cells(grid: Grid, points: np.ndarray) -> np.ndarray:
+    """Free subcell containing each ``(y, x)`` point (``(N, 2)``), for policies defined on cells.
+
+    The subcell whose square contains the point; a point on a boundary between subcells goes to
+    the lower/right one, or, when that one is blocked or off the map, to a free neighbour above/left
+    (points of the free space on an obstacle edge or the map border). -1 if none is free.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    cells = grid.cell_of_point(pts)
+    tiny = 1e-9
+    for dy, dx in ((-tiny, 0.0), (0.0, -tiny), (-tiny, -tiny)):
+        missing = cells < 0
+        if not missing.any():
+            break
+        cells[missing] = grid.cell_of_point(pts[missing] + np.array([dy, dx]))
+    return cells
