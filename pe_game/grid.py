@@ -106,10 +106,10 @@ class Grid:
         A point on a subcell boundary belongs to the subcell below/right of it (floor rule).
         """
         pts = np.asarray(points, dtype=np.float64)
-        sub = np.floor(pts * self.res).astype(np.int64)
+        finite = np.isfinite(pts).all(axis=-1)
+        sub = np.floor(np.where(finite[..., None], pts, -1.0) * self.res).astype(np.int64)
         rows, cols = sub[..., 0], sub[..., 1]
         inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
-        inside &= np.isfinite(pts).all(axis=-1)
         out = np.full(rows.shape, -1, dtype=np.int64)
         out[inside] = self.index[rows[inside], cols[inside]]
         return out

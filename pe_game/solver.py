@@ -13,9 +13,11 @@ Two implementations:
   its successors decided. Each level is a few vectorised gathers over the frontier only, so the
   whole table costs ``O(n^2 * moves)`` instead of Algorithm 2's ``O(n^6)``.
 * :func:`literal_algorithm2` -- Algorithm 2 of the thesis in plain Python loops, the test and
-  benchmark reference. Two readings made explicit: line 8 updates only entries that are still
-  infinite (entries set to 0 in lines 2-5 are final), and the loop stops at the first ``k`` that
-  sets nothing (no later ``k`` could set anything, since ``min max = k - 1`` needs an entry ``k - 1``).
+  benchmark reference. Line 8's min-max is evaluated for every entry of the table at every ``k``,
+  as written; two readings are made explicit: line 9 writes only entries that are still infinite
+  (the zeros of lines 2-5 are final: without this guard an unseen state could be overwritten),
+  and the loop stops at the first ``k`` that sets nothing (no later ``k`` could set anything,
+  since ``min max = k - 1`` needs an entry equal to ``k - 1``).
 
 Replies: with ``pursuer_stay`` (default, thesis eqs. 3.3-3.5) the pursuer may stay; without it
 (the author's released program) it must move. An agent with no legal move at all stays put.
@@ -138,18 +140,16 @@ def literal_algorithm2(visible: np.ndarray, evader_next: np.ndarray, replies: np
                 E[e][p] = 0
     for k in range(1, n * n + 1):  # line 6
         updates = []
-        for e in range(n):  # line 7
+        for e in range(n):  # line 7: the entire table is visited
             row_moves = moves[e]
             for p in range(n):
-                if E[e][p] != inf:
-                    continue
                 best = inf
                 for e2 in row_moves:  # line 8: min over e' of max over p'
                     row = E[e2]
                     worst = max(row[p2] for p2 in reps[p])
                     if worst < best:
                         best = worst
-                if best == k - 1:
+                if best == k - 1 and E[e][p] == inf:
                     updates.append((e, p))
         for e, p in updates:  # line 9
             E[e][p] = k
