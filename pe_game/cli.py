@@ -20,6 +20,8 @@ COMMAND_MODULES = [
     "pe_game.commands.solve",
     "pe_game.commands.maps",
     "pe_game.commands.bench",
+    "pe_game.commands.exploit",
+    "pe_game.commands.evaluate",
 ]
 
 

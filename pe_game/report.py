@@ -8,6 +8,8 @@ import platform
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
     """Write text to ``path`` via a temporary file in the same folder and a rename."""
@@ -30,12 +32,11 @@ def write_json_atomic(path: str | Path, data) -> Path:
     return write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
-def environment_info() -> dict:
-    """Versions and machine facts for a report's provenance block."""
-    import numpy
-
-    info = {"python": platform.python_version(), "numpy": numpy.__version__, "machine": platform.machine(),
-            "cpus": os.cpu_count()}
+def environment_info(deterministic: bool = False) -> dict:
+    """Versions (and, unless ``deterministic``, machine facts) for a report's provenance block."""
+    info = {"python": platform.python_version(), "numpy": np.__version__}
+    if not deterministic:
+        info.update({"machine": platform.machine(), "cpus": os.cpu_count()})
     try:
         from importlib.metadata import version
 
@@ -43,3 +44,130 @@ def environment_info() -> dict:
     except Exception:
         pass
     return info
+
+
+# -- scenario reports --------------------------------------------------------------------------
+
+
+def scenario_summary(result) -> dict:
+    """The JSON-able numbers of one scenario run (deterministic: no timings, no dates)."""
+    scn = result.scenario
+    conf = result.confusion()
+    diffs = result.differences()
+    values, counts = np.unique(diffs, return_counts=True) if len(diffs) else (np.array([]), np.array([]))
+    out = {
+        "scenario": scn.name,
+        "description": scn.description,
+        "definition": scn.describe(),
+        "evader": result.evader_name,
+        "pursuer": result.pursuer_name,
+        "games": result.games,
+        "horizon": scn.horizon,
+        "seed": scn.seed,
+        "confusion": conf,
+        "off_diagonal": conf["Y"] + conf["Z"],
+        "agreement": round((conf["X"] + conf["W"]) / max(1, result.games), 6),
+        "mean_escape": round(float(result.capped_escape().mean()), 6),
+        "mean_escape_dmp": round(float(result.capped_truth().mean()), 6),
+        "escaped": int((result.escape >= 0).sum()),
+        "difference_histogram": {str(int(v)): int(c) for v, c in zip(values, counts, strict=True)},
+        "mean_difference": round(float(diffs.mean()), 6) if len(diffs) else None,
+        "illegal_moves": {"evader": int(result.illegal[:, 0].sum()), "pursuer": int(result.illegal[:, 1].sum())},
+        "per_game": {
+            "initial": [[round(float(v), 9) for v in row] for row in result.initial],
+            "truth_E": result.truth.tolist(),
+            "escape": result.escape.tolist(),
+        },
+        "versions": environment_info(deterministic=True),
+    }
+    thesis = scn.thesis.get("confusion")
+    if thesis:
+        x, y, z, w = thesis
+        out["thesis"] = {"confusion": {"X": x, "Y": y, "Z": z, "W": w}, "off_diagonal": y + z}
+    return out
+
+
+def write_scenario_report(result, out_dir: str | Path, plots: bool = True) -> dict:
+    """``report.json``, ``report.md`` and (with ``plots``) PNG plots of one scenario into ``out_dir``."""
+    out_dir = Path(out_dir)
+    summary = scenario_summary(result)
+    if plots:
+        _scenario_plots(result, summary, out_dir)
+    if result.trajectory is not None:
+        from pe_game.cache import atomic_savez
+
+        out_dir.mkdir(parents=True, exist_ok=True)
+        atomic_savez(out_dir / "trajectories.npz", trajectory=result.trajectory, initial=result.initial)
+    write_json_atomic(out_dir / "report.json", summary)
+    write_text_atomic(out_dir / "report.md", scenario_markdown(summary, result.seconds))
+    return summary
+
+
+def _scenario_plots(result, summary: dict, out_dir: Path) -> None:
+    from pe_game import plots
+
+    scn = result.scenario
+    title = f"{scn.name}: {result.evader_name} vs {result.pursuer_name} ({result.games} games)"
+    plots.confusion_plot(out_dir / "confusion.png", summary["confusion"], title, scn.thesis.get("confusion"))
+    plots.difference_histogram(out_dir / "difference.png", result.differences(), result.games, title)
+    plots.escape_histograms(out_dir / "escape.png", {"policies": result.capped_escape(), "DMPs (E)": result.capped_truth()},
+                            scn.horizon, title)
+
+
+def scenario_markdown(s: dict, seconds: float | None = None) -> str:
+    c = s["confusion"]
+    lines = [
+        f"# {s['scenario']}",
+        "",
+        s["description"] or "",
+        "",
+        f"- map `{s['definition']['map']}` res {s['definition']['res']}, rule `{s['definition']['rule']}`",
+        f"- evader **{s['evader']}** vs pursuer **{s['pursuer']}**, {s['games']} games, horizon {s['horizon']}, seed {s['seed']}",
+        f"- initial states: `{s['definition']['initial']}`",
+        "",
+        "## Confusion matrix (thesis Table 4.6)",
+        "",
+        "| | policies escape | policies don't |",
+        "|---|---|---|",
+        f"| DMPs escape | X = {c['X']} | Y = {c['Y']} |",
+        f"| DMPs don't | Z = {c['Z']} | W = {c['W']} |",
+        "",
+    ]
+    if "thesis" in s:
+        t = s["thesis"]["confusion"]
+        lines += [f"Thesis: X = {t['X']}, Y = {t['Y']}, Z = {t['Z']}, W = {t['W']} "
+                  f"(off-diagonal {s['thesis']['off_diagonal']}; ours {s['off_diagonal']}).", ""]
+    lines += [
+        f"Mean escape length {s['mean_escape']:.3f} (DMPs {s['mean_escape_dmp']:.3f}); no escape counts as the horizon.",
+        f"Illegal moves: evader {s['illegal_moves']['evader']}, pursuer {s['illegal_moves']['pursuer']}.",
+        "",
+        "![confusion](confusion.png)",
+        "",
+        "![difference](difference.png)",
+        "",
+        "![escape](escape.png)",
+        "",
+    ]
+    if seconds is not None:
+        lines.append(f"Played in {seconds:.3f} s.")
+    return "\n".join(lines) + "\n"
+
+
+def comparison_markdown(summaries: list[dict]) -> str:
+    """Several scenarios in one table (e.g. the four thesis scenarios, Tables 4.7-4.10)."""
+    lines = [
+        "# Scenario comparison",
+        "",
+        "| scenario | evader | pursuer | games | X | Y | Z | W | Y+Z | thesis X/Y/Z/W | thesis Y+Z | mean escape | DMP mean |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summaries:
+        c = s["confusion"]
+        t = s.get("thesis", {}).get("confusion")
+        tt = f"{t['X']}/{t['Y']}/{t['Z']}/{t['W']}" if t else ""
+        to = s["thesis"]["off_diagonal"] if t else ""
+        lines.append(
+            f"| {s['scenario']} | {s['evader']} | {s['pursuer']} | {s['games']} | {c['X']} | {c['Y']} | {c['Z']} | {c['W']} "
+            f"| {s['off_diagonal']} | {tt} | {to} | {s['mean_escape']:.2f} | {s['mean_escape_dmp']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"

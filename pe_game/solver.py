@@ -121,7 +121,7 @@ def escape_table(
         done[:n] |= reach
         undecided &= ~reach
         bar.update(count)
-        bar.set_postfix(level=k)
+        bar.set_postfix(level=k, refresh=False)
     bar.close()
     return np.ascontiguousarray(E_grid[:, rows, cols].T)
 

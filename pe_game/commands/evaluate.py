@@ -1,0 +1,69 @@
+"""``pe-game evaluate``: play scenario files and write reports (JSON, Markdown, PNG)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pe_game.commands import add_parser
+
+EXAMPLES = """  pe-game evaluate scenarios/env1/res1/dmp.toml
+  pe-game evaluate scenarios/env1/res1/{evader,pursuer,simultaneous,generalization}.toml --out runs/env1-res1
+  pe-game evaluate scenarios/env1/res1/evader.toml --set evader.kind=dmp --json   # DMP stands in for the SMP
+  pe-game evaluate my_scenario.toml --set games=1000 --set seed=3"""
+
+
+def register(subparsers) -> None:
+    p = add_parser(subparsers, "evaluate", "play scenario files and write reports", EXAMPLES)
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO.toml", help="scenario files (see pe_game.scenario)")
+    p.add_argument("--out", metavar="DIR", help="report folder (default runs/evaluate/<scenario name>, or "
+                   "runs/evaluate/comparison for several)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key (dotted, TOML value), e.g. evader.kind=dmp; repeatable")
+    p.add_argument("--json", action="store_true", help="print the summary JSON (an object, or a list for several)")
+    p.add_argument("--no-plots", dest="plots", action="store_false", help="skip PNG plots (faster)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pe_game.evaluate import run_scenario
+    from pe_game.report import comparison_markdown, write_json_atomic, write_scenario_report, write_text_atomic
+    from pe_game.scenario import load_scenario, parse_overrides
+
+    overrides = parse_overrides(args.overrides)
+    scenarios = [load_scenario(path, overrides) for path in args.scenarios]
+    names = [s.name for s in scenarios]
+    if len(set(names)) != len(names):
+        raise ValueError(f"scenario names repeat ({names}); give each scenario file a distinct 'name'")
+    several = len(scenarios) > 1
+    root = Path(args.out) if args.out else Path("runs/evaluate") / ("comparison" if several else scenarios[0].name)
+    summaries = []
+    for scn in scenarios:
+        result = run_scenario(scn, progress=not args.json)
+        out_dir = root / scn.name if several else root
+        summary = write_scenario_report(result, out_dir, plots=args.plots)
+        summaries.append(summary)
+        if not args.json:
+            c = summary["confusion"]
+            line = (f"{scn.name}: {summary['evader']} vs {summary['pursuer']}, {summary['games']} games: "
+                    f"X={c['X']} Y={c['Y']} Z={c['Z']} W={c['W']}, mean escape {summary['mean_escape']:.2f} "
+                    f"(DMPs {summary['mean_escape_dmp']:.2f}) in {result.seconds:.2f} s -> {out_dir}/report.md")
+            if "thesis" in summary:
+                t = summary["thesis"]["confusion"]
+                line += f"\n    thesis: X={t['X']} Y={t['Y']} Z={t['Z']} W={t['W']}"
+            print(line)
+    if several:
+        write_text_atomic(root / "comparison.md", comparison_markdown(summaries))
+        write_json_atomic(root / "comparison.json", [_brief(s) for s in summaries])
+        if not args.json:
+            print(f"comparison of {len(summaries)} scenarios -> {root}/comparison.md")
+    if args.json:
+        briefs = [_brief(s) for s in summaries]
+        print(json.dumps(briefs if several else briefs[0]))
+    return 0
+
+
+def _brief(s: dict) -> dict:
+    keys = ("scenario", "games", "confusion", "mean_escape", "mean_escape_dmp", "off_diagonal", "agreement",
+            "evader", "pursuer", "horizon", "seed", "thesis", "difference_histogram")
+    return {k: s[k] for k in keys if k in s}

@@ -1,0 +1,277 @@
+"""Scenario files: pair an evader policy with a pursuer policy on a map, and say which games.
+
+A scenario is TOML (relative paths resolve against the scenario file's folder)::
+
+    name = "env1-res1-evader"            # optional, defaults to the file stem
+    description = "SMP evader vs DMP pursuer (thesis 4.3, scenario 1)"
+    map = "env1"                          # built-in name or path to a map .toml
+    res = 1                               # resolution
+    rule = "thesis"                       # visibility rule: thesis | interior
+    pursuer_stay = true                   # solver option (see pe_game.solver)
+    games = "thesis"                      # an integer, or "thesis" = eq. 4.1 sample size
+    horizon = 200                         # time steps before a game counts as "no escape"
+    seed = 0
+
+    [evader]                              # a policy spec: kind + parameters
+    kind = "smp"
+    checkpoint = "../../../runs/smp/env1/res1/evader.safetensors"
+
+    [pursuer]
+    kind = "dmp"
+
+    [initial]                             # initial states
+    mode = "visible-cells"                # visible-cells | perturbed | distance | list | file
+    replace = false                       # sample with replacement?
+    # sd = 0.25                           # perturbed: Gaussian sd (default 1 / (4 r))
+    # distance = 1.0                      # distance: 0 < evader-pursuer distance <= this (unit cells)
+    # states = [[1.5, 1.5, 0.5, 0.5]]     # list: [e_y, e_x, p_y, p_x] in unit coordinates
+    # file = "states.csv"                 # file: .csv / .npy with rows e_y, e_x, p_y, p_x
+
+    [output]
+    trajectories = false                  # keep every game's trajectory in the report folder
+
+    [thesis]                              # optional: the thesis' numbers for this set-up
+    confusion = [118, 22, 0, 152]         # X, Y, Z, W of Table 4.6
+
+Every problem is reported as a :class:`ScenarioError` naming the file, the key and the value.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pe_game.maps import GameMap, MapError, load_map
+from pe_game.policies.base import AGENTS, PolicyContext
+
+INITIAL_MODES = ("visible-cells", "perturbed", "distance", "list", "file")
+DEFAULT_HORIZON = 200
+MAX_GAMES = 10_000_000
+
+
+class ScenarioError(ValueError):
+    """A scenario file is invalid; the message names file, key and value."""
+
+
+def thesis_sample_size(n_states: int, e: float = 0.05, z: float = 1.96) -> int:
+    """Eq. 4.1: ``m = N Z^2 / (4 e^2 (N - 1) + Z^2)``, rounded up (finite-population sample size)."""
+    if n_states < 1:
+        raise ValueError(f"sample size of a population of {n_states}: needs at least one state")
+    return math.ceil(n_states * z * z / (4 * e * e * (n_states - 1) + z * z) - 1e-9)
+
+
+@dataclass
+class Scenario:
+    """A validated scenario. ``evader``/``pursuer`` are policy spec dicts (kind + params)."""
+
+    name: str
+    path: Path | None
+    game_map: GameMap
+    res: int
+    rule: str
+    pursuer_stay: bool
+    games: int | str
+    horizon: int
+    seed: int
+    evader: dict
+    pursuer: dict
+    initial: dict
+    output: dict = field(default_factory=dict)
+    thesis: dict = field(default_factory=dict)
+    description: str = ""
+    raw: dict = field(default_factory=dict)
+
+    @property
+    def base_dir(self) -> Path:
+        return self.path.parent if self.path else Path.cwd()
+
+    @property
+    def source(self) -> str:
+        return str(self.path) if self.path else f"<scenario {self.name}>"
+
+    def context(self, agent: str) -> PolicyContext:
+        """The policy context of one side of this scenario."""
+        return PolicyContext(agent, self.game_map, self.res, self.rule, self.pursuer_stay, self.base_dir,
+                             f"{self.source}: [{agent}]")
+
+    def describe(self) -> dict:
+        """The scenario as plain data (for reports): everything that determines the games."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "map": self.game_map.name,
+            "map_digest": self.game_map.digest(),
+            "res": self.res,
+            "rule": self.rule,
+            "pursuer_stay": self.pursuer_stay,
+            "games": self.games,
+            "horizon": self.horizon,
+            "seed": self.seed,
+            "evader": self.evader,
+            "pursuer": self.pursuer,
+            "initial": self.initial,
+        }
+
+
+def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
+    """Read and validate a scenario file; ``overrides`` maps dotted keys to values."""
+    path = Path(path)
+    if not path.exists():
+        raise ScenarioError(f"{path}: scenario file not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
+    for key, value in (overrides or {}).items():
+        _set_dotted(data, key, value, path)
+    return parse_scenario(data, path)
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``["evader.kind=dmp", "games=10"]`` -> dict; values are TOML literals or bare strings."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ScenarioError(f"--set {item!r}: expected KEY=VALUE, e.g. evader.kind=dmp")
+        key, _, text = item.partition("=")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        out[key.strip()] = value
+    return out
+
+
+def _set_dotted(data: dict, key: str, value, path: Path) -> None:
+    parts = key.split(".")
+    node = data
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ScenarioError(f"{path}: override {key!r}: {part!r} is not a table")
+    if parts[0] in AGENTS and parts[-1] == "kind" and len(parts) == 2:
+        node.clear()  # a new kind drops the old kind's parameters
+    node[parts[-1]] = value
+
+
+KNOWN_KEYS = {"name", "description", "map", "res", "rule", "pursuer_stay", "games", "horizon", "seed",
+              "evader", "pursuer", "initial", "output", "thesis"}
+
+
+def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
+    """Validate a parsed scenario dict."""
+    src = str(path) if path else "<scenario>"
+
+    def fail(key, value, why):
+        raise ScenarioError(f"{src}: key {key!r} = {value!r}: {why}")
+
+    for key in data:
+        if key not in KNOWN_KEYS:
+            fail(key, data[key], f"unknown key (known: {', '.join(sorted(KNOWN_KEYS))})")
+    if "map" not in data:
+        raise ScenarioError(f"{src}: missing key 'map' (a built-in map name or a path)")
+    map_spec = data["map"]
+    if not isinstance(map_spec, str):
+        fail("map", map_spec, "must be a map name or a path")
+    base = path.parent if path else Path.cwd()
+    candidate = base / map_spec
+    try:
+        game_map = load_map(candidate if map_spec.endswith(".toml") else map_spec)
+    except MapError as exc:
+        raise ScenarioError(f"{src}: key 'map' = {map_spec!r}: {exc}") from None
+    res = data.get("res", 1)
+    if not isinstance(res, int) or isinstance(res, bool) or not 1 <= res <= 64:
+        fail("res", res, "must be an integer between 1 and 64")
+    rule = data.get("rule", "thesis")
+    if rule not in ("thesis", "interior"):
+        fail("rule", rule, "must be 'thesis' or 'interior'")
+    stay = data.get("pursuer_stay", True)
+    if not isinstance(stay, bool):
+        fail("pursuer_stay", stay, "must be true or false")
+    games = data.get("games", "thesis")
+    if games != "thesis" and (not isinstance(games, int) or isinstance(games, bool) or not 1 <= games <= MAX_GAMES):
+        fail("games", games, f"must be an integer between 1 and {MAX_GAMES}, or \"thesis\" (eq. 4.1)")
+    horizon = data.get("horizon", DEFAULT_HORIZON)
+    if not isinstance(horizon, int) or isinstance(horizon, bool) or horizon <= 0:
+        fail("horizon", horizon, "must be a positive integer (time steps)")
+    seed = data.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        fail("seed", seed, "must be a non-negative integer")
+    specs = {}
+    for agent in AGENTS:
+        spec = data.get(agent)
+        if spec is None:
+            raise ScenarioError(f"{src}: missing table [{agent}] (a policy spec, e.g. kind = \"dmp\")")
+        if isinstance(spec, str):
+            spec = {"kind": spec}
+        if not isinstance(spec, dict) or not isinstance(spec.get("kind"), str):
+            fail(agent, spec, "a policy spec needs kind = \"NAME\"")
+        specs[agent] = dict(spec)
+    initial = dict(data.get("initial", {"mode": "visible-cells"}))
+    _validate_initial(initial, fail, base)
+    output = dict(data.get("output", {}))
+    for key in output:
+        if key not in ("trajectories", "dir"):
+            fail(f"output.{key}", output[key], "unknown key (known: trajectories, dir)")
+    thesis = dict(data.get("thesis", {}))
+    conf = thesis.get("confusion")
+    if conf is not None and (not isinstance(conf, list) or len(conf) != 4):
+        fail("thesis.confusion", conf, "must be [X, Y, Z, W]")
+    name = data.get("name") or (path.stem if path else "scenario")
+    return Scenario(name, path, game_map, res, rule, stay, games, horizon, seed, specs["evader"], specs["pursuer"],
+                    initial, output, thesis, str(data.get("description", "")), data)
+
+
+def _validate_initial(initial: dict, fail, base: Path) -> None:
+    mode = initial.get("mode", "visible-cells")
+    initial["mode"] = mode
+    if mode not in INITIAL_MODES:
+        fail("initial.mode", mode, f"must be one of {', '.join(INITIAL_MODES)}")
+    allowed = {"mode", "replace", "sd", "distance", "states", "file"}
+    for key in initial:
+        if key not in allowed:
+            fail(f"initial.{key}", initial[key], f"unknown key (known: {', '.join(sorted(allowed))})")
+    if not isinstance(initial.get("replace", False), bool):
+        fail("initial.replace", initial["replace"], "must be true or false")
+    if "sd" in initial and (not isinstance(initial["sd"], int | float) or initial["sd"] < 0):
+        fail("initial.sd", initial["sd"], "must be a non-negative number (unit cells)")
+    if mode == "distance":
+        d = initial.get("distance")
+        if not isinstance(d, int | float) or isinstance(d, bool) or d < 0:
+            fail("initial.distance", d, "mode 'distance' needs distance = a non-negative number (unit cells)")
+    if mode == "list":
+        states = initial.get("states")
+        if not isinstance(states, list) or not states:
+            fail("initial.states", states, "mode 'list' needs states = [[e_y, e_x, p_y, p_x], ...]")
+        for i, s in enumerate(states):
+            if not (isinstance(s, list) and len(s) == 4 and all(isinstance(v, int | float) for v in s)):
+                fail(f"initial.states[{i}]", s, "a state is [e_y, e_x, p_y, p_x] (numbers)")
+    if mode == "file":
+        f = initial.get("file")
+        if not isinstance(f, str):
+            fail("initial.file", f, "mode 'file' needs file = \"path.csv\" or \"path.npy\"")
+        if not (base / f).exists():
+            fail("initial.file", f, f"file {base / f} not found")
+
+
+def read_states_file(path: Path) -> np.ndarray:
+    """Rows ``e_y, e_x, p_y, p_x`` from ``.npy`` or ``.csv`` (header line optional)."""
+    if path.suffix == ".npy":
+        arr = np.load(path, allow_pickle=False)
+    elif path.suffix == ".csv":
+        lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+        if lines and not lines[0].lstrip()[0].isdigit() and lines[0].lstrip()[0] not in "-.":
+            lines = lines[1:]
+        try:
+            arr = np.array([[float(v) for v in ln.split(",")] for ln in lines])
+        except ValueError as exc:
+            raise ScenarioError(f"{path}: not a CSV of numbers: {exc}") from None
+    else:
+        raise ScenarioError(f"{path}: initial-state files are .npy or .csv")
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise ScenarioError(f"{path}: expected rows of 4 numbers (e_y, e_x, p_y, p_x), got shape {arr.shape}")
+    return arr.astype(np.float64)

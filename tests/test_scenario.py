@@ -1,0 +1,107 @@
+"""Scenario files: every built-in one validates; bad ones name file, key and value."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pe_game.policies import policy_kinds
+from pe_game.resources import scenarios_dir
+from pe_game.scenario import ScenarioError, load_scenario, parse_overrides, thesis_sample_size
+from pe_game.solver import solve
+from tests.thesis_numbers import SIMULATIONS
+
+BUILTIN = sorted(p for p in scenarios_dir().rglob("*.toml") if "maps" not in p.parts and p.parent.name.startswith("res"))
+
+
+def test_there_are_builtin_scenarios():
+    names = {p.relative_to(scenarios_dir()).as_posix() for p in BUILTIN}
+    for kind in ("evader", "pursuer", "simultaneous", "generalization", "dmp"):
+        assert f"env1/res1/{kind}.toml" in names
+    assert len(BUILTIN) == 50
+
+
+@pytest.mark.parametrize("path", BUILTIN, ids=lambda p: p.relative_to(scenarios_dir()).as_posix())
+def test_builtin_scenarios_validate(path):
+    scn = load_scenario(path)
+    kinds = policy_kinds()
+    assert scn.evader["kind"] in kinds and scn.pursuer["kind"] in kinds
+    for spec in (scn.evader, scn.pursuer):
+        if "checkpoint" in spec:
+            resolved = scn.context("evader").resolve(spec["checkpoint"])
+            assert resolved.resolve().parent.parts[-3:] == ("smp", scn.game_map.name, f"res{scn.res}")
+
+
+def test_eq_4_1_is_292_on_env1():
+    assert thesis_sample_size(1209) == 292
+
+
+@pytest.mark.parametrize(("name", "res"), sorted(SIMULATIONS))
+def test_eq_4_1_matches_every_thesis_value(name, res):
+    m = thesis_sample_size(solve(name, res).visible_states)
+    if (name, res) == ("env2", 3):
+        # The thesis prints 382 here, but eq. 4.1 with its own N = 342684 visible states (Table
+        # C.1, reproduced exactly) gives 383.7 -> 384; 382 is the env2 res 2 value (N = 67480).
+        assert m == 384
+        return
+    assert m == SIMULATIONS[(name, res)]
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    return path
+
+
+TABLES = '[evader]\nkind = "dmp"\n[pursuer]\nkind = "dmp"\n'
+GOOD = 'map = "env1"\n' + TABLES
+
+
+def top(line: str) -> str:
+    """GOOD with an extra top-level line (before the tables)."""
+    return 'map = "env1"\n' + line + "\n" + TABLES
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("map = ", "malformed TOML"),
+        ('[evader]\nkind = "dmp"\n', "missing key 'map'"),
+        ('map = "env9"\n[evader]\nkind="dmp"\n[pursuer]\nkind="dmp"\n', "key 'map' = 'env9'"),
+        (top("res = 0"), "key 'res' = 0"),
+        (top('rule = "fuzzy"'), "key 'rule' = 'fuzzy'"),
+        (top("games = -3"), "key 'games' = -3"),
+        (top("horizon = 0"), "key 'horizon' = 0"),
+        (top("colour = 1"), "unknown key"),
+        ('map = "env1"\n[evader]\nkind = "dmp"\n', "missing table [pursuer]"),
+        (GOOD + '[initial]\nmode = "teleport"\n', "key 'initial.mode' = 'teleport'"),
+        (GOOD + '[initial]\nmode = "distance"\n', "initial.distance"),
+        (GOOD + '[initial]\nmode = "list"\nstates = [[1, 2, 3]]\n', "initial.states[0]"),
+        (GOOD + '[initial]\nmode = "file"\nfile = "nope.csv"\n', "not found"),
+        (GOOD + "[thesis]\nconfusion = [1, 2]\n", "thesis.confusion"),
+    ],
+)
+def test_bad_scenarios(tmp_path, text, message):
+    path = _write(tmp_path, text)
+    with pytest.raises(ScenarioError, match=message.replace("[", r"\[").replace("]", r"\]")) as info:
+        load_scenario(path)
+    assert str(path) in str(info.value)
+
+
+def test_overrides():
+    o = parse_overrides(["evader.kind=dmp", "games=10", "initial.distance=1.5", "name=abc"])
+    assert o == {"evader.kind": "dmp", "games": 10, "initial.distance": 1.5, "name": "abc"}
+    with pytest.raises(ScenarioError, match="KEY=VALUE"):
+        parse_overrides(["oops"])
+
+
+def test_override_of_kind_drops_old_parameters():
+    scn = load_scenario(scenarios_dir() / "env1/res1/evader.toml", parse_overrides(["evader.kind=dmp"]))
+    assert scn.evader == {"kind": "dmp"}
+
+
+def test_relative_map_path(tmp_path):
+    (tmp_path / "m.toml").write_text('height = 3\nwidth = 4\nobstacles = []\n')
+    scn = load_scenario(_write(tmp_path, GOOD.replace('"env1"', '"m.toml"')))
+    assert scn.game_map.height == 3
