@@ -6,4 +6,6 @@ entry-point group ``pe_game.benchmarks`` (value ``module:function``).
 
 BENCHMARKS = {
     "solver": "pe_game.benchmarks.solver:run",
+    "evaluate": "pe_game.benchmarks.evaluate:run",
+    "exploit": "pe_game.benchmarks.exploit:run",
 }

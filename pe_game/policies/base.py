@@ -9,6 +9,11 @@ thesis network input of its agent as float32 ``(N, 4)`` observations in unit coo
 plus a ``(N, A)`` legal-action mask (``A = 4`` evader, ``5`` pursuer; nonzero = legal), and
 returns ``(N,)`` int64 actions in the thesis encoding. ``reset(n_games, seed)`` starts a new
 batch (policies with per-game state, e.g. loops, re-initialise it; stochastic ones reseed).
+
+Stochastic policies may also implement the optional method ``action_probs(obs, mask) -> (N, A)``
+float64: the distribution ``act`` samples from, rows summing to 1, memoryless (the same for the
+same observation and mask). Exact analyses (:mod:`pe_game.exploit`) use it when present and
+otherwise take ``act`` as deterministic (one-hot).
 """
 
 from __future__ import annotations

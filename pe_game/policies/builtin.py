@@ -69,6 +69,12 @@ class RandomPolicy:
         u = self.rng.random(legal.shape)
         return np.argmax(np.where(legal, u, -1.0), axis=1).astype(np.int64)
 
+    def action_probs(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """``(N, A)`` float64: uniform over the legal actions (over all if none is legal), as ``act`` samples."""
+        legal = np.asarray(mask) > 0
+        legal = np.where(legal.any(axis=1, keepdims=True), legal, True)
+        return legal / legal.sum(axis=1, keepdims=True)
+
 
 def validate_loop(grid: Grid, loop, source: str) -> np.ndarray:
     """Check a closed evader loop of ``[row, col]`` subcells; returns cell numbers."""
