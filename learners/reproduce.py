@@ -1,0 +1,435 @@
+"""``pe-game reproduce``: the thesis pipeline end to end, beside the thesis' own numbers.
+
+Steps (each cached by a content digest, see :mod:`learners.pipeline`):
+
+1. ``solve/{map}/res{r}`` -- visibility and ``E`` (recomputed, so times are true): data-set sizes
+   (Table 4.4 / C.1) and E-table times (Tables 3.1 / 4.3);
+2. ``smp/{map}/res{r}/{agent}`` -- the SMP networks (Table 4.5 / C.1), thesis architecture;
+3. ``scenarios/{map}/res{r}`` -- the four evaluation scenarios (Tables 4.7-4.10 / C.2);
+4. ``exploit/{map}/res{r}`` -- exact exploitability of the DMPs and the SMPs (new);
+5. ``rl/{map}/{algo}`` -- pursuer deep RL, Algorithms 3-5 (Tables 5.2-5.6, Figs. 5.15, 5.25);
+6. ``selfplay/{map}`` -- a short min-max self-play run with exact exploitability (new).
+
+Budgets: ``--quick`` (the README's main job) runs env1 at resolution 1 with reduced budgets that
+are stated in the report; ``--full`` runs every thesis map and resolution with thesis budgets.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import platform
+import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+from learners.pipeline import Pipeline, Step
+from pe_game.report import environment_info, write_json_atomic, write_text_atomic
+
+THESIS_PAIRS = [("env1", 1), ("env1", 2), ("env1", 3), ("env2", 1), ("env2", 2), ("env2", 3),
+                ("env3", 1), ("env3", 2), ("env4", 1), ("env4", 2)]
+SCENARIO_KINDS = ("evader", "pursuer", "simultaneous", "generalization")
+RL_MAPS = ("env1", "env3")
+RL_ALGOS = ("rmp", "irmp", "mrmp")
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How much work each step gets; ``--quick`` and ``--full`` are two instances."""
+
+    name: str
+    pairs: tuple[tuple[str, int], ...]
+    smp_epochs: int
+    smp_patience: int | None
+    smp_batch: int
+    rl_episodes: dict = field(default_factory=dict)  # map -> episodes (None = thesis)
+    rl_maps: tuple[str, ...] = RL_MAPS
+    selfplay_iterations: int = 0
+    selfplay_maps: tuple[str, ...] = ()
+    note: str = ""
+
+
+QUICK = Budget(
+    name="quick",
+    pairs=(("env1", 1),),
+    smp_epochs=400,
+    smp_patience=60,
+    smp_batch=256,
+    rl_episodes={"env1": 3000},
+    rl_maps=("env1",),
+    selfplay_iterations=3,
+    selfplay_maps=("env1",),
+    note="env1 at resolution 1 only; SMPs: thesis architecture and optimiser (Adam, lr 1e-3, batch 256), "
+    "at most 400 epochs with early stopping after 60 epochs without a better validation accuracy "
+    "(the thesis ran 600-700 epochs); pursuer RL: env1 only, 3000 of the thesis' 12000 episodes per "
+    "algorithm, other hyperparameters as Table 5.1; self-play: 3 iterations.",
+)
+FULL = Budget(
+    name="full",
+    pairs=tuple(THESIS_PAIRS),
+    smp_epochs=1000,
+    smp_patience=100,
+    smp_batch=256,
+    rl_episodes={},
+    rl_maps=RL_MAPS,
+    selfplay_iterations=20,
+    selfplay_maps=("env1", "env3"),
+    note="every thesis map and resolution; SMPs: thesis architecture and optimiser, up to 1000 epochs "
+    "with early stopping after 100 epochs without a better validation accuracy; pursuer RL: thesis "
+    "episodes and hyperparameters (Tables 5.1, 5.5); self-play: 20 iterations on env1 and env3.",
+)
+
+
+# -- step functions (module level: they may run in worker processes) -------------------------
+
+
+def step_solve(out: Path, map: str, res: int) -> dict:
+    from pe_game.solver import solve
+
+    sol = solve(map, res, cache=False)
+    solve(map, res)  # leave the table in the user cache for the later steps
+    return sol.summary()
+
+
+def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: int | None, batch: int,
+             seed: int = 0) -> dict:
+    import torch
+
+    from learners.datasets import build_dataset
+    from learners.smp import TrainConfig, train_smp, write_outputs
+    from pe_game.solver import solve
+
+    torch.set_num_threads(1)
+    ds = build_dataset(solve(map, res), agent)
+    cfg = TrainConfig(epochs=epochs, patience=patience, batch_size=batch, seed=seed)
+    result = train_smp(ds, cfg)
+    paths = write_outputs(result, out)
+    summary = {k: v for k, v in result.summary.items() if k != "thesis"}
+    summary["thesis"] = result.summary.get("thesis")
+    summary["checkpoint"] = str(paths["checkpoint"].resolve())
+    summary["curves_png"] = str(paths["png"].resolve())
+    return summary
+
+
+def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str) -> dict:
+    from pe_game.evaluate import run_scenario
+    from pe_game.report import comparison_markdown, write_scenario_report
+    from pe_game.resources import scenarios_dir
+    from pe_game.scenario import load_scenario
+
+    summaries = {}
+    for kind in SCENARIO_KINDS:
+        path = scenarios_dir() / map / f"res{res}" / f"{kind}.toml"
+        plain = load_scenario(path)
+        overrides = {}
+        for agent, ckpt in (("evader", evader_checkpoint), ("pursuer", pursuer_checkpoint)):
+            if getattr(plain, agent)["kind"] == "smp":
+                overrides[f"{agent}.checkpoint"] = ckpt
+        scn = load_scenario(path, overrides)
+        result = run_scenario(scn)
+        s = write_scenario_report(result, out / kind)
+        s.pop("per_game", None)
+        s["figures"] = {name: str((out / kind / f"{name}.png").resolve()) for name in ("confusion", "difference")}
+        summaries[kind] = s
+    write_text_atomic(out / "comparison.md", comparison_markdown(list(summaries.values())))
+    return {"map": map, "res": res, "scenarios": summaries}
+
+
+def step_exploit(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str) -> dict:
+    from pe_game.exploit import exploitability
+    from pe_game.maps import load_map
+    from pe_game.policies import PolicyContext, make_policy
+    from pe_game.solver import solve
+
+    sol = solve(map, res)
+    game_map = load_map(map)
+    rows = {}
+    pairs = {
+        "DMP": ({"kind": "dmp"}, {"kind": "dmp"}),
+        "SMP": ({"kind": "smp", "checkpoint": evader_checkpoint}, {"kind": "smp", "checkpoint": pursuer_checkpoint}),
+        "random": ({"kind": "random", "seed": 0}, {"kind": "random", "seed": 0}),
+    }
+    for label, (ev, pu) in pairs.items():
+        e = make_policy(ev, PolicyContext("evader", game_map, res))
+        p = make_policy(pu, PolicyContext("pursuer", game_map, res))
+        rep = exploitability(sol, e, p)
+        summary = rep.summary(worst=3)
+        rows[label] = {"metrics": rep.metrics(), "summary": summary}
+    write_json_atomic(out / "exploit.json", rows)
+    return {"map": map, "res": res, "pairs": {k: v["metrics"] for k, v in rows.items()}}
+
+
+# -- the plan ------------------------------------------------------------------------------
+
+
+def plan(budget: Budget, maps: list[str] | None) -> list[Step]:
+    """The steps of a run, in order."""
+    pairs = [(m, r) for m, r in budget.pairs if maps is None or m in maps]
+    steps: list[Step] = []
+    for m, r in pairs:
+        steps.append(Step(f"solve/{m}/res{r}", "learners.reproduce:step_solve", {"map": m, "res": r}))
+    for m, r in pairs:
+        for agent in ("evader", "pursuer"):
+            steps.append(Step(f"smp/{m}/res{r}/{agent}", "learners.reproduce:step_smp",
+                              {"map": m, "res": r, "agent": agent, "epochs": budget.smp_epochs,
+                               "patience": budget.smp_patience, "batch": budget.smp_batch},
+                              deps=(f"solve/{m}/res{r}",)))
+    return steps
+
+
+def _checkpoint_steps(steps: list[Step], results: dict, budget: Budget, maps) -> list[Step]:
+    """Steps that need the SMP checkpoints' paths (known once the SMP steps ran)."""
+    pairs = [(m, r) for m, r in budget.pairs if maps is None or m in maps]
+    out = []
+    for m, r in pairs:
+        ev = results[f"smp/{m}/res{r}/evader"]["checkpoint"]
+        pu = results[f"smp/{m}/res{r}/pursuer"]["checkpoint"]
+        deps = (f"smp/{m}/res{r}/evader", f"smp/{m}/res{r}/pursuer")
+        kwargs = {"map": m, "res": r, "evader_checkpoint": ev, "pursuer_checkpoint": pu}
+        out.append(Step(f"scenarios/{m}/res{r}", "learners.reproduce:step_scenarios", kwargs, deps))
+        if r == 1:
+            out.append(Step(f"exploit/{m}/res{r}", "learners.reproduce:step_exploit", kwargs, deps))
+    return out
+
+
+def reproduce(budget: Budget, out: Path, maps: list[str] | None = None, force: tuple[str, ...] = (),
+              jobs: int = 1, log=print) -> dict:
+    """Run the pipeline and write ``report.md``, ``report.html`` and ``report.json`` into ``out``."""
+    t0 = time.perf_counter()
+    pipe = Pipeline(out, force=force, jobs=jobs, log=log)
+    pipe.log(f"reproduce --{budget.name}: {budget.note}")
+    first = plan(budget, maps)
+    results = pipe.run(first)
+    second = _checkpoint_steps(first, results, budget, maps)
+    results = pipe.run(first + second)
+    report = build_report(budget, results, pipe.status, time.perf_counter() - t0)
+    write_json_atomic(out / "report.json", report)
+    write_text_atomic(out / "report.md", render_markdown(report, out))
+    write_text_atomic(out / "report.html", render_html(report))
+    pipe.log(f"report: {out / 'report.md'} and report.html ({time.perf_counter() - t0:.1f} s)")
+    return report
+
+
+# -- the report ----------------------------------------------------------------------------
+
+THESIS_SIZES = {
+    ("env1", 1): (1209, 1425), ("env1", 2): (19232, 21052), ("env1", 3): (97237, 103497),
+    ("env2", 1): (4200, 4744), ("env2", 2): (67480, 72084), ("env2", 3): (342684, 358556),
+    ("env3", 1): (27195, 31027), ("env3", 2): (429806, 464801),
+    ("env4", 1): (3692, 5028), ("env4", 2): (55994, 69620),
+}
+THESIS_E_SECONDS = {
+    ("env1", 1): 0.17, ("env1", 2): 37.34, ("env1", 3): 2371.34,
+    ("env2", 1): 1.49, ("env2", 2): 693.99, ("env2", 3): 34136.2,
+    ("env3", 1): 54.26, ("env3", 2): 35795.43,
+    ("env4", 1): 6.38, ("env4", 2): 4510.03,
+}
+
+
+def label(ours, thesis, higher_is_better: bool = True, tol: float = 0.0) -> str:
+    """``exact match`` / ``better`` / ``worse`` of one number against the thesis'."""
+    if thesis is None or ours is None:
+        return "n/a"
+    if abs(ours - thesis) <= tol:
+        return "exact match"
+    return "better" if (ours > thesis) == higher_is_better else "worse"
+
+
+def build_report(budget: Budget, results: dict, status: dict, seconds: float) -> dict:
+    sections = {}
+    rows = []
+    for name, r in results.items():
+        if not name.startswith("solve/"):
+            continue
+        key = (r["map"], r["res"])
+        tv, tp = THESIS_SIZES.get(key, (None, None))
+        ts = THESIS_E_SECONDS.get(key)
+        rows.append({"map": r["map"], "res": r["res"], "free_cells": r["free_cells"],
+                     "evader_set": r["visible_states"], "thesis_evader_set": tv,
+                     "evader_label": label(r["visible_states"], tv),
+                     "pursuer_set": r["pursuer_states"], "thesis_pursuer_set": tp,
+                     "pursuer_label": label(r["pursuer_states"], tp),
+                     "E_seconds": round(r["visibility_seconds"] + r["solve_seconds"], 4), "thesis_E_seconds": ts,
+                     "E_label": label(r["visibility_seconds"] + r["solve_seconds"], ts, higher_is_better=False),
+                     "speedup": round(ts / max(r["visibility_seconds"] + r["solve_seconds"], 1e-9), 1) if ts else None,
+                     "infinite_states": r["infinite_states"], "max_finite": r["max_finite"]})
+    sections["datasets_and_E"] = rows
+    rows = []
+    for name, r in results.items():
+        if not name.startswith("smp/"):
+            continue
+        t = r.get("thesis") or {}
+        rows.append({"map": r["map"], "res": r["res"], "agent": r["agent"], "optimizer": r["optimizer"],
+                     "epochs": r["epochs_run"], "best_epoch": r["best_epoch"], "seconds": r["seconds"],
+                     "train_acc": round(100 * r["train_acc"], 2), "val_acc": round(100 * r["val_acc"], 2),
+                     "thesis_epochs": t.get("epochs"), "thesis_seconds": t.get("seconds"),
+                     "thesis_val_acc": t.get("val_acc"),
+                     "val_label": label(round(100 * r["val_acc"], 2), t.get("val_acc")),
+                     "time_label": label(r["seconds"], t.get("seconds"), higher_is_better=False),
+                     "curves_png": r.get("curves_png")})
+    sections["smp"] = rows
+    rows = []
+    for name, r in results.items():
+        if not name.startswith("scenarios/"):
+            continue
+        for kind, s in r["scenarios"].items():
+            c = s["confusion"]
+            t = (s.get("thesis") or {}).get("confusion")
+            t_off = (s.get("thesis") or {}).get("off_diagonal")
+            rows.append({"map": r["map"], "res": r["res"], "scenario": kind, "games": s["games"],
+                         "X": c["X"], "Y": c["Y"], "Z": c["Z"], "W": c["W"], "off_diagonal": s["off_diagonal"],
+                         "thesis": [t["X"], t["Y"], t["Z"], t["W"]] if t else None, "thesis_off_diagonal": t_off,
+                         "label": label(s["off_diagonal"], t_off, higher_is_better=False),
+                         "figures": s.get("figures", {})})
+    sections["scenarios"] = rows
+    rows = []
+    for name, r in results.items():
+        if not name.startswith("exploit/"):
+            continue
+        for pair, m in r["pairs"].items():
+            rows.append({"map": r["map"], "res": r["res"], "policies": pair,
+                         "evader_mean_gap": m.get("exploit/evader_mean_gap"),
+                         "evader_exploitable_share": m.get("exploit/evader_exploitable_share"),
+                         "pursuer_mean_gap": m.get("exploit/pursuer_mean_gap"),
+                         "pursuer_exploitable_share": m.get("exploit/pursuer_exploitable_share"),
+                         "nash_conv": m.get("exploit/nash_conv")})
+    sections["exploitability"] = rows
+    for extra in ("rl", "selfplay"):
+        sections[extra] = [r for n, r in results.items() if n.startswith(extra + "/")]
+    return {
+        "title": "pe-game reproduction of the thesis 'Game based deep reinforcement learning for target tracking'",
+        "budget": budget.name,
+        "budget_note": budget.note,
+        "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "machine": f"{platform.machine()}, {environment_info().get('cpus')} CPUs, {platform.platform()}",
+        "seconds": round(seconds, 1),
+        "steps": status,
+        "sections": sections,
+    }
+
+
+def _table(rows: list[dict], cols: list[tuple[str, str]]) -> list[str]:
+    if not rows:
+        return ["(no results in this run)", ""]
+    head = "| " + " | ".join(title for _, title in cols) + " |"
+    out = [head, "|" + "---|" * len(cols)]
+    for r in rows:
+        out.append("| " + " | ".join(_cell(r.get(k)) for k, _ in cols) + " |")
+    return out + [""]
+
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, list):
+        return "/".join(str(x) for x in v)
+    return str(v)
+
+
+SECTION_TITLES = {
+    "datasets_and_E": "Data-set sizes (Table 4.4, C.1) and E-table times (Tables 3.1, 4.3)",
+    "smp": "SMP training (Table 4.5, C.1)",
+    "scenarios": "SMP evaluation scenarios: confusion matrices (Tables 4.7-4.10, C.2)",
+    "exploitability": "Exact exploitability (beyond the thesis)",
+    "rl": "Pursuer deep RL (Tables 5.2-5.6, Figs. 5.15, 5.25)",
+    "selfplay": "Min-max self-play (beyond the thesis)",
+}
+SECTION_COLUMNS = {
+    "datasets_and_E": [("map", "map"), ("res", "res"), ("free_cells", "free cells"), ("evader_set", "evader set"),
+                       ("thesis_evader_set", "thesis"), ("evader_label", ""), ("pursuer_set", "pursuer set"),
+                       ("thesis_pursuer_set", "thesis"), ("pursuer_label", ""), ("E_seconds", "E time (s)"),
+                       ("thesis_E_seconds", "thesis (s)"), ("speedup", "speed-up"), ("E_label", "")],
+    "smp": [("map", "map"), ("res", "res"), ("agent", "agent"), ("optimizer", "optimizer"), ("epochs", "epochs"),
+            ("seconds", "time (s)"), ("thesis_seconds", "thesis (s)"), ("time_label", ""),
+            ("train_acc", "train acc %"), ("val_acc", "val acc %"), ("thesis_val_acc", "thesis val %"),
+            ("val_label", "")],
+    "scenarios": [("map", "map"), ("res", "res"), ("scenario", "scenario"), ("games", "games"), ("X", "X"),
+                  ("Y", "Y"), ("Z", "Z"), ("W", "W"), ("thesis", "thesis X/Y/Z/W"),
+                  ("off_diagonal", "Y+Z"), ("thesis_off_diagonal", "thesis Y+Z"), ("label", "")],
+    "exploitability": [("map", "map"), ("res", "res"), ("policies", "policies"),
+                       ("evader_mean_gap", "evader mean gap"), ("evader_exploitable_share", "evader exploitable"),
+                       ("pursuer_mean_gap", "pursuer mean gap"),
+                       ("pursuer_exploitable_share", "pursuer exploitable"), ("nash_conv", "NashConv")],
+}
+
+
+def _relative(path: str, root: Path | None) -> str:
+    if root is None:
+        return path
+    try:
+        return str(Path(path).resolve().relative_to(Path(root).resolve()))
+    except ValueError:
+        return path
+
+
+def render_markdown(report: dict, root: Path | None = None) -> str:
+    """The report as Markdown; figure links relative to ``root`` (the report's folder)."""
+    lines = [f"# {report['title']}", "",
+             f"Run: `--{report['budget']}`, {report['date']}, {report['machine']}, {report['seconds']} s.", "",
+             f"Budget: {report['budget_note']}", "",
+             "Labels compare each number with the thesis: *exact match*, *better* or *worse* "
+             "(times: lower is better; off-diagonal Y+Z: lower is better).", ""]
+    for key, title in SECTION_TITLES.items():
+        lines += [f"## {title}", ""]
+        rows = report["sections"].get(key, [])
+        if key in SECTION_COLUMNS:
+            lines += _table(rows, SECTION_COLUMNS[key])
+        else:
+            lines += [f"```json\n{json.dumps(rows, indent=1)[:4000]}\n```", ""] if rows else ["(not run)", ""]
+        for r in rows:
+            for fig in (r.get("figures") or {}).values():
+                lines.append(f"![{Path(fig).stem}]({_relative(fig, root)})")
+            if r.get("curves_png"):
+                lines.append(f"![curves]({_relative(r['curves_png'], root)})")
+        lines.append("")
+    lines += ["## Steps", ""] + [f"- `{k}`: {v}" for k, v in report["steps"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def render_html(report: dict) -> str:
+    """A self-contained HTML page (PNG figures embedded as data URIs)."""
+    import html
+
+    def img(path: str) -> str:
+        p = Path(path)
+        if not p.exists():
+            return ""
+        data = base64.b64encode(p.read_bytes()).decode()
+        return f'<img alt="{html.escape(p.stem)}" src="data:image/png;base64,{data}" style="max-width:480px">'
+
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>pe-game reproduction</title>",
+             "<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto}table{border-collapse:collapse}"
+             "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}.better{color:#070}.worse{color:#a00}"
+             ".exact{color:#007}</style></head><body>",
+             f"<h1>{html.escape(report['title'])}</h1>",
+             f"<p>Run <code>--{report['budget']}</code>, {report['date']}, {html.escape(report['machine'])}, "
+             f"{report['seconds']} s.</p><p>Budget: {html.escape(report['budget_note'])}</p>"]
+    for key, title in SECTION_TITLES.items():
+        parts.append(f"<h2>{html.escape(title)}</h2>")
+        rows = report["sections"].get(key, [])
+        if not rows:
+            parts.append("<p>(not run)</p>")
+            continue
+        if key in SECTION_COLUMNS:
+            cols = SECTION_COLUMNS[key]
+            parts.append("<table><tr>" + "".join(f"<th>{html.escape(t)}</th>" for _, t in cols) + "</tr>")
+            for r in rows:
+                cells = []
+                for k, _ in cols:
+                    text = _cell(r.get(k))
+                    cls = {"better": "better", "worse": "worse", "exact match": "exact"}.get(text, "")
+                    cells.append(f"<td class='{cls}'>{html.escape(text)}</td>")
+                parts.append("<tr>" + "".join(cells) + "</tr>")
+            parts.append("</table>")
+        else:
+            parts.append(f"<pre>{html.escape(json.dumps(rows, indent=1)[:4000])}</pre>")
+        for r in rows:
+            for fig in (r.get("figures") or {}).values():
+                parts.append(img(fig))
+            if r.get("curves_png"):
+                parts.append(img(r["curves_png"]))
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"

@@ -1,0 +1,34 @@
+"""``pe-game reproduce``: arguments and entry."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def add_arguments(parser) -> None:
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--quick", action="store_true", help="env1 end to end with reduced budgets (default)")
+    mode.add_argument("--full", action="store_true", help="every thesis map and resolution, thesis budgets")
+    parser.add_argument("--maps", metavar="LIST", help="comma-separated maps to include, e.g. env1,env3")
+    parser.add_argument("--out", metavar="DIR", default=None, help="output folder (default runs/reproduce-quick|full)")
+    parser.add_argument("--jobs", type=int, default=1, help="steps run in parallel processes (default 1)")
+    parser.add_argument("--force", metavar="STEP", action="append", default=[],
+                        help="redo a step (or every step under a prefix, e.g. smp); repeatable")
+
+
+def run(args) -> int:
+    from learners.reproduce import FULL, QUICK, reproduce
+
+    budget = FULL if args.full else QUICK
+    maps = [m.strip() for m in args.maps.split(",") if m.strip()] if args.maps else None
+    if maps:
+        known = {m for m, _ in budget.pairs}
+        unknown = [m for m in maps if m not in known]
+        if unknown:
+            raise ValueError(f"--maps {args.maps!r}: {unknown[0]!r} is not in the --{budget.name} plan "
+                             f"(maps: {', '.join(sorted(known))})")
+    if args.jobs < 1:
+        raise ValueError(f"--jobs {args.jobs}: must be >= 1")
+    out = Path(args.out or f"runs/reproduce-{budget.name}")
+    reproduce(budget, out, maps, tuple(args.force), args.jobs)
+    return 0
