@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "pe_game.commands.bench",
     "pe_game.commands.exploit",
     "pe_game.commands.evaluate",
+    "pe_game.commands.watch",
 ]
 
 

@@ -102,17 +102,30 @@ class Game:
 
     # -- visibility ------------------------------------------------------------------------
 
-    def visible(self, p: np.ndarray, e: np.ndarray) -> np.ndarray:
-        """True where the pursuer at ``p`` sees the evader at ``e`` (``(N, 2)`` arrays)."""
+    def visible(
+        self,
+        p: np.ndarray,
+        e: np.ndarray,
+        cp: np.ndarray | None = None,
+        ce: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """True where the pursuer at ``p`` sees the evader at ``e`` (``(N, 2)`` arrays).
+
+        ``cp``/``ce`` (optional) are ``snap(p)``/``snap(e)``, passed by callers that keep them.
+        """
         p = np.asarray(p, dtype=np.float64).reshape(-1, 2)
         e = np.asarray(e, dtype=np.float64).reshape(-1, 2)
-        cp, ce = self.snap(p), self.snap(e)
+        cp = self.snap(p) if cp is None else np.asarray(cp)
+        ce = self.snap(e) if ce is None else np.asarray(ce)
+        if len(cp) == 1 and cp[0] >= 0 and ce[0] >= 0:  # one game on centres (the ParallelEnv)
+            return self.visible_table[ce, cp]
         on_grid = (cp >= 0) & (ce >= 0)
+        if on_grid.all():
+            return self.visible_table[ce, cp]
         out = np.empty(len(p), dtype=bool)
         out[on_grid] = self.visible_table[ce[on_grid], cp[on_grid]]
         off = ~on_grid
-        if off.any():
-            out[off] = self.continuous.visible(p[off], e[off])
+        out[off] = self.continuous.visible(p[off], e[off])
         return out
 
     # -- moves -----------------------------------------------------------------------------
@@ -120,22 +133,40 @@ class Game:
     def _targets(self, pos: np.ndarray, deltas: np.ndarray) -> np.ndarray:
         return pos[:, None, :] + deltas[None, :, :] / self.res
 
-    def masks(self, pos: np.ndarray, agent: str) -> np.ndarray:
-        """``(N, A)`` bool legal-move mask for ``agent`` (``"evader"`` 4 moves, ``"pursuer"`` 5)."""
+    def _move_tables(self, agent: str) -> tuple[np.ndarray, np.ndarray]:
+        if agent == "evader":
+            return EVADER_DELTAS, self.grid.evader_next
+        if agent == "pursuer":
+            return PURSUER_DELTAS, self.grid.pursuer_next
+        raise ValueError(f"agent {agent!r}: must be 'evader' or 'pursuer'")
+
+    @cached_property
+    def _legal_tables(self) -> dict[str, np.ndarray]:
+        """Per free cell, ``(n, A)`` bool legal moves of each agent (``next >= 0``)."""
+        return {"evader": self.grid.evader_next >= 0, "pursuer": self.grid.pursuer_next >= 0}
+
+    def masks(self, pos: np.ndarray, agent: str, cells: np.ndarray | None = None) -> np.ndarray:
+        """``(N, A)`` bool legal-move mask for ``agent`` (``"evader"`` 4 moves, ``"pursuer"`` 5).
+
+        ``cells`` (optional) is ``snap(pos)``, passed by callers that keep it to save the work.
+        """
         pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
-        deltas = EVADER_DELTAS if agent == "evader" else PURSUER_DELTAS
-        table = self.grid.evader_next if agent == "evader" else self.grid.pursuer_next
-        cells = self.snap(pos)
+        deltas, _ = self._move_tables(agent)
+        legal = self._legal_tables[agent]
+        cells = self.snap(pos) if cells is None else np.asarray(cells)
+        if len(cells) == 1 and cells[0] >= 0:  # one game on a centre (the ParallelEnv)
+            return legal[cells]
         on = cells >= 0
+        if on.all():
+            return np.take(legal, cells, axis=0)
         out = np.empty((len(pos), len(deltas)), dtype=bool)
-        out[on] = table[cells[on]] >= 0
+        out[on] = legal[cells[on]]
         off = np.flatnonzero(~on)
-        if off.size:
-            start = np.repeat(pos[off], len(deltas), axis=0)
-            end = self._targets(pos[off], deltas).reshape(-1, 2)
-            inside = (end >= 0).all(axis=1) & (end <= self.bounds).all(axis=1)
-            clear = self.continuous.path_clear(start, end) & self.in_free_space(end)
-            out[off] = (inside & clear).reshape(len(off), len(deltas))
+        start = np.repeat(pos[off], len(deltas), axis=0)
+        end = self._targets(pos[off], deltas).reshape(-1, 2)
+        inside = (end >= 0).all(axis=1) & (end <= self.bounds).all(axis=1)
+        clear = self.continuous.path_clear(start, end) & self.in_free_space(end)
+        out[off] = (inside & clear).reshape(len(off), len(deltas))
         return out
 
     def move(self, pos: np.ndarray, actions: np.ndarray, agent: str) -> tuple[np.ndarray, np.ndarray]:
@@ -144,20 +175,50 @@ class Game:
         Actions outside the action range count as illegal.
         """
         pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+        new, _, illegal = self.advance(pos, self.snap(pos), actions, agent)
+        return new, illegal
+
+    def advance(
+        self, pos: np.ndarray, cells: np.ndarray, actions: np.ndarray, agent: str
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`move` for callers that keep ``cells = snap(pos)`` alongside the positions.
+
+        Returns ``(new positions, their cells (snap), illegal flags)``; the inputs are not
+        modified. When every game sits on a centre this is table lookups only.
+        """
+        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1)
         actions = np.asarray(actions).reshape(-1)
-        deltas = EVADER_DELTAS if agent == "evader" else PURSUER_DELTAS
-        table = self.grid.evader_next if agent == "evader" else self.grid.pursuer_next
+        deltas, table = self._move_tables(agent)
+        if len(cells) == 1 and cells[0] >= 0:  # one game on a centre (the ParallelEnv): scalars
+            c, a0 = int(cells[0]), int(actions[0])
+            nxt = int(table[c, a0]) if 0 <= a0 < len(deltas) else -1
+            if nxt >= 0:
+                return self.grid.centres[nxt : nxt + 1].copy(), np.array([nxt]), np.zeros(1, dtype=bool)
+            return pos.copy(), cells.copy(), np.ones(1, dtype=bool)
         n_act = len(deltas)
-        in_range = (actions >= 0) & (actions < n_act)
-        a = np.where(in_range, actions, 0).astype(np.int64)
-        legal = self.masks(pos, agent)[np.arange(len(pos)), a] & in_range
+        all_in_range = len(actions) == 0 or (actions.min() >= 0 and actions.max() < n_act)
+        if all_in_range:
+            in_range, a = True, actions.astype(np.int64, copy=False)
+        else:
+            in_range = (actions >= 0) & (actions < n_act)
+            a = np.where(in_range, actions, 0).astype(np.int64)
+        if cells.min(initial=0) >= 0:  # every game on a centre: table lookups only
+            nxt = np.take(table.ravel(), cells * n_act + a)
+            legal = (nxt >= 0) & in_range
+            new_cells = np.where(legal, nxt, cells)
+            new = np.where(legal[:, None], np.take(self.grid.centres, new_cells, axis=0), pos)
+            return new, new_cells, ~legal
+        legal = self.masks(pos, agent, cells)[np.arange(len(pos)), a] & in_range
         new = pos.copy()
-        cells = self.snap(pos)
+        new_cells = cells.copy()
         on = legal & (cells >= 0)
-        new[on] = self.grid.centres[table[cells[on], a[on]]]
+        new_cells[on] = table[cells[on], a[on]]
+        new[on] = self.grid.centres[new_cells[on]]
         off = legal & (cells < 0)
         new[off] = pos[off] + deltas[a[off]] / self.res
-        return new, ~legal
+        new_cells[off] = self.snap(new[off])
+        return new, new_cells, ~legal
 
     # -- ground truth ----------------------------------------------------------------------
 
@@ -202,12 +263,17 @@ def play(
     horizon: int,
     record: bool = False,
     seed: int | None = None,
+    progress: bool = False,
 ) -> BatchResult:
     """Play a batch of games between two policies (objects with ``reset`` and ``act``).
 
     Policies are always asked for the whole batch (so per-game state stays aligned); games that
-    have ended ignore their actions and stay where they ended.
+    have ended ignore their actions and stay where they ended. ``progress`` shows a bar over
+    time steps with the number of games still running.
     """
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=horizon, desc="games", unit="step", disable=not progress, leave=False)
     e = np.array(e0, dtype=np.float64).reshape(-1, 2)
     p = np.array(p0, dtype=np.float64).reshape(-1, 2)
     n = len(e)
@@ -235,5 +301,8 @@ def play(
         alive &= ~lost
         if record:
             frames.append(np.concatenate([e, p], axis=1))
+        bar.update(1)
+        bar.set_postfix(running=int(alive.sum()), refresh=False)
+    bar.close()
     traj = np.stack(frames) if record else None
     return BatchResult(escape, traj, illegal)

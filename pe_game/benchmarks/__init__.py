@@ -8,4 +8,5 @@ BENCHMARKS = {
     "solver": "pe_game.benchmarks.solver:run",
     "evaluate": "pe_game.benchmarks.evaluate:run",
     "exploit": "pe_game.benchmarks.exploit:run",
+    "env": "pe_game.benchmarks.env:run",
 }

@@ -1,0 +1,217 @@
+"""``pe-game watch``: play one game between two policies and show it, or save it as a GIF/MP4."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from pe_game.commands import add_parser
+from pe_game.visibility import RULES
+
+EXAMPLES = """  pe-game watch env1                                   DMP vs DMP from a random visible cell state
+  pe-game watch env3 --state 1.5 1.5 0.5 0.5 --save game.gif
+  pe-game watch env1 --evader human --pursuer dmp      play the evader with the arrow keys
+  pe-game watch env3 --pursuer '{"kind": "random", "seed": 3}' --horizon 50
+  pe-game watch env1 --init perturbed --seed 4 --save perturbed.gif --fps 8"""
+
+
+def register(subparsers) -> None:
+    p = add_parser(
+        subparsers, "watch", "play one game and watch it (window) or save it (GIF/MP4)", EXAMPLES
+    )
+    p.add_argument(
+        "map", metavar="MAP", help="built-in map name (see 'pe-game maps') or path to a map .toml"
+    )
+    p.add_argument(
+        "--evader",
+        default="dmp",
+        metavar="SPEC",
+        help="evader policy: a kind name (dmp, random, human, ...) or a JSON object (default dmp)",
+    )
+    p.add_argument(
+        "--pursuer", default="dmp", metavar="SPEC", help="pursuer policy, as --evader (default dmp)"
+    )
+    p.add_argument(
+        "--res", type=int, default=1, help="resolution r: subcells per unit side (default 1)"
+    )
+    p.add_argument(
+        "--rule", choices=RULES, default="thesis", help="visibility rule (default thesis)"
+    )
+    p.add_argument(
+        "--no-pursuer-stay",
+        dest="pursuer_stay",
+        action="store_false",
+        help="solve E without the pursuer's stay (the released program); affects DMPs and E",
+    )
+    p.add_argument(
+        "--state",
+        type=float,
+        nargs=4,
+        metavar=("EY", "EX", "PY", "PX"),
+        help="initial state (unit coordinates); default: drawn with --init",
+    )
+    p.add_argument(
+        "--init",
+        choices=("visible-cells", "perturbed", "distance"),
+        default="visible-cells",
+        help="how to draw the initial state without --state (default visible-cells)",
+    )
+    p.add_argument(
+        "--distance", type=float, help="with --init distance: evader-pursuer distance bound"
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the initial state and of the policies (default 0)",
+    )
+    p.add_argument("--horizon", type=int, default=100, help="time steps at most (default 100)")
+    p.add_argument(
+        "--save",
+        metavar="FILE",
+        help="write FILE.gif (or FILE.mp4, needs imageio-ffmpeg) instead of opening a window",
+    )
+    p.add_argument(
+        "--fps", type=float, default=4, help="frames (time steps) per second (default 4)"
+    )
+    p.add_argument(
+        "--size", type=int, default=600, help="pixels of the longer board side (default 600)"
+    )
+    p.set_defaults(func=run)
+
+
+def parse_policy_spec(text: str, option: str) -> dict | str:
+    """A policy spec from the command line: a kind name, or a JSON object with a ``kind``."""
+    text = text.strip()
+    if text.startswith("{"):
+        try:
+            spec = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{option} {text!r}: not valid JSON ({exc.msg})") from None
+        if not isinstance(spec, dict):
+            raise ValueError(f"{option} {text!r}: a JSON policy spec must be an object")
+        return spec
+    if not text:
+        raise ValueError(f"{option}: empty policy spec")
+    return text
+
+
+def run(args) -> int:
+    from pe_game.game import Game
+    from pe_game.states import check_states, draw_states
+
+    for name, value, low in (("--horizon", args.horizon, 1), ("--size", args.size, 16)):
+        if value < low:
+            raise ValueError(f"{name} {value}: must be >= {low}")
+    if not args.fps > 0:
+        raise ValueError(f"--fps {args.fps}: must be > 0")
+    if args.save:
+        from pe_game.render import check_save_path
+
+        check_save_path(args.save)
+    game = Game(args.map, args.res, args.rule, args.pursuer_stay)
+    evader = build_policy(args.evader, "evader", game, "--evader")
+    pursuer = build_policy(args.pursuer, "pursuer", game, "--pursuer")
+    if args.state is not None:
+        state = check_states(game, args.state, "--state")[0]
+    else:
+        options = {"init": args.init}
+        if args.init == "distance":
+            if args.distance is None:
+                raise ValueError("--init distance needs --distance D")
+            options["distance"] = args.distance
+        state = draw_states(game, np.random.default_rng(args.seed), 1, options)[0]
+    interactive = getattr(evader, "interactive", False) or getattr(pursuer, "interactive", False)
+    if interactive:
+        trajectory = play_interactive(
+            game, evader, pursuer, state, args.horizon, args.seed, args.fps, args.size
+        )
+    else:
+        trajectory = play_recorded(game, evader, pursuer, state, args.horizon, args.seed)
+    print(describe(game, trajectory, args.horizon))
+    from pe_game.render import render_game
+
+    if args.save:
+        path = render_game(game, trajectory, args.save, fps=args.fps, size=args.size)
+        print(f"wrote {path} ({len(trajectory)} frames)")
+    elif not interactive:
+        render_game(game, trajectory, None, fps=args.fps, size=args.size)
+    return 0
+
+
+def build_policy(text: str, agent: str, game, option: str):
+    """The policy a command-line spec describes, for ``agent`` in ``game``."""
+    from pathlib import Path
+
+    from pe_game.policies import PolicyContext, make_policy
+
+    ctx = PolicyContext(agent, game.map, game.res, game.rule, game.pursuer_stay, Path.cwd(), option)
+    return make_policy(parse_policy_spec(text, option), ctx)
+
+
+def play_recorded(
+    game, evader, pursuer, state: np.ndarray, horizon: int, seed: int | None
+) -> np.ndarray:
+    """Play one game with :func:`pe_game.game.play`; ``(T + 1, 4)`` states, one per time step."""
+    from pe_game.game import play
+
+    result = play(
+        game, evader, pursuer, state[None, 0:2], state[None, 2:4], horizon, record=True, seed=seed
+    )
+    return result.trajectory[:, 0, :]
+
+
+def play_interactive(
+    game, evader, pursuer, state, horizon: int, seed: int, fps: float, size: int
+) -> np.ndarray:
+    """Play through :class:`~pe_game.env.TrackingEnv` in a window, redrawn after every phase
+    (so a person sees the evader's move before the pursuer's); returns the per-time-step states."""
+    from pe_game.env import EVADER, PURSUER, TrackingEnv
+
+    env = TrackingEnv(
+        game, horizon=horizon, render_mode="human", render_size=size, reset_options={"state": state}
+    )
+    env.metadata = {**env.metadata, "render_fps": fps}
+    obs, _ = env.reset(seed=seed)
+    evader.reset(1, seed)
+    pursuer.reset(1, seed + 1)
+    states = [env.positions]
+    try:
+        while env.agents:
+            env.render()
+            mover, policy = (EVADER, evader) if env.phase == 0 else (PURSUER, pursuer)
+            o = obs[mover]
+            action = int(
+                np.asarray(policy.act(o["observation"][None], o["action_mask"][None])).reshape(-1)[
+                    0
+                ]
+            )
+            obs, *_ = env.step({mover: action})
+            if mover == PURSUER or not env.agents:
+                states.append(env.positions)
+        env.render()
+    except KeyboardInterrupt:
+        print("pe-game watch: stopped", file=sys.stderr)
+    finally:
+        env.close()
+    return np.stack(states)
+
+
+def describe(game, trajectory: np.ndarray, horizon: int) -> str:
+    """One line: the outcome and, for a cell state, ``E`` of the initial state."""
+    s0 = trajectory[0]
+    E = int(game.escape_length(s0[None, 0:2], s0[None, 2:4])[0])
+    truth = "E[e0, p0] = inf" if E < 0 else f"E[e0, p0] = {E}"
+    steps = len(trajectory) - 1
+    last = trajectory[-1]
+    seen = bool(game.visible(last[None, 2:4], last[None, 0:2])[0])
+    outcome = (
+        f"kept in sight for {steps} time steps"
+        if seen
+        else f"evader escaped after {steps} time steps"
+    )
+    if seen and steps >= horizon:
+        outcome += " (horizon)"
+    return f"{game.map.name} res {game.res}: start {s0.tolist()}, {outcome}; {truth}"
