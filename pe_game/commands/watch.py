@@ -14,7 +14,8 @@ EXAMPLES = """  pe-game watch env1                                   DMP vs DMP 
   pe-game watch env3 --state 1.5 1.5 0.5 0.5 --save game.gif
   pe-game watch env1 --evader human --pursuer dmp      play the evader with the arrow keys
   pe-game watch env3 --pursuer '{"kind": "random", "seed": 3}' --horizon 50
-  pe-game watch env1 --init perturbed --seed 4 --save perturbed.gif --fps 8"""
+  pe-game watch env1 --init perturbed --seed 4 --save perturbed.gif --fps 8
+  pe-game watch scenarios/env1/res1/dmp.toml --game 7 --save game7.gif   replay game 7 of a scenario"""
 
 
 def register(subparsers) -> None:
@@ -22,7 +23,15 @@ def register(subparsers) -> None:
         subparsers, "watch", "play one game and watch it (window) or save it (GIF/MP4)", EXAMPLES
     )
     p.add_argument(
-        "map", metavar="MAP", help="built-in map name (see 'pe-game maps') or path to a map .toml"
+        "map",
+        metavar="MAP|SCENARIO.toml",
+        help="built-in map name, a map .toml, or a scenario .toml (then --game K replays its game K)",
+    )
+    p.add_argument(
+        "--game",
+        type=int,
+        metavar="K",
+        help="with a scenario file: the game to replay (0-based, as in its report), default 0",
     )
     p.add_argument(
         "--evader",
@@ -111,6 +120,11 @@ def run(args) -> int:
         from pe_game.render import check_save_path
 
         check_save_path(args.save)
+    scenario = _scenario_or_none(args.map)
+    if scenario is not None:
+        return _replay_scenario(scenario, args)
+    if args.game is not None:
+        raise ValueError(f"--game {args.game}: only with a scenario file (got map {args.map!r})")
     game = Game(args.map, args.res, args.rule, args.pursuer_stay)
     evader = build_policy(args.evader, "evader", game, "--evader")
     pursuer = build_policy(args.pursuer, "pursuer", game, "--pursuer")
@@ -137,6 +151,53 @@ def run(args) -> int:
         path = render_game(game, trajectory, args.save, fps=args.fps, size=args.size)
         print(f"wrote {path} ({len(trajectory)} frames)")
     elif not interactive:
+        render_game(game, trajectory, None, fps=args.fps, size=args.size)
+    return 0
+
+
+def _scenario_or_none(text: str):
+    """The scenario a ``.toml`` argument holds (a file with a ``map`` key), else None."""
+    import tomllib
+    from pathlib import Path
+
+    from pe_game.scenario import load_scenario
+
+    path = Path(text)
+    if path.suffix != ".toml" or not path.exists():
+        return None
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return None  # the map loader reports it
+    return load_scenario(path) if "map" in data else None
+
+
+def _replay_scenario(scenario, args) -> int:
+    """Replay game K of a scenario exactly as ``pe-game evaluate`` played it (whole batch, same
+    seed), then show or save it."""
+    from pe_game.evaluate import run_scenario
+    from pe_game.game import Game
+    from pe_game.render import render_game
+
+    k = 0 if args.game is None else args.game
+    result = run_scenario(scenario, record=True)
+    if not 0 <= k < result.games:
+        raise ValueError(f"--game {k}: scenario {scenario.name} has games 0..{result.games - 1}")
+    game = Game(
+        scenario.game_map, scenario.res, scenario.rule, scenario.pursuer_stay
+    )
+    steps = result.escape[k] if result.escape[k] >= 0 else len(result.trajectory) - 1
+    trajectory = result.trajectory[: steps + 1, k, :]
+    truth = result.truth[k]
+    print(
+        f"{scenario.name} game {k}: {result.evader_name} vs {result.pursuer_name}, "
+        + (f"escape after {result.escape[k]} time steps" if result.escape[k] >= 0 else "no escape")
+        + f" (E = {'inf' if truth < 0 else truth})"
+    )
+    if args.save:
+        path = render_game(game, trajectory, args.save, fps=args.fps, size=args.size)
+        print(f"wrote {path} ({len(trajectory)} frames)")
+    else:
         render_game(game, trajectory, None, fps=args.fps, size=args.size)
     return 0
 
