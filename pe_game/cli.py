@@ -31,9 +31,14 @@ class UsageError(ValueError):
 
 
 EPILOG = """examples:
+  pe-game reproduce --quick             the thesis pipeline on env1, report beside the thesis' numbers
   pe-game maps                          list the built-in maps with an ASCII preview
-  pe-game solve env1                    solve the escape table of env1 at resolution 1
-  pe-game solve env3 --res 2 --json     the same, machine-readable
+  pe-game solve env3 --res 2 --json     escape table E: sizes, infinite states, times
+  pe-game watch env1 --save game.gif    DMP vs DMP, rendered to a GIF (or a window without --save)
+  pe-game train smp env1 --agent both   supervised motion policies (thesis chapter 4)
+  pe-game evaluate scenarios/env1/res1/{evader,pursuer,simultaneous,generalization}.toml
+  pe-game train rl env1 --algo mrmp     pursuer deep RL (thesis chapter 5)
+  pe-game exploit scenarios/env1/res1/simultaneous.toml   exact exploitability of a policy pair
   pe-game bench solver --json           solver benchmark (ours vs thesis vs literal Algorithm 2)
 
 run 'pe-game COMMAND --help' for the options and examples of each command."""

@@ -1,0 +1,49 @@
+"""Train the two SMPs of a map (thesis chapter 4) and run the four thesis evaluation scenarios.
+
+    python examples/train_and_evaluate_smp.py                      # env1 res 1, thesis settings
+    python examples/train_and_evaluate_smp.py --epochs 20 --out /tmp/smp
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from learners.datasets import build_dataset
+from learners.smp import TrainConfig, train_smp, write_outputs
+from pe_game.evaluate import run_scenario
+from pe_game.resources import scenarios_dir
+from pe_game.scenario import load_scenario
+from pe_game.solver import solve
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--map", default="env1")
+    parser.add_argument("--res", type=int, default=1)
+    parser.add_argument("--epochs", type=int, default=400)
+    parser.add_argument("--out", default="runs/smp", help="checkpoint root (the scenarios' default)")
+    args = parser.parse_args(argv)
+
+    sol = solve(args.map, args.res)
+    checkpoints = {}
+    for agent in ("evader", "pursuer"):
+        result = train_smp(build_dataset(sol, agent), TrainConfig(epochs=args.epochs, patience=60))
+        checkpoints[agent] = str(write_outputs(result, args.out)["checkpoint"].resolve())
+        s = result.summary
+        print(f"SMP {agent}: {s['epochs_run']} epochs in {s['seconds']:.1f} s, "
+              f"validation accuracy {100 * s['val_acc']:.2f} % (thesis {s['thesis']['val_acc'] if s['thesis'] else '-'} %)")
+
+    for kind in ("evader", "pursuer", "simultaneous", "generalization"):
+        path = scenarios_dir() / args.map / f"res{args.res}" / f"{kind}.toml"
+        plain = load_scenario(path)
+        overrides = {f"{a}.checkpoint": checkpoints[a] for a in ("evader", "pursuer")
+                     if getattr(plain, a)["kind"] == "smp"}
+        result = run_scenario(load_scenario(path, overrides))
+        thesis = plain.thesis.get("confusion")
+        print(f"{kind:>15}: {result.confusion()}" + (f"   thesis X/Y/Z/W = {thesis}" if thesis else ""))
+    print(f"checkpoints in {Path(args.out).resolve()}")
+
+
+if __name__ == "__main__":
+    main()
