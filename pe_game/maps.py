@@ -106,7 +106,7 @@ def load_map(spec: str | Path | GameMap) -> GameMap:
         return spec
     text = str(spec)
     path = Path(text)
-    if path.suffix == ".toml" or path.exists() or "/" in text or "\\" in text:
+    if path.suffix == ".toml" or path.is_file() or "/" in text or "\\" in text:
         if not path.exists():
             raise MapError(f"{text}: map file not found")
         return read_map_file(path)
