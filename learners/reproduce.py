@@ -160,6 +160,51 @@ def step_exploit(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_
     return {"map": map, "res": res, "pairs": {k: v["metrics"] for k, v in rows.items()}}
 
 
+def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint: str, seed: int = 0) -> dict:
+    """One pursuer-RL algorithm on the thesis task (generalized states), then the thesis'
+    complementary evaluation of SMP / this policy / DMP / the exact ceiling."""
+    from dataclasses import replace
+
+    import torch
+
+    from learners.reinforce import Settings, train
+    from learners.rl_config import load_rl_config
+    from learners.rl_eval import evaluate, evaluation_states, pursuer_from_checkpoint
+
+    torch.set_num_threads(1)
+    task = load_rl_config(map)
+    hyper = task.hyperparameters if episodes is None else replace(task.hyperparameters, episodes=episodes)
+    settings = Settings(algo=algo, states="generalized", hyper=hyper, seed=seed, smp=smp_checkpoint)
+    result = train(task, settings, out / "run", overwrite=True, progress=False)
+    best = out / "run" / "best.safetensors"
+    pursuers = {"SMP": pursuer_from_checkpoint(task, smp_checkpoint, "smp"),
+                algo.upper(): pursuer_from_checkpoint(task, best, "rl", algo.upper())}
+    states = evaluation_states(task, positions="continuous")
+    scores = evaluate(task, pursuers, states)
+    means = {name: float(v.mean()) for name, v in scores.items()}
+    return {"map": map, "algo": algo, "episodes": hyper.episodes, "batch_size": hyper.batch_size,
+            "train_seconds": round(result.seconds, 1), "best_test_reward": result.best_test,
+            "evaluation_states": len(states), "cap": task.cap, "means": means,
+            "thesis_means": dict(task.thesis.get("mean_escape", {})),
+            "thesis_hours": task.thesis.get("training_hours", {}).get("generalized", {}).get(algo),
+            "curve_png": str((out / "run" / "curve.png").resolve())}
+
+
+def step_selfplay(out: Path, map: str, iterations: int, evader_checkpoint: str, pursuer_checkpoint: str,
+                  seed: int = 0) -> dict:
+    """A short min-max self-play run from the SMPs, exploitability measured exactly per iteration."""
+    from learners.selfplay import SelfPlayConfig, train
+
+    cfg = SelfPlayConfig(map=map, iterations=iterations, seed=seed, evader_init=evader_checkpoint,
+                         pursuer_init=pursuer_checkpoint)
+    result = train(cfg, out / "run", overwrite=True, progress=False)
+    first, last = result.curve[0], result.curve[-1]
+    return {"map": map, "iterations": iterations, "seconds": round(result.seconds, 1),
+            "start": {k: v for k, v in first.items() if "gap" in k},
+            "final": {k: v for k, v in last.items() if "gap" in k},
+            "curve_png": str((out / "run" / "curve.png").resolve())}
+
+
 # -- the plan ------------------------------------------------------------------------------
 
 
@@ -190,6 +235,15 @@ def _checkpoint_steps(steps: list[Step], results: dict, budget: Budget, maps) ->
         out.append(Step(f"scenarios/{m}/res{r}", "learners.reproduce:step_scenarios", kwargs, deps))
         if r == 1:
             out.append(Step(f"exploit/{m}/res{r}", "learners.reproduce:step_exploit", kwargs, deps))
+            if m in budget.rl_maps:
+                for algo in RL_ALGOS:
+                    out.append(Step(f"rl/{m}/{algo}", "learners.reproduce:step_rl",
+                                    {"map": m, "algo": algo, "episodes": budget.rl_episodes.get(m),
+                                     "smp_checkpoint": pu}, (f"smp/{m}/res{r}/pursuer",)))
+            if m in budget.selfplay_maps and budget.selfplay_iterations:
+                out.append(Step(f"selfplay/{m}", "learners.reproduce:step_selfplay",
+                                {"map": m, "iterations": budget.selfplay_iterations,
+                                 "evader_checkpoint": ev, "pursuer_checkpoint": pu}, deps))
     return out
 
 
@@ -295,8 +349,35 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
                          "pursuer_exploitable_share": m.get("exploit/pursuer_exploitable_share"),
                          "nash_conv": m.get("exploit/nash_conv")})
     sections["exploitability"] = rows
-    for extra in ("rl", "selfplay"):
-        sections[extra] = [r for n, r in results.items() if n.startswith(extra + "/")]
+    rows = []
+    for name, r in results.items():
+        if not name.startswith("rl/"):
+            continue
+        a = r["algo"].upper()
+        ours = r["means"].get(a)
+        thesis = r["thesis_means"].get(a)
+        hours = r.get("thesis_hours")
+        rows.append({"map": r["map"], "algo": a, "episodes": r["episodes"], "train_s": r["train_seconds"],
+                     "thesis_hours": hours,
+                     "time_label": label(r["train_seconds"], hours * 3600 if hours else None, higher_is_better=False),
+                     "mean": round(ours, 2) if ours is not None else None, "thesis_mean": thesis,
+                     "mean_label": label(round(ours, 2) if ours is not None else None, thesis),
+                     "SMP": round(r["means"].get("SMP", float("nan")), 2),
+                     "DMP": round(r["means"].get("DMP", float("nan")), 2),
+                     "ceiling": round(r["means"].get("ceiling", float("nan")), 2),
+                     "cap": r["cap"], "curves_png": r.get("curve_png")})
+    sections["rl"] = rows
+    rows = []
+    for name, r in results.items():
+        if not name.startswith("selfplay/"):
+            continue
+        row = {"map": r["map"], "iterations": r["iterations"], "seconds": r["seconds"]}
+        for when in ("start", "final"):
+            for k, v in r[when].items():
+                row[f"{when} {k}"] = round(v, 4) if isinstance(v, float) else v
+        row["curves_png"] = r.get("curve_png")
+        rows.append(row)
+    sections["selfplay"] = rows
     return {
         "title": "pe-game reproduction of the thesis 'Game based deep reinforcement learning for target tracking'",
         "budget": budget.name,
@@ -349,6 +430,10 @@ SECTION_COLUMNS = {
     "scenarios": [("map", "map"), ("res", "res"), ("scenario", "scenario"), ("games", "games"), ("X", "X"),
                   ("Y", "Y"), ("Z", "Z"), ("W", "W"), ("thesis", "thesis X/Y/Z/W"),
                   ("off_diagonal", "Y+Z"), ("thesis_off_diagonal", "thesis Y+Z"), ("label", "")],
+    "rl": [("map", "map"), ("algo", "algorithm"), ("episodes", "episodes"), ("train_s", "train (s)"),
+           ("thesis_hours", "thesis (h)"), ("time_label", ""), ("mean", "mean time in view"),
+           ("thesis_mean", "thesis"), ("mean_label", ""), ("SMP", "SMP"), ("DMP", "DMP"),
+           ("ceiling", "exact ceiling"), ("cap", "cap")],
     "exploitability": [("map", "map"), ("res", "res"), ("policies", "policies"),
                        ("evader_mean_gap", "evader mean gap"), ("evader_exploitable_share", "evader exploitable"),
                        ("pursuer_mean_gap", "pursuer mean gap"),

@@ -1,0 +1,105 @@
+"""``pe-game dataset MAP --res R``: build and write the evader and pursuer data sets of the DMPs.
+
+Writes ``OUT/{map}/res{r}/evader.npz``, ``pursuer.npz`` (see :mod:`learners.datasets`) and
+``labels.png`` (label distribution, thesis Fig. 4.5), and prints the sizes (beside the thesis'
+for the built-in maps) and the label distribution.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pe_game.visibility import RULES
+
+DEFAULT_OUT = Path("runs") / "datasets"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument(
+        "map", metavar="MAP", help="built-in map name (see 'pe-game maps') or path to a map .toml"
+    )
+    parser.add_argument(
+        "--res", type=int, default=1, help="resolution r: subcells per unit side (default 1)"
+    )
+    parser.add_argument(
+        "--rule", choices=RULES, default="thesis", help="visibility rule (default thesis)"
+    )
+    parser.add_argument(
+        "--no-pursuer-stay",
+        dest="pursuer_stay",
+        action="store_false",
+        help="solve with a pursuer that must move (the released program)",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, help=f"output root (default {DEFAULT_OUT})"
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print one JSON object instead of tables"
+    )
+
+
+def thesis_sizes_for(game_map) -> dict[int, tuple[int, int]] | None:
+    """Thesis sizes by res when ``game_map`` has the geometry of the built-in map of its name."""
+    from learners.datasets import THESIS_SIZES
+    from pe_game.maps import builtin_map_names, load_map
+
+    if (
+        game_map.name not in builtin_map_names()
+        or load_map(game_map.name).digest() != game_map.digest()
+    ):
+        return None
+    return {r: v for (m, r), v in THESIS_SIZES.items() if m == game_map.name}
+
+
+def run(args) -> int:
+    from learners.datasets import (
+        build_datasets,
+        dataset_path,
+        distribution_table,
+        plot_distribution,
+        save_dataset,
+    )
+    from learners.smp_cli import check_writable
+    from pe_game.grid import Grid
+    from pe_game.solver import solve
+
+    grid = Grid(args.map, args.res)
+    folder = args.out / grid.map.name / f"res{grid.res}"
+    check_writable(folder, "--out")
+    sol = solve(grid, rule=args.rule, pursuer_stay=args.pursuer_stay, progress=not args.json)
+    datasets = build_datasets(sol)
+    paths = {
+        agent: save_dataset(dataset_path(args.out, grid.map.name, grid.res, agent), ds)
+        for agent, ds in datasets.items()
+    }
+    title = f"{grid.map.name} res {grid.res}: label distribution ({args.rule} visibility)"
+    png = plot_distribution(datasets, folder / "labels.png", title)
+    thesis = (thesis_sizes_for(grid.map) or {}).get(grid.res)
+    out = {
+        "map": grid.map.name,
+        "map_digest": grid.map.digest(),
+        "res": grid.res,
+        "rule": args.rule,
+        "pursuer_stay": args.pursuer_stay,
+        "sizes": {a: len(ds) for a, ds in datasets.items()},
+        "thesis_sizes": None
+        if thesis is None
+        else dict(zip(("evader", "pursuer"), thesis, strict=True)),
+        "label_counts": {a: ds.label_counts().tolist() for a, ds in datasets.items()},
+        "files": {**{a: str(p) for a, p in paths.items()}, "labels_png": str(png)},
+    }
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    for i, (agent, ds) in enumerate(datasets.items()):
+        ref = (
+            ""
+            if thesis is None
+            else f" (thesis {thesis[i]}{', equal' if thesis[i] == len(ds) else ', DIFFERENT'})"
+        )
+        print(f"{agent:8s} {len(ds):8d} states{ref} -> {paths[agent]}")
+    print()
+    print(distribution_table(datasets))
+    print(f"\nlabel distribution plot: {png}")
+    return 0

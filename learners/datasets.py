@@ -1,0 +1,290 @@
+"""Supervised data sets of the DMPs (thesis section 4.2, SPEC section 3).
+
+Two sets per (map, resolution, rule), both over free-subcell states ``(e, p)`` in the solver's
+row-major cell numbering, enumerated in increasing ``(e, p)`` order:
+
+=========  =====================================================  ===============================
+set        states                                                 label
+=========  =====================================================  ===============================
+evader     every ``(e, p)`` where ``p`` sees ``e`` (``e == p``    evader DMP action, 0..3
+           included): ``Solution.visible``                        (0 right, 1 up, 2 left, 3 down)
+pursuer    every ``(e', p)`` where ``p`` sees ``e'`` now or       pursuer DMP action, 0..4
+           after one pursuer move: ``Solution.pursuer_set``       (0 stay, 1 right, 2 up, ...)
+=========  =====================================================  ===============================
+
+Features are float32 ``(N, 4)`` ``[e_y, e_x, p_y, p_x]`` at subcell centres in unit coordinates
+(the thesis network input; for the pursuer ``e`` is the evader's *new* position ``e'``). Labels
+are :func:`pe_game.dmp.evader_dmp` / :func:`pe_game.dmp.pursuer_dmp` (their tie-breaks are
+documented there), int64. Sizes equal thesis Table 4.4 / C.1 for all ten thesis (map, res).
+
+Files are ``.npz`` (no pickles) with arrays ``features``, ``labels``, ``e_cells``, ``p_cells`` and
+``meta`` (a JSON string: map name and digest, res, rule, pursuer_stay, agent, label encoding,
+counts, version, SHA-256 of the arrays). They are written to a temporary name and renamed;
+:func:`load_dataset` checks the checksum, the shapes and, when asked, the metadata.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pe_game.cache import atomic_savez
+from pe_game.dmp import evader_dmp, pursuer_dmp
+from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS, EvaderAction, PursuerAction
+from pe_game.solver import Solution
+
+#: Bump when what a data set contains changes (features, labels, order).
+DATASET_VERSION = "1"
+AGENTS = ("evader", "pursuer")
+N_ACTIONS = {"evader": N_EVADER_ACTIONS, "pursuer": N_PURSUER_ACTIONS}
+#: Label encoding per agent (thesis section 4.1), stored in every file and checkpoint.
+ENCODING: dict[str, list[str]] = {
+    "evader": [a.name.lower() for a in EvaderAction],
+    "pursuer": [a.name.lower() for a in PursuerAction],
+}
+#: Thesis Table 4.4 / C.1 data-set sizes: (map, res) -> (evader, pursuer).
+THESIS_SIZES: dict[tuple[str, int], tuple[int, int]] = {
+    ("env1", 1): (1209, 1425),
+    ("env1", 2): (19232, 21052),
+    ("env1", 3): (97237, 103497),
+    ("env2", 1): (4200, 4744),
+    ("env2", 2): (67480, 72084),
+    ("env2", 3): (342684, 358556),
+    ("env3", 1): (27195, 31027),
+    ("env3", 2): (429806, 464801),
+    ("env4", 1): (3692, 5028),
+    ("env4", 2): (55994, 69620),
+}
+#: Metadata fields that must match when a file is loaded for a given game.
+CHECKED_FIELDS = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent")
+
+
+class DatasetError(ValueError):
+    """A data-set file is unreadable, corrupt or made for another game; the message says which."""
+
+
+def check_agent(agent: str) -> str:
+    """Validate an agent name (``"evader"`` or ``"pursuer"``)."""
+    if agent not in AGENTS:
+        raise DatasetError(f"agent {agent!r}: must be one of {', '.join(AGENTS)}")
+    return agent
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """One agent's data set. Rows are states; ``e_cells``/``p_cells`` are free-subcell numbers."""
+
+    features: np.ndarray  # (N, 4) float32 [e_y, e_x, p_y, p_x], unit coordinates
+    labels: np.ndarray  # (N,) int64 DMP action
+    e_cells: np.ndarray  # (N,) int64 evader cell (e' for the pursuer set)
+    p_cells: np.ndarray  # (N,) int64 pursuer cell
+    meta: dict
+
+    @property
+    def agent(self) -> str:
+        return self.meta["agent"]
+
+    @property
+    def n_actions(self) -> int:
+        return N_ACTIONS[self.agent]
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def label_counts(self) -> np.ndarray:
+        """``(n_actions,)`` int64 number of states per label."""
+        return np.bincount(self.labels, minlength=self.n_actions)
+
+
+def game_meta(sol: Solution) -> dict:
+    """The metadata that identifies the game a data set or checkpoint belongs to."""
+    game_map = sol.grid.map
+    return {
+        "map": game_map.name,
+        "map_digest": game_map.digest(),
+        "res": int(sol.grid.res),
+        "rule": sol.rule,
+        "pursuer_stay": bool(sol.pursuer_stay),
+        "extent": [float(game_map.height), float(game_map.width)],
+    }
+
+
+def build_dataset(sol: Solution, agent: str) -> Dataset:
+    """The evader or pursuer data set of a solved game (see the module docstring)."""
+    check_agent(agent)
+    states = sol.visible if agent == "evader" else sol.pursuer_set
+    e, p = np.nonzero(states)
+    e = e.astype(np.int64)
+    p = p.astype(np.int64)
+    labels = evader_dmp(sol, e, p) if agent == "evader" else pursuer_dmp(sol, e, p)
+    centres = sol.grid.centres
+    features = np.concatenate([centres[e], centres[p]], axis=1).astype(np.float32)
+    meta = game_meta(sol) | {
+        "agent": agent,
+        "encoding": ENCODING[agent],
+        "features": ["e_y", "e_x", "p_y", "p_x"],
+        "count": int(len(labels)),
+        "label_counts": np.bincount(labels, minlength=N_ACTIONS[agent]).tolist(),
+        "version": DATASET_VERSION,
+    }
+    return Dataset(features, labels.astype(np.int64), e, p, meta)
+
+
+def build_datasets(sol: Solution) -> dict[str, Dataset]:
+    """Both data sets of a solved game, by agent."""
+    return {agent: build_dataset(sol, agent) for agent in AGENTS}
+
+
+def _digest(ds_arrays: Mapping[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for name in ("features", "labels", "e_cells", "p_cells"):
+        h.update(np.ascontiguousarray(ds_arrays[name]).tobytes())
+    return h.hexdigest()
+
+
+def dataset_path(out_dir: str | Path, game_map: str, res: int, agent: str) -> Path:
+    """Where ``pe-game dataset`` writes a set: ``OUT/{map}/res{r}/{agent}.npz``."""
+    return Path(out_dir) / game_map / f"res{res}" / f"{agent}.npz"
+
+
+def save_dataset(path: str | Path, ds: Dataset) -> Path:
+    """Write a data set atomically (temporary file, then rename); returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {
+        "features": ds.features,
+        "labels": ds.labels.astype(np.int64),
+        "e_cells": ds.e_cells,
+        "p_cells": ds.p_cells,
+    }
+    meta = dict(ds.meta) | {"sha256": _digest(arrays)}
+    atomic_savez(path, compressed=True, meta=np.array(json.dumps(meta, sort_keys=True)), **arrays)
+    return path
+
+
+def check_meta(meta: Mapping, expect: Mapping | None, source: str, error: type[ValueError]) -> None:
+    """Raise ``error`` naming the first field of ``expect`` (in :data:`CHECKED_FIELDS` order,
+    then the rest) whose value differs from ``meta``."""
+    if not expect:
+        return
+    order = [k for k in CHECKED_FIELDS if k in expect] + [
+        k for k in expect if k not in CHECKED_FIELDS
+    ]
+    for key in order:
+        if key not in meta:
+            raise error(f"{source}: metadata has no field {key!r} (expected {expect[key]!r})")
+        if meta[key] != expect[key]:
+            raise error(
+                f"{source}: field {key!r} = {meta[key]!r}, expected {expect[key]!r} (made for another game?)"
+            )
+
+
+def load_dataset(path: str | Path, expect: Mapping | None = None) -> Dataset:
+    """Read a data set written by :func:`save_dataset`; checksum, shapes and labels are checked,
+    and every field of ``expect`` (e.g. ``game_meta(sol) | {"agent": "evader"}``) must match.
+
+    Raises :class:`DatasetError` (one line naming the file and the field) otherwise.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise DatasetError(f"{path}: data-set file not found")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in ("features", "labels", "e_cells", "p_cells")}
+            meta = json.loads(str(data["meta"]))
+    except (OSError, ValueError, KeyError, EOFError) as exc:
+        raise DatasetError(
+            f"{path}: not a readable data-set file ({type(exc).__name__}: {exc})"
+        ) from None
+    except Exception as exc:  # zipfile.BadZipFile and friends on corrupted files
+        raise DatasetError(
+            f"{path}: not a readable data-set file ({type(exc).__name__}: {exc})"
+        ) from None
+    if meta.get("sha256") != _digest(arrays):
+        raise DatasetError(f"{path}: checksum mismatch (file corrupted or edited)")
+    if meta.get("version") != DATASET_VERSION:
+        raise DatasetError(
+            f"{path}: field 'version' = {meta.get('version')!r}, expected {DATASET_VERSION!r}; rebuild it"
+        )
+    check_meta(meta, expect, str(path), DatasetError)
+    n = len(arrays["labels"])
+    agent = meta.get("agent")
+    if agent not in AGENTS:
+        raise DatasetError(f"{path}: field 'agent' = {agent!r}: must be one of {', '.join(AGENTS)}")
+    if arrays["features"].shape != (n, 4) or arrays["features"].dtype != np.float32:
+        raise DatasetError(
+            f"{path}: features have shape {arrays['features'].shape}, expected ({n}, 4) float32"
+        )
+    if n and not (0 <= arrays["labels"].min() and arrays["labels"].max() < N_ACTIONS[agent]):
+        raise DatasetError(f"{path}: labels outside 0..{N_ACTIONS[agent] - 1}")
+    meta.pop("sha256")
+    return Dataset(
+        arrays["features"],
+        arrays["labels"].astype(np.int64),
+        arrays["e_cells"],
+        arrays["p_cells"],
+        meta,
+    )
+
+
+def distribution_table(datasets: Mapping[str, Dataset]) -> str:
+    """The label distribution (thesis Fig. 4.5) as a Markdown table: counts and percentages."""
+    lines = ["| agent | action | label | states | percent |", "|---|---|---|---|---|"]
+    for agent, ds in datasets.items():
+        counts = ds.label_counts()
+        total = max(int(counts.sum()), 1)
+        for a, count in enumerate(counts):
+            lines.append(
+                f"| {agent} | {a} | {ENCODING[agent][a]} | {int(count)} | {100 * count / total:.2f} |"
+            )
+    return "\n".join(lines)
+
+
+def plot_distribution(datasets: Mapping[str, Dataset], path: str | Path, title: str = "") -> Path:
+    """Bar charts of the percentage of states per action label, one panel per agent (Fig. 4.5);
+    PNG written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(datasets), figsize=(4.5 * len(datasets), 3.6), squeeze=False)
+    for ax, (agent, ds) in zip(axes[0], datasets.items(), strict=True):
+        counts = ds.label_counts()
+        pct = 100 * counts / max(int(counts.sum()), 1)
+        bars = ax.bar(
+            np.arange(len(pct)), pct, color="tab:red" if agent == "evader" else "tab:blue"
+        )
+        ax.bar_label(bars, fmt="%.1f", fontsize=8)
+        ax.set_xticks(np.arange(len(pct)), [f"{a}\n{n}" for a, n in enumerate(ENCODING[agent])])
+        ax.set_xlabel("action")
+        ax.set_ylabel("% of states")
+        ax.set_title(f"{agent} ({len(ds)} states)")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    save_figure(fig, path)
+    plt.close(fig)
+    return path
+
+
+def save_figure(fig, path: Path) -> None:
+    """``fig.savefig`` to a temporary name in the same folder, then rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format=path.suffix.lstrip(".") or "png", dpi=120)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

@@ -1,0 +1,303 @@
+"""Min-max self-play (learners.selfplay): tiny-budget runs, exact cross-checks, seeding, resume,
+the ``selfplay`` policy kind in scenarios, and bad input.
+
+The initial networks are small :class:`~learners.models.ThesisMLP` s saved as SMP checkpoints at
+the default path ``runs/smp/env1/res1/AGENT.safetensors`` under a temporary working folder, so
+the runs go through the real loading path; every run is a few iterations of a few hundred games.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from learners.checkpoints import expected_metadata, save_checkpoint
+from learners.models import ThesisMLP
+from learners.selfplay import (
+    Decisions,
+    SelfPlayConfig,
+    SelfPlayError,
+    SelfPlayPolicy,
+    collect,
+    greedy_actions,
+    improved_table,
+    make_env,
+    measure,
+    read_curve_csv,
+    selfplay_loss,
+    train,
+)
+from pe_game.cli import main as cli_main
+from pe_game.exploit import exploitability, policy_table, state_batch
+from pe_game.game import Game
+from pe_game.maps import load_map
+from pe_game.policies import PolicyContext, PolicyError, make_policy
+from pe_game.solver import INF, solve
+
+TINY = {"episodes": 256, "minibatch": 128, "epochs": 1, "lr": 1e-3}
+
+
+def tiny_net(agent: str, seed: int) -> ThesisMLP:
+    torch.manual_seed(seed)
+    return ThesisMLP(4 if agent == "evader" else 5, hidden=32, depth=2)
+
+
+def save_player(path: Path, net: ThesisMLP, agent: str, map_name: str = "env1", res: int = 1) -> Path:
+    meta = {"map": map_name, **expected_metadata(map_name, res, agent=agent), "kind": "smp"}
+    return save_checkpoint(path, net, meta)
+
+
+@pytest.fixture
+def smp_dir(tmp_path, monkeypatch):
+    """A working folder holding tiny 'SMPs' of env1 res 1 at the default paths."""
+    monkeypatch.chdir(tmp_path)
+    for i, agent in enumerate(("evader", "pursuer")):
+        save_player(tmp_path / "runs" / "smp" / "env1" / "res1" / f"{agent}.safetensors", tiny_net(agent, i), agent)
+    return tmp_path
+
+
+@pytest.fixture(scope="module")
+def sol():
+    return solve("env1", 1)
+
+
+def nets_pair(seed: int = 0) -> dict:
+    return {"evader": tiny_net("evader", seed), "pursuer": tiny_net("pursuer", seed + 1)}
+
+
+def values(curve: list[dict]) -> list[dict]:
+    """Curve rows without the wall-clock column."""
+    return [{k: v for k, v in row.items() if k != "seconds"} for row in curve]
+
+
+# -- exact cross-checks of the episodes --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("where", ["start", "path"])
+def test_greedy_episodes_reproduce_the_exact_best_response_values(sol, where):
+    """torchrl rollouts of the greedy networks against the oracle's best responses score exactly
+    the oracle's values, from the first decision or from one along the game: the baseline
+    identity behind the advantages (ret == base)."""
+    nets = nets_pair(3)
+    tables = measure(sol, nets["evader"], nets["pursuer"], horizon=30)
+    env = make_env(Game("env1", 1, solution=sol), episodes=300, horizon=30)
+    dec = collect(env, sol, tables, np.random.default_rng(0), explore=False, where=where, focus=0.5)
+    for agent in ("evader", "pursuer"):
+        d = dec[agent]
+        assert len(d.ret) == 300
+        np.testing.assert_array_equal(d.ret, d.base)
+        np.testing.assert_array_equal(d.action, d.greedy)
+        assert (d.ret >= 1).all()  # every recorded decision is taken in a game still running
+    # the evader decides only where E is finite (at the start) / the game is on (along the path)
+    e, p = dec["evader"].cells.T
+    assert sol.visible[e, p].all()
+    if where == "start":
+        assert (sol.E[e, p] != INF).all()
+
+
+def test_explored_returns_never_beat_the_game_value(sol):
+    """Against a best responder no first action does better than the solved game allows:
+    evader returns >= min(E(s0), H); pursuer returns <= min(1 + E(e', p'), H)."""
+    H = 40
+    nets = nets_pair(5)
+    tables = measure(sol, nets["evader"], nets["pursuer"], horizon=H)
+    env = make_env(Game("env1", 1, solution=sol), episodes=400, horizon=H)
+    dec = collect(env, sol, tables, np.random.default_rng(1), explore=True, where="start")
+    grid = sol.grid
+    E = np.where(sol.E == INF, np.inf, sol.E.astype(np.float64))
+    d = dec["evader"]
+    sub = np.floor(d.obs * grid.res).astype(int)
+    e0, p0 = grid.index[sub[:, 0], sub[:, 1]], grid.index[sub[:, 2], sub[:, 3]]
+    assert (d.ret >= np.minimum(E[e0, p0], H)).all()
+    assert (d.action != d.greedy)[d.mask.sum(axis=1) > 1].all()  # explores a non-greedy move
+    d = dec["pursuer"]
+    sub = np.floor(d.obs * grid.res).astype(int)
+    e1, p = grid.index[sub[:, 0], sub[:, 1]], grid.index[sub[:, 2], sub[:, 3]]
+    p1 = grid.pursuer_next[p, d.action]
+    bound = np.where(sol.visible[e1, p1], np.minimum(1 + E[e1, p1], H), 1)
+    assert (d.ret <= bound).all()
+
+
+def test_pairwise_loss_pulls_up_the_better_action():
+    """One Adam step on a decision whose explored action won raises its probability; one where
+    the greedy action won raises the greedy one; a tie changes nothing."""
+    obs = torch.tensor([[0.5, 0.5, 0.5, 1.5]])
+    mask = torch.ones(1, 4, dtype=torch.bool)
+    for adv, target in ((0.5, 2), (-0.5, 0)):
+        net = tiny_net("evader", 0)
+        before = torch.softmax(net(obs), 1)[0, target].item()
+        opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+        loss = selfplay_loss(net, obs, mask, torch.tensor([2]), torch.tensor([0]), torch.tensor([adv]))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        assert torch.softmax(net(obs), 1)[0, target].item() > before
+    net = tiny_net("evader", 0)
+    loss = selfplay_loss(net, obs, mask, torch.tensor([2]), torch.tensor([0]), torch.tensor([0.0]))
+    loss.backward()
+    assert all(p.grad is None or not p.grad.any() for p in net.parameters())
+
+
+def test_improved_table_writes_the_best_explored_action():
+    greedy = np.zeros((3, 3), dtype=np.int64)
+    cells = np.array([[0, 1], [0, 1], [2, 2], [1, 0]])
+    dec = Decisions(np.zeros((4, 4), np.float32), np.ones((4, 4), bool), np.array([1, 3, 2, 1]),
+                    np.zeros(4, np.int64), np.zeros(4), np.zeros(4), cells)
+    table = improved_table(greedy, dec, np.array([0.2, 0.5, -0.1, 0.0], dtype=np.float32))
+    expect = greedy.copy()
+    expect[0, 1] = 3  # the larger of two improvements in one state
+    np.testing.assert_array_equal(table, expect)
+    assert not greedy.any()  # the input is not modified
+
+
+# -- runs ------------------------------------------------------------------------------------------
+
+
+def test_tiny_cli_run_completes_reloads_and_reports_exploitability(smp_dir, sol, capsys):
+    rc = cli_main(["train", "selfplay", "env1", "--iterations", "2", "--episodes", "256", "--minibatch", "128",
+                   "--epochs", "1", "--horizon", "50", "--no-progress", "--json"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    out = smp_dir / "runs" / "selfplay" / "env1" / "res1"
+    assert summary["out"] == str(Path("runs/selfplay/env1/res1"))
+    for name in ("run.json", "curve.csv", "curve.json", "curve.png", "summary.json", "latest.json",
+                 "final/evader.safetensors", "best/pursuer.safetensors", "checkpoints/iter_00000/optimizer.safetensors",
+                 "checkpoints/iter_00002/state.json"):
+        assert (out / name).is_file(), name
+    rows = read_curve_csv(out / "curve.csv")
+    assert [r["iteration"] for r in rows] == [0, 1, 2]
+    for r in rows:
+        for agent in ("evader", "pursuer"):
+            gap = r[f"{agent}_mean_gap"]
+            assert gap is not None and 0 <= gap <= 50
+            assert 0 <= r[f"{agent}_exploitable_share"] <= 1
+    for agent in ("evader", "pursuer"):
+        p = summary["players"][agent]
+        assert p["smp_mean_gap"] == pytest.approx(rows[0][f"{agent}_mean_gap"], rel=1e-9)
+        assert p["final_mean_gap"] == pytest.approx(rows[-1][f"{agent}_mean_gap"], rel=1e-9)
+        assert p["smp_unmasked_mean_gap"] >= 0
+    # reload the final players through the policy kind: the exploitability of the public path
+    # (pe_game.exploit reading the Policy) equals the curve's last point
+    ctx = {a: PolicyContext(a, load_map("env1"), 1, base_dir=smp_dir) for a in ("evader", "pursuer")}
+    pols = {a: make_policy({"kind": "selfplay", "checkpoint": str(out / "final")}, ctx[a]) for a in ctx}
+    res = exploitability(sol, evader=pols["evader"], pursuer=pols["pursuer"], horizon=50)
+    s = res.summary()
+    for agent in ("evader", "pursuer"):
+        assert s[agent]["mean_gap"] == pytest.approx(rows[-1][f"{agent}_mean_gap"], rel=1e-9, abs=1e-12)
+        assert pols[agent].name == f"SP2-{agent}"
+
+
+def test_reloaded_checkpoint_acts_identically(smp_dir, sol):
+    cfg = SelfPlayConfig(map="env1", iterations=1, horizon=30, **TINY)
+    res = train(cfg, smp_dir / "run")
+    for agent in ("evader", "pursuer"):
+        _, obs, mask = state_batch(sol, agent)
+        ctx = PolicyContext(agent, load_map("env1"), 1, base_dir=smp_dir)
+        pol = make_policy({"kind": "selfplay", "checkpoint": f"run/final/{agent}.safetensors"}, ctx)
+        np.testing.assert_array_equal(pol.act(obs, mask), greedy_actions(res.nets[agent], obs, mask))
+        # the exact analyses read it as the same one-hot table as the trainer's own reading
+        table = policy_table(pol, sol, agent)
+        assert table.deterministic
+        np.testing.assert_array_equal(table.actions[table.states],
+                                      policy_table(SelfPlayPolicy(res.nets[agent], agent), sol, agent).actions[table.states])
+
+
+def test_same_seed_same_curve_other_seed_other_run():
+    cfg = SelfPlayConfig(map="env1", iterations=3, horizon=30, seed=7, **TINY)
+    a = train(cfg, None, init=nets_pair())
+    b = train(cfg, None, init=nets_pair())
+    assert values(a.curve) == values(b.curve)
+    for agent in ("evader", "pursuer"):
+        for x, y in zip(a.nets[agent].state_dict().values(), b.nets[agent].state_dict().values(), strict=True):
+            assert torch.equal(x, y)
+    c = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, seed=8, **TINY), None, init=nets_pair())
+    assert any(not torch.equal(x, y) for x, y in
+               zip(a.nets["pursuer"].state_dict().values(), c.nets["pursuer"].state_dict().values(), strict=True))
+
+
+def test_resume_continues_exactly_as_an_uninterrupted_run(smp_dir):
+    straight = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, keep=1, **TINY), smp_dir / "a")
+    train(SelfPlayConfig(map="env1", iterations=2, horizon=30, keep=1, **TINY), smp_dir / "b")
+    resumed = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, keep=1, **TINY), smp_dir / "b", resume=True)
+    assert values(resumed.curve) == values(straight.curve)
+    assert [r["iteration"] for r in resumed.curve] == [0, 1, 2, 3]
+    for agent in ("evader", "pursuer"):
+        for x, y in zip(straight.nets[agent].state_dict().values(), resumed.nets[agent].state_dict().values(), strict=True):
+            assert torch.equal(x, y)
+    kept = sorted(p.name for p in (smp_dir / "b" / "checkpoints").iterdir())
+    assert kept == ["iter_00000", "iter_00003"]
+    assert json.loads((smp_dir / "b" / "latest.json").read_text())["iteration"] == 3
+    # resuming at the target is a no-op that still reports the run
+    again = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, keep=1, **TINY), smp_dir / "b", resume=True)
+    assert values(again.curve) == values(straight.curve)
+
+
+def test_selfplay_players_in_a_scenario_against_the_dmps(smp_dir, sol):
+    """A scenario pits a self-play evader against the DMP pursuer: the optimal pursuer keeps it at
+    least as long in sight as E says (never shorter), whatever the evader learned."""
+    from pe_game.evaluate import run_scenario
+    from pe_game.scenario import load_scenario
+
+    train(SelfPlayConfig(map="env1", iterations=1, horizon=30, **TINY), smp_dir / "run")
+    scn = smp_dir / "sp.toml"
+    scn.write_text('map = "env1"\nres = 1\ngames = 120\nhorizon = 60\nseed = 0\n'
+                   '[evader]\nkind = "selfplay"\ncheckpoint = "run/best"\n[pursuer]\nkind = "dmp"\n'
+                   '[initial]\nmode = "visible-cells"\n')
+    result = run_scenario(load_scenario(scn))
+    assert result.evader_name.endswith("-evader") and result.games == 120
+    finite = result.truth >= 0
+    assert ((result.escape[finite] < 0) | (result.escape[finite] >= result.truth[finite])).all()
+    assert (result.escape[~finite] < 0).all()
+
+
+# -- bad input --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("field,value", [("iterations", 0), ("iterations", -3), ("episodes", 0), ("horizon", 0),
+                                         ("lr", 0.0), ("loss", "ppo"), ("keep", -1), ("explore", "everywhere"),
+                                         ("optimizer", "rmsprop"), ("anchor_evader", -1.0), ("pursuer_focus", 1.5)])
+def test_bad_settings_are_clear_errors(field, value):
+    with pytest.raises(SelfPlayError, match=field):
+        SelfPlayConfig(**{field: value}).validate()
+
+
+def test_cli_bad_iterations_is_a_one_line_error(smp_dir, capsys):
+    assert cli_main(["train", "selfplay", "env1", "--iterations", "0", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "iterations 0: must be an integer >= 1" in err and "Traceback" not in err
+
+
+def test_checkpoint_of_another_map_or_resolution_is_refused(smp_dir):
+    with pytest.raises(SelfPlayError, match="res"):
+        train(SelfPlayConfig(map="env1", res=2, iterations=1, **TINY,
+                             evader_init="runs/smp/env1/res1/evader.safetensors",
+                             pursuer_init="runs/smp/env1/res1/pursuer.safetensors"), None)
+    with pytest.raises(SelfPlayError, match="map_digest"):
+        train(SelfPlayConfig(map="env3", iterations=1, **TINY, evader_init="runs/smp/env1/res1"), None)
+    with pytest.raises(SelfPlayError, match="pe-game train smp env2 --agent evader --res 1"):
+        train(SelfPlayConfig(map="env2", iterations=1, **TINY), None)
+    ctx = PolicyContext("pursuer", load_map("env3"), 1, base_dir=smp_dir)
+    with pytest.raises(PolicyError, match="map_digest"):
+        make_policy({"kind": "selfplay", "checkpoint": "runs/smp/env1/res1"}, ctx)
+    with pytest.raises(PolicyError, match="not found"):
+        make_policy({"kind": "selfplay", "checkpoint": "nowhere"}, ctx)
+    with pytest.raises(PolicyError, match="no parameter 'temperature'"):
+        make_policy({"kind": "selfplay", "checkpoint": "runs/smp/env1/res1", "temperature": 2}, ctx)
+
+
+def test_run_folder_misuse_is_refused(smp_dir):
+    cfg = SelfPlayConfig(map="env1", iterations=1, horizon=30, **TINY)
+    with pytest.raises(SelfPlayError, match="nothing to resume"):
+        train(cfg, smp_dir / "r", resume=True)
+    train(cfg, smp_dir / "r")
+    with pytest.raises(SelfPlayError, match="--resume to continue it or --overwrite"):
+        train(cfg, smp_dir / "r")
+    other = SelfPlayConfig(map="env1", iterations=2, horizon=30, seed=1, **TINY)
+    with pytest.raises(SelfPlayError, match="seed: run has 0, now 1"):
+        train(other, smp_dir / "r", resume=True)
+    res = train(other, smp_dir / "r", overwrite=True)
+    assert len(res.curve) == 3
