@@ -53,17 +53,18 @@ class Budget:
 QUICK = Budget(
     name="quick",
     pairs=(("env1", 1),),
-    smp_epochs=400,
-    smp_patience=60,
+    smp_epochs=1000,
+    smp_patience=100,
     smp_batch=256,
-    rl_episodes={"env1": 3000},
+    rl_episodes={},
     rl_maps=("env1",),
-    selfplay_iterations=3,
+    selfplay_iterations=20,
     selfplay_maps=("env1",),
-    note="env1 at resolution 1 only; SMPs: thesis architecture and optimiser (Adam, lr 1e-3, batch 256), "
-    "at most 400 epochs with early stopping after 60 epochs without a better validation accuracy "
-    "(the thesis ran 600-700 epochs); pursuer RL: env1 only, 3000 of the thesis' 12000 episodes per "
-    "algorithm, other hyperparameters as Table 5.1; self-play: 3 iterations.",
+    note="env1 at resolution 1 only (the other maps and resolutions are --full); SMPs: thesis "
+    "architecture and optimiser (Adam, lr 1e-3, batch 256), up to 1000 epochs with early stopping after "
+    "100 epochs without a better validation accuracy; pursuer RL on env1: thesis episodes (12000) and "
+    "hyperparameters (Table 5.1), generalized training states, one seed; self-play: 20 iterations "
+    "(the default run is 40).",
 )
 FULL = Budget(
     name="full",
@@ -200,8 +201,8 @@ def step_selfplay(out: Path, map: str, iterations: int, evader_checkpoint: str, 
     result = train(cfg, out / "run", overwrite=True, progress=False)
     first, last = result.curve[0], result.curve[-1]
     return {"map": map, "iterations": iterations, "seconds": round(result.seconds, 1),
-            "start": {k: v for k, v in first.items() if "gap" in k},
-            "final": {k: v for k, v in last.items() if "gap" in k},
+            "start": {k: v for k, v in first.items() if "gap" in k or k == "nash_conv"},
+            "final": {k: v for k, v in last.items() if "gap" in k or k == "nash_conv"},
             "curve_png": str((out / "run" / "curve.png").resolve())}
 
 
@@ -434,6 +435,10 @@ SECTION_COLUMNS = {
            ("thesis_hours", "thesis (h)"), ("time_label", ""), ("mean", "mean time in view"),
            ("thesis_mean", "thesis"), ("mean_label", ""), ("SMP", "SMP"), ("DMP", "DMP"),
            ("ceiling", "exact ceiling"), ("cap", "cap")],
+    "selfplay": [("map", "map"), ("iterations", "iterations"), ("seconds", "time (s)"),
+                 ("start evader_mean_gap", "SMP evader gap"), ("final evader_mean_gap", "self-play evader gap"),
+                 ("start pursuer_mean_gap", "SMP pursuer gap"), ("final pursuer_mean_gap", "self-play pursuer gap"),
+                 ("start nash_conv", "SMP NashConv"), ("final nash_conv", "self-play NashConv")],
     "exploitability": [("map", "map"), ("res", "res"), ("policies", "policies"),
                        ("evader_mean_gap", "evader mean gap"), ("evader_exploitable_share", "evader exploitable"),
                        ("pursuer_mean_gap", "pursuer mean gap"),
