@@ -26,8 +26,10 @@ Variants beyond the thesis (named, never the default; combine several): see :dat
 The ``fast`` preset uses batch 1024 and learning rate 2e-3 (fewer, larger steps; same model).
 
 Policy kind ``smp`` (entry point ``pe_game.policies``): ``{"kind": "smp", "checkpoint": PATH,
-"mask_illegal": false}``; the argmax of the network over all actions (faithful), or over the
-legal ones with ``mask_illegal = true`` (a variant, to be reported separately).
+"mask_illegal": false, "name": "..."}``; the argmax of the network over all actions (faithful),
+or over the legal ones with ``mask_illegal = true`` (a variant, to be reported separately). The
+checkpoint must match the game's map digest, resolution, rule, agent (and ``pursuer_stay`` when
+the checkpoint records it).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ import io
 import json
 import math
 import os
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -244,7 +247,9 @@ class TrainConfig:
         if isinstance(self.epochs, bool) or not isinstance(self.epochs, int) or self.epochs < 1:
             raise TrainError(f"epochs {self.epochs!r}: must be an integer >= 1")
         if self.patience not in (None, "auto") and (
-            isinstance(self.patience, bool) or not isinstance(self.patience, int) or self.patience < 1
+            isinstance(self.patience, bool)
+            or not isinstance(self.patience, int)
+            or self.patience < 1
         ):
             raise TrainError(f"patience {self.patience!r}: must be an integer >= 1, 'auto' or none")
         if self.optimizer not in OPTIMIZERS:
@@ -794,7 +799,15 @@ def bench(args) -> dict:
             if quick
             else TrainConfig(max_seconds=BENCH_BUDGET_S[r])
         )
-        rows += [bench_one(m, r, agent, cfg) for agent in ("evader", "pursuer")]
+        for agent in ("evader", "pursuer"):
+            row = bench_one(m, r, agent, cfg)
+            rows.append(row)
+            print(
+                f"bench smp: {m} res {r} {agent}: val {row['val_acc']:.2f}% (thesis {row['thesis_val_acc']}), "
+                f"{row['epochs']} epochs, {row['seconds']:.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
     return {
         "benchmark": "smp",
         "quick": quick,

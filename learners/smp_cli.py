@@ -99,7 +99,11 @@ def add_arguments(parser) -> None:
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, help=f"output root (default {DEFAULT_OUT})"
     )
-    parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        help="torch CPU threads (default: torch's choice; 1 is fastest on a busy machine)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument(
         "--json", action="store_true", help="print the summaries as one JSON object"
@@ -185,17 +189,21 @@ def run(args) -> int:
     if args.data is not None and len(agents) > 1:
         raise CLIError("--data holds one agent's set: give --agent evader or --agent pursuer")
     grid = Grid(args.map, args.res)
-    check_writable(args.out / grid.map.name / f"res{grid.res}", "--out")
-    summaries = []
-    for agent in agents:
+    datasets = {}
+    for (
+        agent
+    ) in agents:  # load or build every set first: bad input fails before anything is written
         if args.data is not None:
             expect = expected_metadata(grid.map, grid.res, args.rule, args.pursuer_stay, agent)
-            ds = load_dataset(args.data, expect=expect)
+            datasets[agent] = load_dataset(args.data, expect=expect)
         else:
             sol = solve(
                 grid, rule=args.rule, pursuer_stay=args.pursuer_stay, progress=not args.quiet
             )
-            ds = build_dataset(sol, agent)
+            datasets[agent] = build_dataset(sol, agent)
+    check_writable(args.out / grid.map.name / f"res{grid.res}", "--out")
+    summaries = []
+    for ds in datasets.values():
         result = train_smp(ds, cfg, progress=not args.quiet)
         paths = write_outputs(result, args.out)
         summaries.append(result.summary | {"files": {k: str(v) for k, v in paths.items()}})

@@ -124,7 +124,10 @@ def test_auto_patience_scales_with_steps_per_epoch():
     assert auto_patience(4) == 100  # env1 res 1: 967 training states, batch 256
     assert auto_patience(math.ceil(274147 / 256)) == 24  # env2 res 3 evader: 1071 steps per epoch
     assert auto_patience(10**6) == 10
-    assert TrainConfig().patience == "auto" and TrainConfig(patience="auto").validated().patience == "auto"
+    assert (
+        TrainConfig().patience == "auto"
+        and TrainConfig(patience="auto").validated().patience == "auto"
+    )
 
 
 def test_fit_all_reproduces_every_dmp_decision(env1, fitted):
