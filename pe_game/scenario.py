@@ -131,6 +131,19 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
     return parse_scenario(data, path)
 
 
+def scenario_from_argument(text: str) -> Scenario | None:
+    """The scenario a command-line ``.toml`` argument holds (a file with a ``map`` key), else None
+    (a map name or a map file, which the map loader handles and reports)."""
+    path = Path(text)
+    if path.suffix != ".toml" or not path.is_file():
+        return None
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return None
+    return load_scenario(path) if "map" in data else None
+
+
 def parse_overrides(items: list[str]) -> dict:
     """``["evader.kind=dmp", "games=10"]`` -> dict; values are TOML literals or bare strings."""
     out = {}

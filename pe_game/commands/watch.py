@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import sys
 
 import numpy as np
 
 from pe_game.commands import add_parser
+from pe_game.policies.registry import parse_policy_spec
+from pe_game.scenario import scenario_from_argument
 from pe_game.visibility import RULES
 
 EXAMPLES = """  pe-game watch env1                                   DMP vs DMP from a random visible cell state
@@ -91,22 +92,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def parse_policy_spec(text: str, option: str) -> dict | str:
-    """A policy spec from the command line: a kind name, or a JSON object with a ``kind``."""
-    text = text.strip()
-    if text.startswith("{"):
-        try:
-            spec = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{option} {text!r}: not valid JSON ({exc.msg})") from None
-        if not isinstance(spec, dict):
-            raise ValueError(f"{option} {text!r}: a JSON policy spec must be an object")
-        return spec
-    if not text:
-        raise ValueError(f"{option}: empty policy spec")
-    return text
-
-
 def run(args) -> int:
     from pe_game.game import Game
     from pe_game.states import check_states, draw_states
@@ -120,7 +105,7 @@ def run(args) -> int:
         from pe_game.render import check_save_path
 
         check_save_path(args.save)
-    scenario = _scenario_or_none(args.map)
+    scenario = scenario_from_argument(args.map)
     if scenario is not None:
         return _replay_scenario(scenario, args)
     if args.game is not None:
@@ -153,23 +138,6 @@ def run(args) -> int:
     elif not interactive:
         render_game(game, trajectory, None, fps=args.fps, size=args.size)
     return 0
-
-
-def _scenario_or_none(text: str):
-    """The scenario a ``.toml`` argument holds (a file with a ``map`` key), else None."""
-    import tomllib
-    from pathlib import Path
-
-    from pe_game.scenario import load_scenario
-
-    path = Path(text)
-    if path.suffix != ".toml" or not path.exists():
-        return None
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        return None  # the map loader reports it
-    return load_scenario(path) if "map" in data else None
 
 
 def _replay_scenario(scenario, args) -> int:

@@ -76,3 +76,21 @@ def make_policy(spec: dict | str, ctx: PolicyContext) -> Policy:
             f"but it was given to the {ctx.agent}"
         )
     return policy
+
+
+def parse_policy_spec(text: str, option: str) -> dict | str:
+    """A policy spec from the command line: a kind name, or a JSON object with a ``kind``."""
+    import json
+
+    text = text.strip()
+    if not text:
+        raise PolicyError(f"{option}: empty policy spec")
+    if not text.startswith("{"):
+        return text
+    try:
+        spec = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PolicyError(f"{option} {text!r}: not valid JSON ({exc.msg} at column {exc.colno})") from None
+    if not isinstance(spec, dict):
+        raise PolicyError(f"{option} {text!r}: a JSON policy spec must be an object with a 'kind'")
+    return spec
