@@ -206,7 +206,11 @@ def _dist(actor: ProbabilisticActor, obs: torch.Tensor, mask: torch.Tensor) -> M
 def action_probs(actor: ProbabilisticActor, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``pi(.|s)`` as float64 ``(N, 5)``, zero on illegal moves (no gradient)."""
     with torch.no_grad():
-        d = _dist(actor, torch.as_tensor(obs, dtype=torch.float32), torch.as_tensor(mask, dtype=torch.bool))
+        d = _dist(
+            actor,
+            torch.as_tensor(obs, dtype=torch.float32),
+            torch.as_tensor(mask, dtype=torch.bool),
+        )
         p = d.probs.double().numpy()
     return p / p.sum(axis=1, keepdims=True)
 
@@ -300,7 +304,11 @@ class LoopEpisodes:
         :meth:`observe` so legality is not computed twice.
         """
         a = np.asarray(actions, dtype=np.int64).reshape(-1)
-        mask = self._mask if getattr(self, "_mask", None) is not None else self.game.masks(self.p, "pursuer")
+        mask = (
+            self._mask
+            if getattr(self, "_mask", None) is not None
+            else self.game.masks(self.p, "pursuer")
+        )
         self._mask = None
         live = np.flatnonzero(self.alive)
         al = a[live]
@@ -346,7 +354,9 @@ class Rollout:
 Chooser = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
-def collect(env: LoopEpisodes, states: np.ndarray, choose: Chooser, record: bool = True) -> Rollout | np.ndarray:
+def collect(
+    env: LoopEpisodes, states: np.ndarray, choose: Chooser, record: bool = True
+) -> Rollout | np.ndarray:
     """Play episodes from ``states``; a :class:`Rollout` (``record``) or the time in view ``(N,)``."""
     env.start(states)
     n = len(states)
@@ -365,16 +375,29 @@ def collect(env: LoopEpisodes, states: np.ndarray, choose: Chooser, record: bool
     if not rows:
         z = torch.zeros((n, 0))
         z4 = torch.zeros((n, 0, 4))
-        return Rollout(z4, torch.zeros((n, 0, N_PURSUER_ACTIONS), dtype=torch.bool),
-                       z.long(), z.float(), z.bool(), z.float(), z.bool(), z4)
+        return Rollout(
+            z4,
+            torch.zeros((n, 0, N_PURSUER_ACTIONS), dtype=torch.bool),
+            z.long(),
+            z.float(),
+            z.bool(),
+            z.float(),
+            z.bool(),
+            z4,
+        )
 
     def stack(i, dtype):
         return torch.as_tensor(np.stack([row[i] for row in rows], axis=1)).to(dtype)
 
     return Rollout(
-        obs=stack(0, torch.float32), mask=stack(1, torch.bool), action=stack(2, torch.int64),
-        reward=stack(3, torch.float32), valid=stack(4, torch.bool), behaviour=stack(5, torch.float32),
-        other=stack(6, torch.bool), next_obs=stack(7, torch.float32),
+        obs=stack(0, torch.float32),
+        mask=stack(1, torch.bool),
+        action=stack(2, torch.int64),
+        reward=stack(3, torch.float32),
+        valid=stack(4, torch.bool),
+        behaviour=stack(5, torch.float32),
+        other=stack(6, torch.bool),
+        next_obs=stack(7, torch.float32),
     )
 
 
@@ -408,12 +431,25 @@ class Behaviour:
     stream does not depend on it.
     """
 
-    def __init__(self, algo: str, actor: ProbabilisticActor, eps: np.ndarray, rng: np.random.Generator, master=None):
+    def __init__(
+        self,
+        algo: str,
+        actor: ProbabilisticActor,
+        eps: np.ndarray,
+        rng: np.random.Generator,
+        master=None,
+    ):
         if algo not in ALGORITHMS:
             raise ValueError(f"algo {algo!r}: must be one of {', '.join(ALGORITHMS)}")
         if algo == "mrmp" and master is None:
             raise ValueError("Algorithm 5 (mrmp) needs a master policy")
-        self.algo, self.actor, self.eps, self.rng, self.master = algo, actor, np.asarray(eps, dtype=np.float64), rng, master
+        self.algo, self.actor, self.eps, self.rng, self.master = (
+            algo,
+            actor,
+            np.asarray(eps, dtype=np.float64),
+            rng,
+            master,
+        )
 
     def __call__(self, obs: np.ndarray, mask: np.ndarray):
         n = len(obs)
@@ -477,7 +513,9 @@ def ceiling_tables(task: RLTask, offset=(0.5, 0.5), horizon: int | None = None):
     _, pts, index, succ = _lattice(task, offset)
     loop_c = task.game.grid.centres[task.loop_cells]
     n, L = len(pts), len(loop_c)
-    vis = task.game.visible(np.repeat(pts[None], L, 0).reshape(-1, 2), np.repeat(loop_c, n, 0)).reshape(L, n)
+    vis = task.game.visible(
+        np.repeat(pts[None], L, 0).reshape(-1, 2), np.repeat(loop_c, n, 0)
+    ).reshape(L, n)
     V = np.zeros((horizon + 1, L, n), dtype=np.int64)
     safe = np.maximum(succ, 0)
     for hh in range(1, horizon + 1):
@@ -511,7 +549,9 @@ def loop_ceiling(task: RLTask, states: np.ndarray, horizon: int | None = None) -
         _, index, _, V, _ = ceiling_tables(task, o, horizon)
         q = index[k[sel, 0], k[sel, 1]]
         if (q < 0).any():
-            raise RLConfigError(f"ceiling: pursuer start {st[sel[q < 0][0]].tolist()} is not a lattice point of the free space")
+            raise RLConfigError(
+                f"ceiling: pursuer start {st[sel[q < 0][0]].tolist()} is not a lattice point of the free space"
+            )
         out[sel] = V[horizon, phase[sel], q]
     return np.where(seen, out, 0)
 
@@ -586,8 +626,16 @@ class Settings:
     iw_clip: float = 1.0
     entropy_coef: float = 0.01
     eval_every: int = 1
-    arch: dict = field(default_factory=lambda: {"class": "ThesisMLP", "n_actions": N_PURSUER_ACTIONS, "hidden": 256,
-                                                "depth": 4, "in_features": 4, "inputs": "raw"})
+    arch: dict = field(
+        default_factory=lambda: {
+            "class": "ThesisMLP",
+            "n_actions": N_PURSUER_ACTIONS,
+            "hidden": 256,
+            "depth": 4,
+            "in_features": 4,
+            "inputs": "raw",
+        }
+    )
     master: str = "smp"
     smp: str | None = None
     optimizer: str = "adam"
@@ -613,13 +661,24 @@ class Settings:
         if "whiten" in self.variants and "baseline" in self.variants:
             raise RLConfigError("variants 'whiten' and 'baseline' exclude each other")
         if "ppo" in self.variants and {"iw", "whiten", "baseline"} & set(self.variants):
-            raise RLConfigError("variant 'ppo' has its own ratio and advantage normalisation: drop iw / whiten / baseline")
-        if self.ppo_epochs < 1 or self.ppo_minibatches < 1 or not 0 <= self.gae_lambda <= 1 or self.clip_epsilon <= 0:
-            raise RLConfigError("ppo_epochs and ppo_minibatches must be >= 1, gae_lambda in [0, 1], clip_epsilon > 0")
+            raise RLConfigError(
+                "variant 'ppo' has its own ratio and advantage normalisation: drop iw / whiten / baseline"
+            )
+        if (
+            self.ppo_epochs < 1
+            or self.ppo_minibatches < 1
+            or not 0 <= self.gae_lambda <= 1
+            or self.clip_epsilon <= 0
+        ):
+            raise RLConfigError(
+                "ppo_epochs and ppo_minibatches must be >= 1, gae_lambda in [0, 1], clip_epsilon > 0"
+            )
         if self.iw_clip <= 0 or self.entropy_coef < 0 or self.eval_every < 1:
             raise RLConfigError("iw_clip must be > 0, entropy_coef >= 0, eval_every >= 1")
         if self.select_states < 0 or self.select_positions not in ("cells", "continuous"):
-            raise RLConfigError("select_states must be >= 0 and select_positions 'cells' or 'continuous'")
+            raise RLConfigError(
+                "select_states must be >= 0 and select_positions 'cells' or 'continuous'"
+            )
         if self.master not in ("smp", "dmp"):
             raise RLConfigError(f"master {self.master!r}: must be 'smp' or 'dmp'")
         if self.optimizer not in ("adam", "sgd"):
@@ -669,8 +728,18 @@ class TrainResult:
     out_dir: Path | None = None
 
 
-CURVE_FIELDS = ["update", "episodes", "epsilon", "batch_reward", "batch_reward_ma10", "test_reward",
-                "best_test_reward", "loss", "other_fraction", "seconds"]
+CURVE_FIELDS = [
+    "update",
+    "episodes",
+    "epsilon",
+    "batch_reward",
+    "batch_reward_ma10",
+    "test_reward",
+    "best_test_reward",
+    "loss",
+    "other_fraction",
+    "seconds",
+]
 
 
 def game_expect(game_map, res: int, rule: str) -> dict:
@@ -745,7 +814,9 @@ def save_rl_checkpoint(path: Path, net: ThesisMLP, metadata: dict) -> None:
     save_checkpoint(path, net, metadata)
 
 
-def load_rl_checkpoint(path: str | Path, expect: dict | None = None) -> tuple[torch.nn.Module, dict]:
+def load_rl_checkpoint(
+    path: str | Path, expect: dict | None = None
+) -> tuple[torch.nn.Module, dict]:
     """An RL (or SMP) pursuer network and its metadata; ``expect`` entries must match."""
     from learners.checkpoints import load_checkpoint
 
@@ -769,7 +840,10 @@ class _StopFlag:
         if self.stop:
             raise KeyboardInterrupt
         self.stop = True
-        print("\ninterrupt: stopping after this update (Ctrl-C again to abort; the best checkpoint is kept)", flush=True)
+        print(
+            "\ninterrupt: stopping after this update (Ctrl-C again to abort; the best checkpoint is kept)",
+            flush=True,
+        )
 
     def __exit__(self, *exc):
         if self._old is not None:
@@ -780,10 +854,21 @@ class _StopFlag:
 def run_identity(task: RLTask, settings: Settings, smp_meta: dict | None) -> dict:
     """What makes two runs the same run (compared before writing into a run directory)."""
     return {
-        "task": {"name": task.name, "map_digest": task.map_digest, "res": task.res, "cap": task.cap,
-                 "loop": task.loop, "s0": task.s0.tolist(), "test_states": task.test_states.tolist(),
-                 "handpicked_states": task.handpicked_states.tolist(),
-                 "generalized": [task.generalized_count, task.generalized_positions, task.generalized_seed]},
+        "task": {
+            "name": task.name,
+            "map_digest": task.map_digest,
+            "res": task.res,
+            "cap": task.cap,
+            "loop": task.loop,
+            "s0": task.s0.tolist(),
+            "test_states": task.test_states.tolist(),
+            "handpicked_states": task.handpicked_states.tolist(),
+            "generalized": [
+                task.generalized_count,
+                task.generalized_positions,
+                task.generalized_seed,
+            ],
+        },
         "settings": settings.to_dict() | {"smp": None},
         "smp_sha256": None if smp_meta is None else smp_meta.get("sha256"),
     }
@@ -806,7 +891,9 @@ def prepare_run_dir(out: Path, identity: dict, resume: bool, overwrite: bool) ->
         try:
             held = json.loads(run_file.read_text())["identity"]
         except (json.JSONDecodeError, KeyError):
-            raise RunDirError(f"{out}: run.json is not a pe-game RL run; choose another --out") from None
+            raise RunDirError(
+                f"{out}: run.json is not a pe-game RL run; choose another --out"
+            ) from None
         if held != identity and not overwrite:
             diffs = _diff(identity, held)
             raise RunDirError(
@@ -814,12 +901,16 @@ def prepare_run_dir(out: Path, identity: dict, resume: bool, overwrite: bool) ->
                 "choose another --out, or pass --overwrite to replace it"
             )
         if held == identity and not resume and not overwrite:
-            raise RunDirError(f"{out} already holds this run; pass --resume to continue it or --overwrite to restart it")
+            raise RunDirError(
+                f"{out} already holds this run; pass --resume to continue it or --overwrite to restart it"
+            )
         if overwrite:
             for name in ("resume.pt", "train.csv", "best.safetensors", "curve.png", "summary.json"):
                 (out / name).unlink(missing_ok=True)
     elif resume:
-        raise RunDirError(f"{out}: nothing to resume (no run.json); run without --resume to start it")
+        raise RunDirError(
+            f"{out}: nothing to resume (no run.json); run without --resume to start it"
+        )
     _atomic_write_text(run_file, json.dumps({"identity": identity}, indent=1))
     return resume and (out / "resume.pt").exists()
 
@@ -834,6 +925,16 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
+def curve_title(task: RLTask, settings: Settings) -> str:
+    """``env1: Algorithm 3 (RMP), generalized states[, variants]`` for the training plot."""
+    number = {"rmp": 3, "irmp": 4, "mrmp": 5}[settings.algo]
+    extra = settings.label.split("+", 1)[1].replace("+", ", ") if "+" in settings.label else ""
+    return (
+        f"{task.name}: Algorithm {number} ({settings.algo.upper()}), {settings.states} states"
+        + (f" + {extra}" if extra else "")
+    )
+
+
 def plot_curve(rows: list[dict], path: Path, title: str) -> None:
     """Thesis Figs. 5.3-5.13 style: batch reward (blue), its 10-update mean (black), test (orange)."""
     import matplotlib
@@ -843,9 +944,19 @@ def plot_curve(rows: list[dict], path: Path, title: str) -> None:
 
     ep = [r["episodes"] for r in rows]
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    ax.plot(ep, [r["batch_reward"] for r in rows], color="tab:blue", lw=0.8, label="batch mean reward")
-    ax.plot(ep, [r["batch_reward_ma10"] for r in rows], color="black", lw=1.2, label="10-update moving average")
-    ax.plot(ep, [r["test_reward"] for r in rows], color="tab:orange", lw=1.0, label="greedy test reward")
+    ax.plot(
+        ep, [r["batch_reward"] for r in rows], color="tab:blue", lw=0.8, label="batch mean reward"
+    )
+    ax.plot(
+        ep,
+        [r["batch_reward_ma10"] for r in rows],
+        color="black",
+        lw=1.2,
+        label="10-update moving average",
+    )
+    ax.plot(
+        ep, [r["test_reward"] for r in rows], color="tab:orange", lw=1.0, label="greedy test reward"
+    )
     ax.set_xlabel("episode")
     ax.set_ylabel("reward (time steps in view)")
     ax.set_title(title)
@@ -887,15 +998,30 @@ def make_ppo_loss(actor: ProbabilisticActor, critic_net: torch.nn.Module, settin
 
     critic = ValueOperator(critic_net, in_keys=["observation"], out_keys=["state_value"])
     coef = settings.entropy_coef if "entropy" in settings.variants else 0.0
-    loss = ClipPPOLoss(actor_network=actor, critic_network=critic, clip_epsilon=settings.clip_epsilon,
-                       entropy_bonus=coef > 0, entropy_coeff=coef if coef > 0 else None, critic_coeff=0.5,
-                       loss_critic_type="l2", normalize_advantage=True, functional=False)
-    loss.set_keys(sample_log_prob="sample_log_prob", value="state_value", advantage="advantage",
-                  value_target="value_target", action="action")
+    loss = ClipPPOLoss(
+        actor_network=actor,
+        critic_network=critic,
+        clip_epsilon=settings.clip_epsilon,
+        entropy_bonus=coef > 0,
+        entropy_coeff=coef if coef > 0 else None,
+        critic_coeff=0.5,
+        loss_critic_type="l2",
+        normalize_advantage=True,
+        functional=False,
+    )
+    loss.set_keys(
+        sample_log_prob="sample_log_prob",
+        value="state_value",
+        advantage="advantage",
+        value_target="value_target",
+        action="action",
+    )
     return loss
 
 
-def gae_targets(roll: Rollout, critic_net: torch.nn.Module, gamma: float, lmbda: float) -> tuple[torch.Tensor, torch.Tensor]:
+def gae_targets(
+    roll: Rollout, critic_net: torch.nn.Module, gamma: float, lmbda: float
+) -> tuple[torch.Tensor, torch.Tensor]:
     """GAE advantages and value targets ``(N, T, 1)``: sight lost = terminal, the cap = truncation."""
     from torchrl.objectives.value.functional import generalized_advantage_estimate
 
@@ -910,23 +1036,43 @@ def gae_targets(roll: Rollout, critic_net: torch.nn.Module, gamma: float, lmbda:
     last[torch.arange(n)[has], lengths[has] - 1] = True
     terminated = (v & (roll.reward == 0)) | ~v
     done = terminated | last
-    return generalized_advantage_estimate(gamma, lmbda, val, nval, roll.reward[..., None], done[..., None],
-                                          terminated[..., None], time_dim=-2)
+    return generalized_advantage_estimate(
+        gamma,
+        lmbda,
+        val,
+        nval,
+        roll.reward[..., None],
+        done[..., None],
+        terminated[..., None],
+        time_dim=-2,
+    )
 
 
-def ppo_update(loss_mod, opt, params, roll: Rollout, critic_net, settings: Settings, rng: np.random.Generator) -> float:
+def ppo_update(
+    loss_mod, opt, params, roll: Rollout, critic_net, settings: Settings, rng: np.random.Generator
+) -> float:
     """``ppo_epochs`` passes of ClipPPOLoss over shuffled minibatches of the batch's steps."""
     adv, target = gae_targets(roll, critic_net, settings.hyper.gamma, settings.gae_lambda)
     v = roll.valid
-    td = TensorDict(observation=roll.obs[v], action_mask=roll.mask[v], action=roll.action[v],
-                    sample_log_prob=torch.log(roll.behaviour[v].clamp(min=1e-12)),
-                    advantage=adv[v], value_target=target[v], batch_size=[int(v.sum())])
+    td = TensorDict(
+        observation=roll.obs[v],
+        action_mask=roll.mask[v],
+        action=roll.action[v],
+        sample_log_prob=torch.log(roll.behaviour[v].clamp(min=1e-12)),
+        advantage=adv[v],
+        value_target=target[v],
+        batch_size=[int(v.sum())],
+    )
     total = 0.0
     for _ in range(settings.ppo_epochs):
         perm = torch.as_tensor(rng.permutation(td.batch_size[0]))
         for idx in perm.chunk(settings.ppo_minibatches):
             out = loss_mod(td[idx])
-            loss = out["loss_objective"] + out["loss_critic"] + (out["loss_entropy"] if "loss_entropy" in out.keys() else 0)
+            loss = (
+                out["loss_objective"]
+                + out["loss_critic"]
+                + (out["loss_entropy"] if "loss_entropy" in out.keys() else 0)
+            )
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(params, 1.0)
@@ -965,7 +1111,11 @@ def train(
     settings.validate()
     hp = settings.hyper
     smp_meta = None
-    if settings.needs_smp and smp_net is None and not (settings.algo == "mrmp" and master is not None):
+    if (
+        settings.needs_smp
+        and smp_net is None
+        and not (settings.algo == "mrmp" and master is not None)
+    ):
         if settings.smp is None:
             raise RLConfigError(f"{settings.algo} needs the SMP pursuer: pass --smp PATH")
         smp_net, smp_meta = load_smp(settings.smp, task)
@@ -976,8 +1126,12 @@ def train(
     if settings.select_states:
         from learners.rl_config import evaluation_states
 
-        extra = evaluation_states(task, n=settings.select_states, seed=SELECT_SEED_OFFSET + task.evaluation_seed,
-                                  positions=settings.select_positions)
+        extra = evaluation_states(
+            task,
+            n=settings.select_states,
+            seed=SELECT_SEED_OFFSET + task.evaluation_seed,
+            positions=settings.select_positions,
+        )
         test_states = np.concatenate([test_states, extra])
     B = hp.batch_size
     if settings.states != "fixed" and settings.sampling == "without" and B > len(train_states):
@@ -1026,12 +1180,21 @@ def train(
         def save_state(upto: int) -> None:
             if out is None:
                 return
-            _atomic_torch_save(out / "resume.pt", {
-                "net": net.state_dict(), "opt": opt.state_dict(), "best_net": best_state, "best": best,
-                "best_update": best_update, "rows": json.dumps(rows), "rng": json.dumps(rng.bit_generator.state),
-                "update": upto, "elapsed": elapsed,
-                "critic": None if critic_net is None else critic_net.state_dict(),
-            })
+            _atomic_torch_save(
+                out / "resume.pt",
+                {
+                    "net": net.state_dict(),
+                    "opt": opt.state_dict(),
+                    "best_net": best_state,
+                    "best": best,
+                    "best_update": best_update,
+                    "rows": json.dumps(rows),
+                    "rng": json.dumps(rng.bit_generator.state),
+                    "update": upto,
+                    "elapsed": elapsed,
+                    "critic": None if critic_net is None else critic_net.state_dict(),
+                },
+            )
             _write_csv(out / "train.csv", rows)
 
         def save_best() -> None:
@@ -1039,18 +1202,30 @@ def train(
                 return
             snap = copy.deepcopy(net)
             snap.load_state_dict(best_state)
-            meta = checkpoint_metadata(task, settings, snap, {
-                "best_test_reward": best, "best_update": best_update,
-                "episodes_seen": (best_update + 1) * B, "smp": smp_meta,
-            })
+            meta = checkpoint_metadata(
+                task,
+                settings,
+                snap,
+                {
+                    "best_test_reward": best,
+                    "best_update": best_update,
+                    "episodes_seen": (best_update + 1) * B,
+                    "smp": smp_meta,
+                },
+            )
             save_rl_checkpoint(out / "best.safetensors", snap, meta)
 
         bar = None
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=hp.episodes, initial=min(start * B, hp.episodes), unit="ep",
-                       desc=f"{task.name} {settings.label}", dynamic_ncols=True)
+            bar = tqdm(
+                total=hp.episodes,
+                initial=min(start * B, hp.episodes),
+                unit="ep",
+                desc=f"{task.name} {settings.label}",
+                dynamic_ncols=True,
+            )
         interrupted = False
         t_session = time.perf_counter()
         last_save = t_session
@@ -1063,17 +1238,28 @@ def train(
                 if settings.states == "fixed":
                     idx = np.zeros(nb, dtype=np.int64)
                 else:
-                    idx = rng.choice(len(train_states), size=nb, replace=settings.sampling == "with")
+                    idx = rng.choice(
+                        len(train_states), size=nb, replace=settings.sampling == "with"
+                    )
                 eps = epsilon(t0 + np.arange(nb), hp)
                 net.train()
-                roll = collect(env, train_states[idx], Behaviour(settings.algo, actor, eps, rng, master))
+                roll = collect(
+                    env, train_states[idx], Behaviour(settings.algo, actor, eps, rng, master)
+                )
                 loss_value = 0.0
                 if roll.valid.any() and loss_mod is not None:
                     loss_value = ppo_update(loss_mod, opt, params, roll, critic_net, settings, rng)
                 elif roll.valid.any():
                     G = discounted_returns(roll.reward, hp.gamma)
-                    A = advantages(G, roll.valid, "whiten" if "whiten" in settings.variants else
-                                   "baseline" if "baseline" in settings.variants else "return")
+                    A = advantages(
+                        G,
+                        roll.valid,
+                        "whiten"
+                        if "whiten" in settings.variants
+                        else "baseline"
+                        if "baseline" in settings.variants
+                        else "return",
+                    )
                     v = roll.valid
                     dist = _dist(actor, roll.obs[v], roll.mask[v])
                     lp = torch.zeros(roll.valid.shape)
@@ -1082,7 +1268,9 @@ def train(
                     if "iw" in settings.variants:
                         with torch.no_grad():
                             ratio = torch.ones(roll.valid.shape)
-                            ratio[v] = (lp[v].exp() / roll.behaviour[v].clamp(min=1e-12)).clamp(max=settings.iw_clip)
+                            ratio[v] = (lp[v].exp() / roll.behaviour[v].clamp(min=1e-12)).clamp(
+                                max=settings.iw_clip
+                            )
                         weights = ratio
                     loss = reinforce_loss(lp, A, v, weights)
                     if "entropy" in settings.variants:
@@ -1102,19 +1290,35 @@ def train(
                         save_best()
                 elapsed += time.perf_counter() - t_upd
                 recent = [r["batch_reward"] for r in rows[-9:]] + [batch_reward]
-                rows.append({
-                    "update": u, "episodes": t0 + nb, "epsilon": round(float(eps[-1]), 6),
-                    "batch_reward": batch_reward, "batch_reward_ma10": float(np.mean(recent)),
-                    "test_reward": test, "best_test_reward": best, "loss": loss_value,
-                    "other_fraction": float(roll.other[roll.valid].float().mean()) if roll.valid.any() else 0.0,
-                    "seconds": round(elapsed, 3),
-                })
+                rows.append(
+                    {
+                        "update": u,
+                        "episodes": t0 + nb,
+                        "epsilon": round(float(eps[-1]), 6),
+                        "batch_reward": batch_reward,
+                        "batch_reward_ma10": float(np.mean(recent)),
+                        "test_reward": test,
+                        "best_test_reward": best,
+                        "loss": loss_value,
+                        "other_fraction": float(roll.other[roll.valid].float().mean())
+                        if roll.valid.any()
+                        else 0.0,
+                        "seconds": round(elapsed, 3),
+                    }
+                )
                 if bar is not None:
                     bar.update(nb)
-                    bar.set_postfix(eps=f"{eps[-1]:.3f}", batch=f"{batch_reward:.1f}",
-                                    test=f"{test:.1f}", best=f"{best:.1f}", refresh=False)
+                    bar.set_postfix(
+                        eps=f"{eps[-1]:.3f}",
+                        batch=f"{batch_reward:.1f}",
+                        test=f"{test:.1f}",
+                        best=f"{best:.1f}",
+                        refresh=False,
+                    )
                 done_here = u + 1 - start
-                if flag.stop or (stop_after is not None and done_here >= stop_after and u + 1 < n_updates):
+                if flag.stop or (
+                    stop_after is not None and done_here >= stop_after and u + 1 < n_updates
+                ):
                     interrupted = True
                     break
                 if out is not None and time.perf_counter() - last_save > save_every_s:
@@ -1128,16 +1332,22 @@ def train(
         net.eval()
         if out is not None:
             if rows:
-                plot_curve(rows, out / "curve.png", f"{task.name}: {ALGORITHMS[settings.algo]}"
-                           f"{' + ' + ', '.join(sorted(settings.variants)) if settings.variants else ''}"
-                           f" ({settings.states} states)")
+                plot_curve(rows, out / "curve.png", curve_title(task, settings))
             if not interrupted:
                 summary = {
-                    "task": task.name, "label": settings.label, "algo": settings.algo, "states": settings.states,
-                    "settings": settings.to_dict(), "best_test_reward": best, "best_update": best_update,
-                    "updates": len(rows), "episodes": rows[-1]["episodes"] if rows else 0,
+                    "task": task.name,
+                    "label": settings.label,
+                    "algo": settings.algo,
+                    "states": settings.states,
+                    "settings": settings.to_dict(),
+                    "best_test_reward": best,
+                    "best_update": best_update,
+                    "updates": len(rows),
+                    "episodes": rows[-1]["episodes"] if rows else 0,
                     "training_seconds": round(elapsed, 2),
-                    "thesis_training_hours": task.thesis.get("training_hours", {}).get(settings.states, {}).get(settings.algo),
+                    "thesis_training_hours": task.thesis.get("training_hours", {})
+                    .get(settings.states, {})
+                    .get(settings.algo),
                     "torch_threads": 1,
                 }
                 _atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
@@ -1153,19 +1363,27 @@ def make_rl_policy(params: dict, ctx: PolicyContext):
     """A trained RL pursuer (RMP / IRMP / MRMP); parameter ``checkpoint`` = path of its file."""
     extra = sorted(set(params) - {"checkpoint", "name"})
     if extra:
-        raise PolicyError(f"{ctx.source}: policy kind 'rl' has no parameter {extra[0]!r} (allowed: checkpoint, name)")
+        raise PolicyError(
+            f"{ctx.source}: policy kind 'rl' has no parameter {extra[0]!r} (allowed: checkpoint, name)"
+        )
     if ctx.agent != "pursuer":
-        raise PolicyError(f"{ctx.source}: policy kind 'rl' plays the pursuer only, not the {ctx.agent}")
+        raise PolicyError(
+            f"{ctx.source}: policy kind 'rl' plays the pursuer only, not the {ctx.agent}"
+        )
     if "checkpoint" not in params:
         raise PolicyError(f"{ctx.source}: policy kind 'rl' needs a 'checkpoint' path")
     path = ctx.resolve(params["checkpoint"])
     if not path.exists():
-        raise PolicyError(f"{ctx.source}: field 'checkpoint' = {params['checkpoint']!r}: file {path} not found")
+        raise PolicyError(
+            f"{ctx.source}: field 'checkpoint' = {params['checkpoint']!r}: file {path} not found"
+        )
     expect = game_expect(ctx.game_map, ctx.res, ctx.rule)
     try:
         net, meta = load_rl_checkpoint(path, expect=expect)
     except ValueError as exc:
-        raise PolicyError(f"{ctx.source}: field 'checkpoint' = {params['checkpoint']!r}: {exc}") from None
+        raise PolicyError(
+            f"{ctx.source}: field 'checkpoint' = {params['checkpoint']!r}: {exc}"
+        ) from None
     name = params.get("name") or f"{str(meta.get('algo', 'rl')).upper()}-pursuer"
     return NetPolicy(net, name)
 
@@ -1199,11 +1417,20 @@ def bench(args) -> dict:
             s = Settings(algo=algo, states="generalized", hyper=hp, seed=0)
             res = train(task, s, None, progress=False, smp_net=smp_net)
             thesis_h = task.thesis.get("training_hours", {}).get("generalized", {}).get(algo)
-            out["rows"].append({
-                "task": name, "algo": algo, "episodes": hp.episodes, "batch_size": hp.batch_size,
-                "seconds": round(res.seconds, 2), "episodes_per_s": round(hp.episodes / res.seconds, 1),
-                "best_test_reward": res.best_test, "thesis_hours": thesis_h,
-                "speedup_vs_thesis": None if thesis_h is None or quick else round(thesis_h * 3600 / res.seconds, 1),
-                "smp": smp_source,
-            })
+            out["rows"].append(
+                {
+                    "task": name,
+                    "algo": algo,
+                    "episodes": hp.episodes,
+                    "batch_size": hp.batch_size,
+                    "seconds": round(res.seconds, 2),
+                    "episodes_per_s": round(hp.episodes / res.seconds, 1),
+                    "best_test_reward": res.best_test,
+                    "thesis_hours": thesis_h,
+                    "speedup_vs_thesis": None
+                    if thesis_h is None or quick
+                    else round(thesis_h * 3600 / res.seconds, 1),
+                    "smp": smp_source,
+                }
+            )
     return out

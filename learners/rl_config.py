@@ -146,7 +146,9 @@ class RLTask:
         """Validate ``(N, 4)`` states: evader on a loop centre, pursuer in free space."""
         arr = np.asarray(states, dtype=np.float64)
         if arr.ndim != 2 or arr.shape[1] != 4 or not np.isfinite(arr).all():
-            raise RLConfigError(f"{self.source}: field {what!r}: states must be [e_y, e_x, p_y, p_x] lists of finite numbers")
+            raise RLConfigError(
+                f"{self.source}: field {what!r}: states must be [e_y, e_x, p_y, p_x] lists of finite numbers"
+            )
         bad_e = np.flatnonzero(self.loop_phase(arr[:, :2]) < 0)
         if bad_e.size:
             i = int(bad_e[0])
@@ -168,15 +170,21 @@ class RLTask:
             return self.s0[None, :].copy()
         if kind == "handpicked":
             if len(self.handpicked_states) == 0:
-                raise RLConfigError(f"{self.source}: no 'handpicked_states' in this task; use --states fixed or generalized")
+                raise RLConfigError(
+                    f"{self.source}: no 'handpicked_states' in this task; use --states fixed or generalized"
+                )
             return self.handpicked_states.copy()
         if kind == "generalized":
-            return generalized_states(self, self.generalized_count, self.generalized_seed, self.generalized_positions)
+            return generalized_states(
+                self, self.generalized_count, self.generalized_seed, self.generalized_positions
+            )
         raise RLConfigError(f"states {kind!r}: must be one of {', '.join(STATE_KINDS)}")
 
     def test_states_for(self, kind: str) -> np.ndarray:
         """Test states of a set-up: ``s0`` for fixed / hand-picked (thesis 5.2.1), else the list."""
-        return self.s0[None, :].copy() if kind in ("fixed", "handpicked") else self.test_states.copy()
+        return (
+            self.s0[None, :].copy() if kind in ("fixed", "handpicked") else self.test_states.copy()
+        )
 
 
 def _get(data: dict, key: str, kind, source: str, default=None):
@@ -202,7 +210,9 @@ def resolve_task_path(spec: str | Path) -> Path:
     builtin = scenarios_dir() / "rl" / f"{spec}.toml"
     if not builtin.exists():
         known = ", ".join(sorted(q.stem for q in (scenarios_dir() / "rl").glob("*.toml")))
-        raise RLConfigError(f"unknown RL task {str(spec)!r}: built-in tasks are {known}; or give a path to a .toml file")
+        raise RLConfigError(
+            f"unknown RL task {str(spec)!r}: built-in tasks are {known}; or give a path to a .toml file"
+        )
     return builtin
 
 
@@ -217,7 +227,9 @@ def load_rl_config(spec: str | Path) -> RLTask:
     return parse_rl_config(data, source, default_name=path.stem, base_dir=path.parent)
 
 
-def parse_rl_config(data: dict, source: str = "<task>", default_name: str = "task", base_dir: Path | None = None) -> RLTask:
+def parse_rl_config(
+    data: dict, source: str = "<task>", default_name: str = "task", base_dir: Path | None = None
+) -> RLTask:
     """Validate a task given as a dict (the parsed TOML); see the module docstring."""
     map_spec = _get(data, "map", str, source)
     if base_dir is not None and map_spec.endswith(".toml") and not Path(map_spec).is_absolute():
@@ -236,14 +248,18 @@ def parse_rl_config(data: dict, source: str = "<task>", default_name: str = "tas
     known = {f.name for f in fields(Hyperparameters)}
     extra = sorted(set(hp_data) - known)
     if extra:
-        raise RLConfigError(f"{source}: field 'hyperparameters.{extra[0]}': unknown (known: {', '.join(sorted(known))})")
+        raise RLConfigError(
+            f"{source}: field 'hyperparameters.{extra[0]}': unknown (known: {', '.join(sorted(known))})"
+        )
     try:
         hp = Hyperparameters(**hp_data).validate(source)
     except TypeError as exc:
         raise RLConfigError(f"{source}: hyperparameters: {exc}") from None
     positions = _get(gen, "positions", str, source, default="continuous")
     if positions not in POSITION_KINDS:
-        raise RLConfigError(f"{source}: field 'generalized.positions' = {positions!r}: must be one of {', '.join(POSITION_KINDS)}")
+        raise RLConfigError(
+            f"{source}: field 'generalized.positions' = {positions!r}: must be one of {', '.join(POSITION_KINDS)}"
+        )
     loop = data.get("loop")
     task = RLTask(
         name=str(data.get("name", default_name)),
@@ -254,7 +270,9 @@ def parse_rl_config(data: dict, source: str = "<task>", default_name: str = "tas
         loop=loop,
         s0=np.asarray(data.get("s0", []), dtype=np.float64).reshape(-1),
         test_states=np.asarray(data.get("test_states", []), dtype=np.float64).reshape(-1, 4),
-        handpicked_states=np.asarray(data.get("handpicked_states", []), dtype=np.float64).reshape(-1, 4),
+        handpicked_states=np.asarray(data.get("handpicked_states", []), dtype=np.float64).reshape(
+            -1, 4
+        ),
         generalized_count=_get(gen, "states", int, source, default=100),
         generalized_positions=positions,
         generalized_seed=_get(gen, "seed", int, source, default=0),
@@ -274,18 +292,25 @@ def validate_task(task: RLTask) -> RLTask:
     except PolicyError as exc:
         raise RLConfigError(str(exc)) from None
     if task.s0.shape != (4,):
-        raise RLConfigError(f"{task.source}: field 's0' = {task.s0.tolist()}: must be [e_y, e_x, p_y, p_x]")
+        raise RLConfigError(
+            f"{task.source}: field 's0' = {task.s0.tolist()}: must be [e_y, e_x, p_y, p_x]"
+        )
     task.check_states(task.s0[None], "s0")
     if len(task.test_states) == 0:
         raise RLConfigError(f"{task.source}: field 'test_states': at least one state is needed")
     task.check_states(task.test_states, "test_states")
     if len(task.handpicked_states):
         task.check_states(task.handpicked_states, "handpicked_states")
-    for key, value in (("generalized.states", task.generalized_count), ("evaluation.states", task.evaluation_count)):
+    for key, value in (
+        ("generalized.states", task.generalized_count),
+        ("evaluation.states", task.evaluation_count),
+    ):
         if value < 1:
             raise RLConfigError(f"{task.source}: field {key!r} = {value}: must be >= 1")
     if task.evaluation_distance <= 0:
-        raise RLConfigError(f"{task.source}: field 'evaluation.max_distance' = {task.evaluation_distance}: must be > 0")
+        raise RLConfigError(
+            f"{task.source}: field 'evaluation.max_distance' = {task.evaluation_distance}: must be > 0"
+        )
     return task
 
 
@@ -305,7 +330,9 @@ def _loop_evaders(task: RLTask, rng: np.random.Generator, n: int) -> np.ndarray:
     return centres[rng.integers(0, len(centres), size=n)]
 
 
-def generalized_states(task: RLTask, n: int, seed: int, positions: str = "continuous") -> np.ndarray:
+def generalized_states(
+    task: RLTask, n: int, seed: int, positions: str = "continuous"
+) -> np.ndarray:
     """``n`` random training states (see the module docstring), float64 ``(n, 4)``."""
     if positions not in POSITION_KINDS:
         raise RLConfigError(f"positions {positions!r}: must be one of {', '.join(POSITION_KINDS)}")
@@ -328,8 +355,13 @@ def generalized_states(task: RLTask, n: int, seed: int, positions: str = "contin
     raise RLConfigError(f"{task.source}: could not draw {n} visible training states")
 
 
-def evaluation_states(task: RLTask, n: int | None = None, seed: int | None = None, max_distance: float | None = None,
-                      positions: str = "continuous") -> np.ndarray:
+def evaluation_states(
+    task: RLTask,
+    n: int | None = None,
+    seed: int | None = None,
+    max_distance: float | None = None,
+    positions: str = "continuous",
+) -> np.ndarray:
     """The complementary evaluation states (thesis Figs. 5.14 / 5.25), float64 ``(n, 4)``.
 
     Defaults come from the task's ``[evaluation]`` table. ``continuous``: pursuer uniform in the

@@ -49,8 +49,10 @@ def time_in_view(escape: np.ndarray, cap: int) -> np.ndarray:
 
 def loop_evader(task: RLTask):
     """The task's loop evader as a :class:`~pe_game.policies.Policy`."""
-    return make_policy({"kind": "loop", "loop": task.loop}, PolicyContext("evader", task.game.map, task.res,
-                                                                          source=task.source))
+    return make_policy(
+        {"kind": "loop", "loop": task.loop},
+        PolicyContext("evader", task.game.map, task.res, source=task.source),
+    )
 
 
 def play_pursuer(task: RLTask, pursuer, states: np.ndarray, seed: int = 0) -> np.ndarray:
@@ -60,7 +62,9 @@ def play_pursuer(task: RLTask, pursuer, states: np.ndarray, seed: int = 0) -> np
     return time_in_view(res.escape, task.cap)
 
 
-def pursuer_from_checkpoint(task: RLTask, path: str | Path, kind: str = "rl", name: str | None = None):
+def pursuer_from_checkpoint(
+    task: RLTask, path: str | Path, kind: str = "rl", name: str | None = None
+):
     """A checkpointed pursuer through the policy registry (kind ``rl`` or ``smp``)."""
     spec = {"kind": kind, "checkpoint": str(path)}
     if name is not None and kind == "rl":
@@ -73,20 +77,34 @@ def stats(values: np.ndarray, cap: int) -> dict:
     v = np.asarray(values, dtype=np.float64)
     q1, med, q3 = np.percentile(v, [25, 50, 75])
     return {
-        "mean": round(float(v.mean()), 3), "std": round(float(v.std()), 3), "median": float(med),
-        "q1": float(q1), "q3": float(q3), "min": float(v.min()), "max": float(v.max()),
-        "at_cap": int((v >= cap).sum()), "games": len(v),
+        "mean": round(float(v.mean()), 3),
+        "std": round(float(v.std()), 3),
+        "median": float(med),
+        "q1": float(q1),
+        "q3": float(q3),
+        "min": float(v.min()),
+        "max": float(v.max()),
+        "at_cap": int((v >= cap).sum()),
+        "games": len(v),
         "histogram": np.bincount(v.astype(np.int64), minlength=cap + 1).tolist(),
     }
 
 
-def evaluate(task: RLTask, pursuers: dict, states: np.ndarray, with_dmp: bool = True, with_ceiling: bool = True) -> dict:
+def evaluate(
+    task: RLTask,
+    pursuers: dict,
+    states: np.ndarray,
+    with_dmp: bool = True,
+    with_ceiling: bool = True,
+) -> dict:
     """Scores per policy name (``{name: int64 (N,)}``), plus ``DMP`` and ``ceiling`` if asked."""
     out = {}
     for name, pol in pursuers.items():
         out[name] = play_pursuer(task, pol, states)
     if with_dmp:
-        out["DMP"] = play_pursuer(task, make_policy("dmp", PolicyContext("pursuer", task.game.map, task.res)), states)
+        out["DMP"] = play_pursuer(
+            task, make_policy("dmp", PolicyContext("pursuer", task.game.map, task.res)), states
+        )
     if with_ceiling:
         out["ceiling"] = loop_ceiling(task, states)
     return out
@@ -96,10 +114,20 @@ def report(task: RLTask, scores: dict, states: np.ndarray, positions: str) -> di
     """The JSON-able evaluation report of one state set."""
     thesis = task.thesis.get("mean_escape", {})
     return {
-        "task": task.name, "map": task.game.map.name, "map_digest": task.map_digest, "res": task.res, "cap": task.cap,
-        "positions": positions, "states": len(states), "max_distance": task.evaluation_distance,
-        "seed": task.evaluation_seed, "score": "time steps in view, capped (thesis chapter-5 escape length)",
-        "policies": {name: stats(v, task.cap) | {"thesis_mean": thesis.get(name)} for name, v in scores.items()},
+        "task": task.name,
+        "map": task.game.map.name,
+        "map_digest": task.map_digest,
+        "res": task.res,
+        "cap": task.cap,
+        "positions": positions,
+        "states": len(states),
+        "max_distance": task.evaluation_distance,
+        "seed": task.evaluation_seed,
+        "score": "time steps in view, capped (thesis chapter-5 escape length)",
+        "policies": {
+            name: stats(v, task.cap) | {"thesis_mean": thesis.get(name)}
+            for name, v in scores.items()
+        },
     }
 
 
@@ -117,8 +145,10 @@ def markdown(rep: dict) -> str:
     ]
     for name, s in rep["policies"].items():
         tm = "" if s.get("thesis_mean") is None else f"{s['thesis_mean']:.2f}"
-        lines.append(f"| {name} | {s['mean']:.2f} | {tm} | {s['median']:.1f} | {s['q1']:.1f} | {s['q3']:.1f} | "
-                     f"{s['min']:.0f} | {s['max']:.0f} | {s['at_cap']} / {s['games']} |")
+        lines.append(
+            f"| {name} | {s['mean']:.2f} | {tm} | {s['median']:.1f} | {s['q1']:.1f} | {s['q3']:.1f} | "
+            f"{s['min']:.0f} | {s['max']:.0f} | {s['at_cap']} / {s['games']} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -183,7 +213,7 @@ def plots(rep: dict, scores: dict, out: Path, tag: str) -> list[Path]:
         cols = min(3, len(others))
         rows = -(-len(others) // cols)
         fig, axes = plt.subplots(rows, cols, figsize=(4.5 * cols, 3.5 * rows), squeeze=False)
-        for ax in axes.flat[len(others):]:
+        for ax in axes.flat[len(others) :]:
             ax.set_visible(False)
         for ax, n in zip(axes.flat, others, strict=False):
             ax.hist([scores[n], scores["MRMP"]], bins=bins, label=[n, "MRMP"])
@@ -195,7 +225,9 @@ def plots(rep: dict, scores: dict, out: Path, tag: str) -> list[Path]:
     return written
 
 
-def write_scenarios(task: RLTask, folder: Path, checkpoints: dict[str, tuple[str, str]], positions: str) -> list[Path]:
+def write_scenarios(
+    task: RLTask, folder: Path, checkpoints: dict[str, tuple[str, str]], positions: str
+) -> list[Path]:
     """Scenario files for the pe-game scenario runner: one per pursuer, states in a CSV file.
 
     ``checkpoints`` maps a policy name to ``(kind, path)``; the DMP pursuer is always added. The
@@ -205,7 +237,9 @@ def write_scenarios(task: RLTask, folder: Path, checkpoints: dict[str, tuple[str
     folder.mkdir(parents=True, exist_ok=True)
     states = evaluation_states(task, positions=positions)
     csv_path = folder / f"eval-{positions}.csv"
-    csv_path.write_text("e_y,e_x,p_y,p_x\n" + "".join(",".join(f"{v:.12g}" for v in row) + "\n" for row in states))
+    csv_path.write_text(
+        "e_y,e_x,p_y,p_x\n" + "".join(",".join(f"{v:.12g}" for v in row) + "\n" for row in states)
+    )
     loop = json.dumps(task.loop)
     written = [csv_path]
     specs = dict(checkpoints) | {"DMP": ("dmp", "")}
@@ -213,8 +247,8 @@ def write_scenarios(task: RLTask, folder: Path, checkpoints: dict[str, tuple[str
         rel = os.path.relpath(Path(path).resolve(), folder.resolve()) if path else ""
         pursuer = f'kind = "{kind}"' + (f'\ncheckpoint = "{rel}"' if path else "")
         text = (
-            f'# {task.name}: {name} pursuer vs the loop evader, thesis complementary evaluation ({positions} states).\n'
-            f'# Written by learners.rl_eval --write-scenarios; the states are {csv_path.name}.\n'
+            f"# {task.name}: {name} pursuer vs the loop evader, thesis complementary evaluation ({positions} states).\n"
+            f"# Written by learners.rl_eval --write-scenarios; the states are {csv_path.name}.\n"
             f'name = "{task.name}-rl-{name.lower()}-{positions}"\n'
             f'description = "{name} pursuer vs loop evader from {len(states)} states within distance {task.evaluation_distance}"\n'
             f'map = "{task.game.map.name}"\nres = {task.res}\nhorizon = {task.cap}\ngames = {len(states)}\nseed = 0\n\n'
@@ -228,20 +262,38 @@ def write_scenarios(task: RLTask, folder: Path, checkpoints: dict[str, tuple[str
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m learners.rl_eval", description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m learners.rl_eval",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("task", help="RL task: env1, env3 or a task .toml path")
     parser.add_argument("--smp", type=Path, help="SMP pursuer checkpoint (kind smp)")
     for name in ("rmp", "irmp", "mrmp"):
         parser.add_argument(f"--{name}", type=Path, help=f"{name.upper()} checkpoint (kind rl)")
-    parser.add_argument("--policy", action="append", default=[], metavar="NAME=PATH",
-                        help="extra RL checkpoint to evaluate (repeatable), e.g. best=runs/rl/env1/.../best.safetensors")
-    parser.add_argument("--positions", default="both", choices=("continuous", "cells", "both"),
-                        help="evaluation state set (default both)")
-    parser.add_argument("--states", type=int, help="number of evaluation states (default: the task's)")
+    parser.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        metavar="NAME=PATH",
+        help="extra RL checkpoint to evaluate (repeatable), e.g. best=runs/rl/env1/.../best.safetensors",
+    )
+    parser.add_argument(
+        "--positions",
+        default="both",
+        choices=("continuous", "cells", "both"),
+        help="evaluation state set (default both)",
+    )
+    parser.add_argument(
+        "--states", type=int, help="number of evaluation states (default: the task's)"
+    )
     parser.add_argument("--out", type=Path, help="report folder (default runs/rl/TASK/eval)")
-    parser.add_argument("--write-scenarios", type=Path, metavar="DIR",
-                        help="also write scenario files (and the states CSV) for the pe-game scenario runner into DIR")
+    parser.add_argument(
+        "--write-scenarios",
+        type=Path,
+        metavar="DIR",
+        help="also write scenario files (and the states CSV) for the pe-game scenario runner into DIR",
+    )
     args = parser.parse_args(argv)
     try:
         task = load_rl_config(args.task)
@@ -260,7 +312,10 @@ def main(argv: list[str] | None = None) -> int:
                 raise RLConfigError(f"--policy {item!r}: expected NAME=PATH")
             n, p = item.split("=", 1)
             ckpts[n] = ("rl", p)
-        pursuers = {n: pursuer_from_checkpoint(task, p, kind, None if kind == "smp" else n) for n, (kind, p) in ckpts.items()}
+        pursuers = {
+            n: pursuer_from_checkpoint(task, p, kind, None if kind == "smp" else n)
+            for n, (kind, p) in ckpts.items()
+        }
         out = args.out or Path("runs") / "rl" / task.name / "eval"
         out.mkdir(parents=True, exist_ok=True)
         sets = ("continuous", "cells") if args.positions == "both" else (args.positions,)

@@ -118,21 +118,39 @@ def test_loss_and_gradient_by_hand():
 def test_tiny_episode_rewards_returns_loss(env1):
     """s0 with a pursuer that stays in its corner: in view after steps 1, 2, lost at step 3."""
     env = LoopEpisodes(env1)
-    roll = collect(env, env1.s0[None], lambda o, m: (np.zeros(len(o), dtype=np.int64), np.ones(len(o)), np.zeros(len(o), bool)))
+    roll = collect(
+        env,
+        env1.s0[None],
+        lambda o, m: (np.zeros(len(o), dtype=np.int64), np.ones(len(o)), np.zeros(len(o), bool)),
+    )
     assert roll.reward.tolist() == [[1.0, 1.0, 0.0]]
-    assert roll.obs[0, 0].tolist() == [2.5, 1.5, 0.5, 0.5]  # evader already moved to the next loop cell
+    assert roll.obs[0, 0].tolist() == [
+        2.5,
+        1.5,
+        0.5,
+        0.5,
+    ]  # evader already moved to the next loop cell
     G = discounted_returns(roll.reward, 0.99)
     assert G.tolist()[0] == pytest.approx([1.99, 1.0, 0.0])
     # the same game through pe_game.game.play: escape at step 3 = time in view 2
-    res = play(env1.game, make_policy({"kind": "loop", "loop": env1.loop}, PolicyContext("evader", env1.game.map, 1)),
-               StayPolicy(), env1.s0[None, :2], env1.s0[None, 2:], env1.cap)
+    res = play(
+        env1.game,
+        make_policy({"kind": "loop", "loop": env1.loop}, PolicyContext("evader", env1.game.map, 1)),
+        StayPolicy(),
+        env1.s0[None, :2],
+        env1.s0[None, 2:],
+        env1.cap,
+    )
     assert res.escape.tolist() == [3] and time_in_view(res.escape, env1.cap).tolist() == [2]
     # loss of a uniform policy over the legal moves (stay, right, down at the corner): log(1/3)
     net = torch.nn.Linear(4, 5)
     torch.nn.init.zeros_(net.weight)
     torch.nn.init.zeros_(net.bias)
     dist = make_actor(net).get_dist(
-        __import__("tensordict").TensorDict(observation=roll.obs[0], action_mask=roll.mask[0], batch_size=[3]))
+        __import__("tensordict").TensorDict(
+            observation=roll.obs[0], action_mask=roll.mask[0], batch_size=[3]
+        )
+    )
     lp = dist.log_prob(roll.action[0])[None]
     assert lp[0].tolist() == pytest.approx([math.log(1 / 3)] * 3)
     assert reinforce_loss(lp, G, roll.valid).item() == pytest.approx(-math.log(1 / 3) * 2.99)
@@ -156,7 +174,9 @@ def test_ceiling_on_cells_is_played_exactly_and_bounds_others(env1, env3):
         states = evaluation_states(task, n=n, seed=5, positions="cells")
         ceil = loop_ceiling(task, states)
         assert play_pursuer(task, CeilingPolicy(task), states).tolist() == ceil.tolist()
-        dmp = play_pursuer(task, make_policy("dmp", PolicyContext("pursuer", task.game.map, 1)), states)
+        dmp = play_pursuer(
+            task, make_policy("dmp", PolicyContext("pursuer", task.game.map, 1)), states
+        )
         rnd = play_pursuer(task, NetPolicy(_net(1)), states)
         assert (ceil >= dmp).all() and (ceil >= rnd).all() and (ceil <= task.cap).all()
 
@@ -166,7 +186,9 @@ def test_ceiling_values(env1, env3):
     # and nothing does better
     assert loop_ceiling(env1, env1.test_states).tolist() == [33, 33, 8, 8, 5, 33]
     dmp = make_policy("dmp", PolicyContext("pursuer", env1.game.map, 1))
-    assert play_pursuer(env1, dmp, env1.test_states).mean() == pytest.approx(env1.thesis["dmp_test_mean"])
+    assert play_pursuer(env1, dmp, env1.test_states).mean() == pytest.approx(
+        env1.thesis["dmp_test_mean"]
+    )
     assert loop_ceiling(env3, env3.test_states).tolist() == [101] * 7
     # every hand-picked state can be kept in view to the cap (the documented choice)
     assert (loop_ceiling(env1, env1.handpicked_states) == env1.cap).all()
@@ -178,7 +200,11 @@ def test_ceiling_values(env1, env3):
 def test_ceiling_continuous_bounds_play(env1):
     states = evaluation_states(env1, n=40, seed=9)
     ceil = loop_ceiling(env1, states)
-    for pol in (NetPolicy(_net(2)), make_policy("dmp", PolicyContext("pursuer", env1.game.map, 1)), StayPolicy()):
+    for pol in (
+        NetPolicy(_net(2)),
+        make_policy("dmp", PolicyContext("pursuer", env1.game.map, 1)),
+        StayPolicy(),
+    ):
         assert (play_pursuer(env1, pol, states) <= ceil).all()
 
 
@@ -201,7 +227,9 @@ def test_alg5_with_eps_one_plays_the_master(env1):
     master = make_policy("dmp", PolicyContext("pursuer", env1.game.map, 1))
     states = evaluation_states(env1, n=30, seed=2)
     rng = np.random.default_rng(0)
-    roll = collect(LoopEpisodes(env1), states, Behaviour("mrmp", make_actor(_net(3)), np.ones(30), rng, master))
+    roll = collect(
+        LoopEpisodes(env1), states, Behaviour("mrmp", make_actor(_net(3)), np.ones(30), rng, master)
+    )
     v = roll.valid
     want = master.act(roll.obs[v].numpy(), roll.mask[v].numpy().astype(np.int8))
     assert roll.action[v].tolist() == want.tolist() and roll.other[v].all()
@@ -238,7 +266,9 @@ def test_alg4_starts_from_the_smp_weights(env1):
 
 @pytest.mark.parametrize("algo", ["rmp", "irmp", "mrmp"])
 def test_tiny_run_keeps_the_best_weights(env1, algo):
-    res = train(env1, _tiny(env1, episodes=60, algo=algo, seed=1), None, progress=False, smp_net=_net(4))
+    res = train(
+        env1, _tiny(env1, episodes=60, algo=algo, seed=1), None, progress=False, smp_net=_net(4)
+    )
     tests = [r["test_reward"] for r in res.curve]
     assert len(res.curve) == 5 and res.best_test == max(tests)
     assert tests.index(res.best_test) == res.best_update  # the first time the best was reached
@@ -248,7 +278,9 @@ def test_tiny_run_keeps_the_best_weights(env1, algo):
 
 def test_same_seed_same_curve(env1):
     def curve(seed):
-        res = train(env1, _tiny(env1, episodes=48, seed=seed, variants=("iw",)), None, progress=False)
+        res = train(
+            env1, _tiny(env1, episodes=48, seed=seed, variants=("iw",)), None, progress=False
+        )
         return [{k: v for k, v in r.items() if k != "seconds"} for r in res.curve]
 
     a, b = curve(3), curve(3)
@@ -259,7 +291,9 @@ def test_same_seed_same_curve(env1):
 def test_variants_run_and_change_the_update(env1):
     base = train(env1, _tiny(env1, episodes=24, seed=2), None, progress=False).curve
     for v in (("whiten",), ("baseline",), ("entropy",), ("iw", "whiten")):
-        other = train(env1, _tiny(env1, episodes=24, seed=2, variants=v), None, progress=False).curve
+        other = train(
+            env1, _tiny(env1, episodes=24, seed=2, variants=v), None, progress=False
+        ).curve
         assert other[0]["batch_reward"] == base[0]["batch_reward"]  # same first batch (same seed)
         assert other[0]["loss"] != base[0]["loss"]
 
@@ -274,7 +308,9 @@ def test_run_dir_checkpoint_resume_and_refusal(env1, tmp_path):
     assert part.interrupted and len(part.curve) == 3
     best_before = (tmp_path / "part" / "best.safetensors").read_bytes()
     net, meta = load_rl_checkpoint(tmp_path / "part" / "best.safetensors")
-    assert evaluate_greedy(env1, net, env1.test_states).mean() == pytest.approx(meta["best_test_reward"])
+    assert evaluate_greedy(env1, net, env1.test_states).mean() == pytest.approx(
+        meta["best_test_reward"]
+    )
     with pytest.raises(RunDirError, match="already holds this run"):
         train(env1, s, tmp_path / "part", progress=False)
     resumed = train(env1, s, tmp_path / "part", progress=False, resume=True)
@@ -289,7 +325,11 @@ def test_run_dir_checkpoint_resume_and_refusal(env1, tmp_path):
     assert summary["updates"] == 6 and summary["best_test_reward"] == full.best_test
     assert (tmp_path / "part" / "curve.png").stat().st_size > 1000
     meta = load_rl_checkpoint(tmp_path / "full" / "best.safetensors")[1]
-    assert meta["map_digest"] == env1.map_digest and meta["agent"] == "pursuer" and meta["algo"] == "rmp"
+    assert (
+        meta["map_digest"] == env1.map_digest
+        and meta["agent"] == "pursuer"
+        and meta["algo"] == "rmp"
+    )
     assert meta["settings"]["hyper"]["batch_size"] == 12 and meta["res"] == 1
     with pytest.raises(RunDirError, match="different run"):
         train(env1, replace(s, algo="mrmp", master="dmp"), tmp_path / "full", progress=False)
@@ -302,22 +342,46 @@ def test_rl_policy_kind_and_smp_for_another_map(env1, env3, tmp_path):
 
     res = train(env1, _tiny(env1, episodes=24), tmp_path / "run", progress=False)
     ckpt = tmp_path / "run" / "best.safetensors"
-    pol = make_policy({"kind": "rl", "checkpoint": str(ckpt)}, PolicyContext("pursuer", env1.game.map, 1))
+    pol = make_policy(
+        {"kind": "rl", "checkpoint": str(ckpt)}, PolicyContext("pursuer", env1.game.map, 1)
+    )
     states = evaluation_states(env1, n=20, seed=1)
-    assert play_pursuer(env1, pol, states).tolist() == evaluate_greedy(env1, res.net, states).astype(int).tolist()
+    assert (
+        play_pursuer(env1, pol, states).tolist()
+        == evaluate_greedy(env1, res.net, states).astype(int).tolist()
+    )
     with pytest.raises(PolicyError, match="map_digest"):
-        make_policy({"kind": "rl", "checkpoint": str(ckpt)}, PolicyContext("pursuer", env3.game.map, 1))
+        make_policy(
+            {"kind": "rl", "checkpoint": str(ckpt)}, PolicyContext("pursuer", env3.game.map, 1)
+        )
     with pytest.raises(PolicyError, match="pursuer only"):
-        make_policy({"kind": "rl", "checkpoint": str(ckpt)}, PolicyContext("evader", env1.game.map, 1))
+        make_policy(
+            {"kind": "rl", "checkpoint": str(ckpt)}, PolicyContext("evader", env1.game.map, 1)
+        )
     # an SMP pursuer trained on env3 cannot initialise or guide an env1 run
     smp3 = tmp_path / "smp3.safetensors"
-    save_checkpoint(smp3, _net(0), {"map": "env3", "map_digest": env3.map_digest, "res": 1, "rule": "thesis",
-                                    "pursuer_stay": True, "agent": "pursuer"})
+    save_checkpoint(
+        smp3,
+        _net(0),
+        {
+            "map": "env3",
+            "map_digest": env3.map_digest,
+            "res": 1,
+            "rule": "thesis",
+            "pursuer_stay": True,
+            "agent": "pursuer",
+        },
+    )
     for algo in ("irmp", "mrmp"):
         with pytest.raises(CheckpointError, match="map_digest"):
             train(env1, _tiny(env1, algo=algo, smp=str(smp3)), None, progress=False)
     with pytest.raises(RLConfigError, match="not found"):
-        train(env1, _tiny(env1, algo="irmp", smp=str(tmp_path / "missing.safetensors")), None, progress=False)
+        train(
+            env1,
+            _tiny(env1, algo="irmp", smp=str(tmp_path / "missing.safetensors")),
+            None,
+            progress=False,
+        )
 
 
 # -- bad input ---------------------------------------------------------------------------------------
@@ -344,7 +408,12 @@ def test_bad_loops_and_states(env1):
 def test_batch_larger_than_training_set(env1):
     with pytest.raises(RLConfigError, match="larger than the 12 handpicked"):
         train(env1, _tiny(env1, batch=13, states="handpicked"), None, progress=False)
-    ok = train(env1, _tiny(env1, episodes=13, batch=13, states="handpicked", sampling="with"), None, progress=False)
+    ok = train(
+        env1,
+        _tiny(env1, episodes=13, batch=13, states="handpicked", sampling="with"),
+        None,
+        progress=False,
+    )
     assert len(ok.curve) == 1
     with pytest.raises(RLConfigError, match="variant 'ppo2'"):
         train(env1, _tiny(env1, variants=("ppo2",)), None, progress=False)
@@ -354,15 +423,64 @@ def test_cli_train_rl_smoke(tmp_path, capsys):
     from pe_game.cli import main
 
     out = tmp_path / "run"
-    argv = ["train", "rl", "env1", "--algo", "rmp", "--episodes", "24", "--out", str(out), "--no-progress"]
+    argv = [
+        "train",
+        "rl",
+        "env1",
+        "--algo",
+        "rmp",
+        "--episodes",
+        "24",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     assert main(argv) == 0
-    assert {"run.json", "train.csv", "curve.png", "best.safetensors", "summary.json"} <= {p.name for p in out.iterdir()}
-    assert main(["train", "rl", "env1", "--algo", "mrmp", "--master", "dmp", "--episodes", "24", "--out", str(out),
-                 "--no-progress"]) == 2
+    assert {"run.json", "train.csv", "curve.png", "best.safetensors", "summary.json"} <= {
+        p.name for p in out.iterdir()
+    }
+    assert (
+        main(
+            [
+                "train",
+                "rl",
+                "env1",
+                "--algo",
+                "mrmp",
+                "--master",
+                "dmp",
+                "--episodes",
+                "24",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
     assert "different run" in capsys.readouterr().err
     assert main(argv + ["--resume"]) == 0
-    assert main(["train", "rl", "env1", "--algo", "rmp", "--states", "handpicked", "--batch-size", "20",
-                 "--episodes", "40", "--no-progress", "--out", str(tmp_path / "x")]) == 2
+    assert (
+        main(
+            [
+                "train",
+                "rl",
+                "env1",
+                "--algo",
+                "rmp",
+                "--states",
+                "handpicked",
+                "--batch-size",
+                "20",
+                "--episodes",
+                "40",
+                "--no-progress",
+                "--out",
+                str(tmp_path / "x"),
+            ]
+        )
+        == 2
+    )
     assert "without replacement" in capsys.readouterr().err
 
 
@@ -405,8 +523,24 @@ def test_rl_eval_report_and_scenarios(env1, tmp_path):
     train(env1, _tiny(env1, episodes=24), tmp_path / "run", progress=False)
     ckpt = tmp_path / "run" / "best.safetensors"
     out = tmp_path / "eval"
-    assert main(["env1", "--rmp", str(ckpt), "--policy", f"other={ckpt}", "--states", "20", "--out", str(out),
-                 "--write-scenarios", str(tmp_path / "scn")]) == 0
+    assert (
+        main(
+            [
+                "env1",
+                "--rmp",
+                str(ckpt),
+                "--policy",
+                f"other={ckpt}",
+                "--states",
+                "20",
+                "--out",
+                str(out),
+                "--write-scenarios",
+                str(tmp_path / "scn"),
+            ]
+        )
+        == 0
+    )
     rep = json.loads((out / "evaluation-cells.json").read_text())
     assert set(rep["policies"]) == {"RMP", "other", "DMP", "ceiling"}
     assert rep["policies"]["RMP"] == rep["policies"]["other"] | {"thesis_mean": 13.51}
@@ -421,8 +555,13 @@ def test_rl_eval_report_and_scenarios(env1, tmp_path):
     res = run_scenario(load_scenario(tmp_path / "scn" / "rmp-cells.toml"))
     states = evaluation_states(env1, n=20, positions="cells")
     assert np.allclose(res.initial, states)
-    mine = play_pursuer(env1, make_policy({"kind": "rl", "checkpoint": str(ckpt)},
-                                          PolicyContext("pursuer", env1.game.map, 1)), states)
+    mine = play_pursuer(
+        env1,
+        make_policy(
+            {"kind": "rl", "checkpoint": str(ckpt)}, PolicyContext("pursuer", env1.game.map, 1)
+        ),
+        states,
+    )
     assert time_in_view(res.escape, env1.cap).tolist() == mine.tolist()
 
 
@@ -438,7 +577,9 @@ def test_select_states_join_the_test_states(env1):
     from learners.reinforce import SELECT_SEED_OFFSET
 
     res = train(env1, _tiny(env1, episodes=24, select_states=10), None, progress=False)
-    extra = evaluation_states(env1, n=10, seed=SELECT_SEED_OFFSET + env1.evaluation_seed, positions="cells")
+    extra = evaluation_states(
+        env1, n=10, seed=SELECT_SEED_OFFSET + env1.evaluation_seed, positions="cells"
+    )
     both = np.concatenate([env1.test_states, extra])
     assert evaluate_greedy(env1, res.net, both).mean() == pytest.approx(res.best_test)
 
