@@ -715,6 +715,39 @@ def settings_from_dict(d: dict) -> Settings:
     return Settings(**d)
 
 
+#: Our best variant (from the RL sweep on env1 and env3; not the thesis' algorithm): Algorithm 3's
+#: set-up (random init, generalized states) trained with torchrl's ClipPPOLoss plus an entropy
+#: bonus, relative inputs, no epsilon exploration (PPO samples from its own policy), learning rate
+#: 3e-4, batches of 64 episodes, 32000 episodes, and 200 extra random continuous states (never the
+#: evaluation ones) joining the test states that select the best weights. The CLI's
+#: ``--preset best`` applies the same values.
+BEST_VARIANT: dict = {
+    "algo": "rmp",
+    "states": "generalized",
+    "variants": ("entropy", "ppo"),
+    "inputs": "relative",
+    "hyper": {"episodes": 32000, "batch_size": 64, "alpha": 3e-4, "eps_max": 0.0, "eps_min": 0.0},
+    "select_states": 200,
+    "select_positions": "continuous",
+}
+
+
+def best_variant_settings(task: RLTask, seed: int = 0) -> Settings:
+    """:data:`BEST_VARIANT` on ``task`` (other hyperparameters: the task's)."""
+    b = BEST_VARIANT
+    arch = Settings().arch | {"inputs": b["inputs"]}
+    return Settings(
+        algo=b["algo"],
+        states=b["states"],
+        hyper=replace(task.hyperparameters, **b["hyper"]),
+        seed=seed,
+        variants=tuple(b["variants"]),
+        arch=arch,
+        select_states=b["select_states"],
+        select_positions=b["select_positions"],
+    ).validate()
+
+
 @dataclass
 class TrainResult:
     """Outcome of :func:`train`. ``net`` holds the best weights (the RMP / IRMP / MRMP)."""

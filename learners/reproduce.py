@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import platform
 import time
 from dataclasses import dataclass, field
@@ -41,10 +42,13 @@ class Budget:
     name: str
     pairs: tuple[tuple[str, int], ...]
     smp_epochs: int
-    smp_patience: int | None
+    smp_patience: int | str | None
     smp_batch: int
+    smp_max_steps: dict = field(default_factory=dict)  # res -> most gradient steps (None = no cap)
+    smp_thesis_optimizer: bool = False  # each network's optimiser from thesis Table 4.5 / C.1
     rl_episodes: dict = field(default_factory=dict)  # map -> episodes (None = thesis)
     rl_maps: tuple[str, ...] = RL_MAPS
+    rl_best_variant: bool = False  # also train and evaluate our best variant (learners.reinforce)
     selfplay_iterations: int = 0
     selfplay_maps: tuple[str, ...] = ()
     note: str = ""
@@ -70,15 +74,22 @@ FULL = Budget(
     name="full",
     pairs=tuple(THESIS_PAIRS),
     smp_epochs=1000,
-    smp_patience=100,
+    smp_patience="auto",
     smp_batch=256,
+    smp_max_steps={1: 15000, 2: 40000, 3: 40000},
+    smp_thesis_optimizer=True,
     rl_episodes={},
     rl_maps=RL_MAPS,
+    rl_best_variant=True,
     selfplay_iterations=20,
     selfplay_maps=("env1", "env3"),
-    note="every thesis map and resolution; SMPs: thesis architecture and optimiser, up to 1000 epochs "
-    "with early stopping after 100 epochs without a better validation accuracy; pursuer RL: thesis "
-    "episodes and hyperparameters (Tables 5.1, 5.5); self-play: 20 iterations on env1 and env3.",
+    note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
+    "network's thesis optimiser (Table 4.5 / C.1; Adam where the thesis gives none), up to 1000 epochs "
+    "and at most 15000 gradient steps at resolution 1 (about 2 minutes on one core) or 40000 above "
+    "(about 5 minutes; the thesis' own epoch counts would take up to 40 minutes per large network "
+    "here), early stopping after 100 epochs or 25000 steps without a better validation accuracy; "
+    "pursuer RL: thesis episodes and hyperparameters (Tables 5.1, 5.5), one seed, plus our best "
+    "variant (PPO + entropy, 32000 episodes); self-play: 20 iterations on env1 and env3.",
 )
 
 
@@ -93,8 +104,10 @@ def step_solve(out: Path, map: str, res: int) -> dict:
     return sol.summary()
 
 
-def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: int | None, batch: int,
-             seed: int = 0) -> dict:
+def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: int | str | None, batch: int,
+             seed: int = 0, max_steps: int | None = None, optimizer: str = "adam") -> dict:
+    """One SMP network; ``max_steps`` caps the epochs so that at most that many gradient steps run
+    (deterministic, unlike a wall-clock budget)."""
     import torch
 
     from learners.datasets import build_dataset
@@ -103,7 +116,10 @@ def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: i
 
     torch.set_num_threads(1)
     ds = build_dataset(solve(map, res), agent)
-    cfg = TrainConfig(epochs=epochs, patience=patience, batch_size=batch, seed=seed)
+    if max_steps is not None:
+        n_train = len(ds.labels) - math.ceil(0.2 * len(ds.labels))
+        epochs = max(1, min(epochs, max_steps // math.ceil(n_train / batch)))
+    cfg = TrainConfig(epochs=epochs, patience=patience, batch_size=batch, seed=seed, optimizer=optimizer)
     result = train_smp(ds, cfg)
     paths = write_outputs(result, out)
     summary = {k: v for k, v in result.summary.items() if k != "thesis"}
@@ -161,32 +177,40 @@ def step_exploit(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_
     return {"map": map, "res": res, "pairs": {k: v["metrics"] for k, v in rows.items()}}
 
 
-def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint: str, seed: int = 0) -> dict:
+def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint: str, seed: int = 0,
+            preset: str = "thesis") -> dict:
     """One pursuer-RL algorithm on the thesis task (generalized states), then the thesis'
-    complementary evaluation of SMP / this policy / DMP / the exact ceiling."""
+    complementary evaluation of SMP / this policy / DMP / the exact ceiling. ``preset="best"``
+    trains our best variant (:data:`learners.reinforce.BEST_VARIANT`) instead."""
     from dataclasses import replace
 
     import torch
 
-    from learners.reinforce import Settings, train
+    from learners.reinforce import Settings, best_variant_settings, train
     from learners.rl_config import load_rl_config
     from learners.rl_eval import evaluate, evaluation_states, pursuer_from_checkpoint
 
     torch.set_num_threads(1)
     task = load_rl_config(map)
-    hyper = task.hyperparameters if episodes is None else replace(task.hyperparameters, episodes=episodes)
-    settings = Settings(algo=algo, states="generalized", hyper=hyper, seed=seed, smp=smp_checkpoint)
+    if preset == "best":
+        settings = best_variant_settings(task, seed)
+        name = "best"
+    else:
+        hyper = task.hyperparameters if episodes is None else replace(task.hyperparameters, episodes=episodes)
+        settings = Settings(algo=algo, states="generalized", hyper=hyper, seed=seed, smp=smp_checkpoint)
+        name = algo.upper()
     result = train(task, settings, out / "run", overwrite=True, progress=False)
     best = out / "run" / "best.safetensors"
     pursuers = {"SMP": pursuer_from_checkpoint(task, smp_checkpoint, "smp"),
-                algo.upper(): pursuer_from_checkpoint(task, best, "rl", algo.upper())}
+                name: pursuer_from_checkpoint(task, best, "rl", name)}
     states = evaluation_states(task, positions="continuous")
     scores = evaluate(task, pursuers, states)
-    means = {name: float(v.mean()) for name, v in scores.items()}
-    return {"map": map, "algo": algo, "episodes": hyper.episodes, "batch_size": hyper.batch_size,
-            "train_seconds": round(result.seconds, 1), "best_test_reward": result.best_test,
-            "evaluation_states": len(states), "cap": task.cap, "means": means,
-            "thesis_means": dict(task.thesis.get("mean_escape", {})),
+    means = {k: float(v.mean()) for k, v in scores.items()}
+    hyper = settings.hyper
+    return {"map": map, "algo": algo, "name": name, "label": settings.label, "episodes": hyper.episodes,
+            "batch_size": hyper.batch_size, "train_seconds": round(result.seconds, 1),
+            "best_test_reward": result.best_test, "evaluation_states": len(states), "cap": task.cap,
+            "means": means, "thesis_means": dict(task.thesis.get("mean_escape", {})),
             "thesis_hours": task.thesis.get("training_hours", {}).get("generalized", {}).get(algo),
             "curve_png": str((out / "run" / "curve.png").resolve())}
 
@@ -206,6 +230,13 @@ def step_selfplay(out: Path, map: str, iterations: int, evader_checkpoint: str, 
             "curve_png": str((out / "run" / "curve.png").resolve())}
 
 
+def _thesis_optimizer(map: str, res: int, agent: str) -> str:
+    """The optimiser of thesis Table 4.5 / C.1 for this network (Adam where the thesis gives none)."""
+    from learners.smp import THESIS_TRAINING
+
+    return THESIS_TRAINING.get((map, res, agent), {}).get("optimizer", "adam")
+
+
 # -- the plan ------------------------------------------------------------------------------
 
 
@@ -217,9 +248,13 @@ def plan(budget: Budget, maps: list[str] | None) -> list[Step]:
         steps.append(Step(f"solve/{m}/res{r}", "learners.reproduce:step_solve", {"map": m, "res": r}))
     for m, r in pairs:
         for agent in ("evader", "pursuer"):
-            steps.append(Step(f"smp/{m}/res{r}/{agent}", "learners.reproduce:step_smp",
-                              {"map": m, "res": r, "agent": agent, "epochs": budget.smp_epochs,
-                               "patience": budget.smp_patience, "batch": budget.smp_batch},
+            kwargs = {"map": m, "res": r, "agent": agent, "epochs": budget.smp_epochs,
+                      "patience": budget.smp_patience, "batch": budget.smp_batch}
+            if budget.smp_max_steps.get(r) is not None:
+                kwargs["max_steps"] = budget.smp_max_steps[r]
+            if budget.smp_thesis_optimizer:
+                kwargs["optimizer"] = _thesis_optimizer(m, r, agent)
+            steps.append(Step(f"smp/{m}/res{r}/{agent}", "learners.reproduce:step_smp", kwargs,
                               deps=(f"solve/{m}/res{r}",)))
     return steps
 
@@ -241,6 +276,10 @@ def _checkpoint_steps(steps: list[Step], results: dict, budget: Budget, maps) ->
                     out.append(Step(f"rl/{m}/{algo}", "learners.reproduce:step_rl",
                                     {"map": m, "algo": algo, "episodes": budget.rl_episodes.get(m),
                                      "smp_checkpoint": pu}, (f"smp/{m}/res{r}/pursuer",)))
+                if budget.rl_best_variant:
+                    out.append(Step(f"rl/{m}/best", "learners.reproduce:step_rl",
+                                    {"map": m, "algo": "rmp", "episodes": None, "smp_checkpoint": pu,
+                                     "preset": "best"}, (f"smp/{m}/res{r}/pursuer",)))
             if m in budget.selfplay_maps and budget.selfplay_iterations:
                 out.append(Step(f"selfplay/{m}", "learners.reproduce:step_selfplay",
                                 {"map": m, "iterations": budget.selfplay_iterations,
@@ -354,11 +393,12 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
     for name, r in results.items():
         if not name.startswith("rl/"):
             continue
-        a = r["algo"].upper()
+        a = r.get("name", r["algo"].upper())
         ours = r["means"].get(a)
         thesis = r["thesis_means"].get(a)
         hours = r.get("thesis_hours")
-        rows.append({"map": r["map"], "algo": a, "episodes": r["episodes"], "train_s": r["train_seconds"],
+        shown = a if a != "best" else f"best variant ({r.get('label', 'rmp')})"
+        rows.append({"map": r["map"], "algo": shown, "episodes": r["episodes"], "train_s": r["train_seconds"],
                      "thesis_hours": hours,
                      "time_label": label(r["train_seconds"], hours * 3600 if hours else None, higher_is_better=False),
                      "mean": round(ours, 2) if ours is not None else None, "thesis_mean": thesis,

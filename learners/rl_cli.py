@@ -16,7 +16,14 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from learners.reinforce import ALGORITHMS, VARIANTS, Settings, default_smp_path, train
+from learners.reinforce import (
+    ALGORITHMS,
+    BEST_VARIANT,
+    VARIANTS,
+    Settings,
+    default_smp_path,
+    train,
+)
 from learners.rl_config import POSITION_KINDS, STATE_KINDS, load_rl_config, validate_task
 
 
@@ -162,6 +169,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--optimizer", default="adam", choices=("adam", "sgd"), help="optimiser (default adam)"
     )
+    parser.add_argument(
+        "--preset",
+        default="thesis",
+        choices=("thesis", "best"),
+        help="thesis (default): the thesis' algorithm and Table 5.1/5.5 values; best: our best "
+        "variant (needs --algo rmp): ppo + entropy, relative inputs, no epsilon, alpha 3e-4, "
+        "batch 64, 32000 episodes, --select-states 200 continuous; explicit options still win",
+    )
     parser.add_argument("--out", type=Path, help="run directory (default runs/rl/MAP/LABEL-sSEED)")
     parser.add_argument("--resume", action="store_true", help="continue the run held by --out")
     parser.add_argument("--overwrite", action="store_true", help="replace the run held by --out")
@@ -169,8 +184,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
+def apply_preset(args: argparse.Namespace) -> argparse.Namespace:
+    """``--preset best``: fill :data:`~learners.reinforce.BEST_VARIANT` into options left unset."""
+    if getattr(args, "preset", "thesis") != "best":
+        return args
+    if args.algo != BEST_VARIANT["algo"]:
+        raise SystemExit(f"--preset best is a variant of --algo {BEST_VARIANT['algo']}, not {args.algo}")
+    args = argparse.Namespace(**vars(args))
+    unset = {"variant": "", "inputs": "raw", "select_states": 0, "select_positions": "cells"}
+    given = {
+        "variant": ",".join(BEST_VARIANT["variants"]),
+        "inputs": BEST_VARIANT["inputs"],
+        "select_states": BEST_VARIANT["select_states"],
+        "select_positions": BEST_VARIANT["select_positions"],
+    }
+    for key, default in unset.items():
+        if getattr(args, key) == default:
+            setattr(args, key, given[key])
+    for key, value in BEST_VARIANT["hyper"].items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
+    return args
+
+
 def settings_from_args(args: argparse.Namespace, task) -> tuple:
-    """``(task, Settings)`` from parsed arguments (task overrides applied)."""
+    """``(task, Settings)`` from parsed arguments (task overrides and ``--preset`` applied)."""
+    args = apply_preset(args)
     overrides = {
         k: getattr(args, k)
         for k in ("episodes", "batch_size", "alpha", "gamma", "eps_max", "eps_min", "decay")
