@@ -49,6 +49,8 @@ class Budget:
     rl_episodes: dict = field(default_factory=dict)  # map -> episodes (None = thesis)
     rl_maps: tuple[str, ...] = RL_MAPS
     rl_best_variant: bool = False  # also train and evaluate our best variant (learners.reinforce)
+    smp_deploy_pairs: tuple[tuple[str, int], ...] = ()  # also the fit=all SMPs and their scenarios
+    optimal_pair_max_cells: int = 0  # exact-pair generalization reference where n <= this
     selfplay_iterations: int = 0
     selfplay_maps: tuple[str, ...] = ()
     note: str = ""
@@ -62,13 +64,16 @@ QUICK = Budget(
     smp_batch=256,
     rl_episodes={},
     rl_maps=("env1",),
+    smp_deploy_pairs=(("env1", 1),),
+    optimal_pair_max_cells=250,
     selfplay_iterations=20,
     selfplay_maps=("env1",),
     note="env1 at resolution 1 only (the other maps and resolutions are --full); SMPs: thesis "
     "architecture and optimiser (Adam, lr 1e-3, batch 256), up to 1000 epochs with early stopping after "
     "100 epochs without a better validation accuracy; pursuer RL on env1: thesis episodes (12000) and "
-    "hyperparameters (Table 5.1), generalized training states, one seed; self-play: 20 iterations "
-    "(the default run is 40).",
+    "hyperparameters (Table 5.1), generalized training states, one seed; deployment SMPs (fit on every "
+    "state, cosine learning rate, until every DMP decision is reproduced, at most 1000 epochs); "
+    "self-play: 20 iterations (the default run is 40).",
 )
 FULL = Budget(
     name="full",
@@ -81,6 +86,8 @@ FULL = Budget(
     rl_episodes={},
     rl_maps=RL_MAPS,
     rl_best_variant=True,
+    smp_deploy_pairs=(("env1", 1), ("env2", 1), ("env3", 1), ("env4", 1), ("env1", 2)),
+    optimal_pair_max_cells=250,
     selfplay_iterations=20,
     selfplay_maps=("env1", "env3"),
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
@@ -105,9 +112,11 @@ def step_solve(out: Path, map: str, res: int) -> dict:
 
 
 def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: int | str | None, batch: int,
-             seed: int = 0, max_steps: int | None = None, optimizer: str = "adam") -> dict:
+             seed: int = 0, max_steps: int | None = None, optimizer: str = "adam", fit: str = "train",
+             variants: tuple[str, ...] = ()) -> dict:
     """One SMP network; ``max_steps`` caps the epochs so that at most that many gradient steps run
-    (deterministic, unlike a wall-clock budget)."""
+    (deterministic, unlike a wall-clock budget). ``fit="all"`` is the deployment variant (every
+    state, until every DMP decision is reproduced)."""
     import torch
 
     from learners.datasets import build_dataset
@@ -117,9 +126,10 @@ def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: i
     torch.set_num_threads(1)
     ds = build_dataset(solve(map, res), agent)
     if max_steps is not None:
-        n_train = len(ds.labels) - math.ceil(0.2 * len(ds.labels))
+        n_train = len(ds.labels) - (0 if fit == "all" else math.ceil(0.2 * len(ds.labels)))
         epochs = max(1, min(epochs, max_steps // math.ceil(n_train / batch)))
-    cfg = TrainConfig(epochs=epochs, patience=patience, batch_size=batch, seed=seed, optimizer=optimizer)
+    cfg = TrainConfig(epochs=epochs, patience=patience, batch_size=batch, seed=seed, optimizer=optimizer,
+                      fit=fit, variants=tuple(variants))
     result = train_smp(ds, cfg)
     paths = write_outputs(result, out)
     summary = {k: v for k, v in result.summary.items() if k != "thesis"}
@@ -129,7 +139,11 @@ def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: i
     return summary
 
 
-def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str) -> dict:
+def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str,
+                   optimal_pair: bool = False, variant: str = "thesis SMPs") -> dict:
+    """The four thesis scenarios with these SMPs. ``optimal_pair`` also plays the generalization
+    states with the offset-exact DMPs (:mod:`pe_game.offset_game`): the Y+Z that optimal play in the
+    continuous game shows against the cell reference."""
     from pe_game.evaluate import run_scenario
     from pe_game.report import comparison_markdown, write_scenario_report
     from pe_game.resources import scenarios_dir
@@ -148,9 +162,14 @@ def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursue
         s = write_scenario_report(result, out / kind)
         s.pop("per_game", None)
         s["figures"] = {name: str((out / kind / f"{name}.png").resolve()) for name in ("confusion", "difference")}
+        if optimal_pair and plain.initial.get("mode") == "perturbed":
+            exact = {f"{agent}.{key}": value for agent in ("evader", "pursuer")
+                     for key, value in (("kind", "dmp"), ("offsets", "exact"))}
+            c = run_scenario(load_scenario(path, exact)).confusion()
+            s["optimal_pair"] = {"confusion": c, "off_diagonal": c["Y"] + c["Z"]}
         summaries[kind] = s
     write_text_atomic(out / "comparison.md", comparison_markdown(list(summaries.values())))
-    return {"map": map, "res": res, "scenarios": summaries}
+    return {"map": map, "res": res, "variant": variant, "scenarios": summaries}
 
 
 def step_exploit(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str) -> dict:
@@ -230,6 +249,13 @@ def step_selfplay(out: Path, map: str, iterations: int, evader_checkpoint: str, 
             "curve_png": str((out / "run" / "curve.png").resolve())}
 
 
+def _free_cells(map: str, res: int) -> int:
+    from pe_game.grid import Grid
+    from pe_game.maps import load_map
+
+    return Grid(load_map(map), res).n
+
+
 def _thesis_optimizer(map: str, res: int, agent: str) -> str:
     """The optimiser of thesis Table 4.5 / C.1 for this network (Adam where the thesis gives none)."""
     from learners.smp import THESIS_TRAINING
@@ -256,6 +282,17 @@ def plan(budget: Budget, maps: list[str] | None) -> list[Step]:
                 kwargs["optimizer"] = _thesis_optimizer(m, r, agent)
             steps.append(Step(f"smp/{m}/res{r}/{agent}", "learners.reproduce:step_smp", kwargs,
                               deps=(f"solve/{m}/res{r}",)))
+    for m, r in pairs:
+        if (m, r) not in budget.smp_deploy_pairs:
+            continue
+        for agent in ("evader", "pursuer"):
+            kwargs = {"map": m, "res": r, "agent": agent, "epochs": budget.smp_epochs,
+                      "patience": budget.smp_patience, "batch": budget.smp_batch, "fit": "all",
+                      "variants": ["cosine"]}
+            if budget.smp_max_steps.get(r) is not None:
+                kwargs["max_steps"] = budget.smp_max_steps[r]
+            steps.append(Step(f"smp-all/{m}/res{r}/{agent}", "learners.reproduce:step_smp", kwargs,
+                              deps=(f"solve/{m}/res{r}",)))
     return steps
 
 
@@ -268,7 +305,17 @@ def _checkpoint_steps(steps: list[Step], results: dict, budget: Budget, maps) ->
         pu = results[f"smp/{m}/res{r}/pursuer"]["checkpoint"]
         deps = (f"smp/{m}/res{r}/evader", f"smp/{m}/res{r}/pursuer")
         kwargs = {"map": m, "res": r, "evader_checkpoint": ev, "pursuer_checkpoint": pu}
-        out.append(Step(f"scenarios/{m}/res{r}", "learners.reproduce:step_scenarios", kwargs, deps))
+        scenario_kwargs = dict(kwargs)
+        if _free_cells(m, r) <= budget.optimal_pair_max_cells:
+            scenario_kwargs["optimal_pair"] = True
+        out.append(Step(f"scenarios/{m}/res{r}", "learners.reproduce:step_scenarios", scenario_kwargs, deps))
+        if (m, r) in budget.smp_deploy_pairs:
+            dev = results[f"smp-all/{m}/res{r}/evader"]["checkpoint"]
+            dpu = results[f"smp-all/{m}/res{r}/pursuer"]["checkpoint"]
+            out.append(Step(f"scenarios-all/{m}/res{r}", "learners.reproduce:step_scenarios",
+                            {"map": m, "res": r, "evader_checkpoint": dev, "pursuer_checkpoint": dpu,
+                             "variant": "deployment SMPs (fit all, cosine)"},
+                            (f"smp-all/{m}/res{r}/evader", f"smp-all/{m}/res{r}/pursuer")))
         if r == 1:
             out.append(Step(f"exploit/{m}/res{r}", "learners.reproduce:step_exploit", kwargs, deps))
             if m in budget.rl_maps:
@@ -351,29 +398,37 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
     sections["datasets_and_E"] = rows
     rows = []
     for name, r in results.items():
-        if not name.startswith("smp/"):
+        if not name.startswith(("smp/", "smp-all/")):
             continue
         t = r.get("thesis") or {}
-        rows.append({"map": r["map"], "res": r["res"], "agent": r["agent"], "optimizer": r["optimizer"],
+        val = round(100 * r["val_acc"], 2) if r.get("fit") != "all" else None
+        rows.append({"map": r["map"], "res": r["res"], "agent": r["agent"],
+                     "fit": "all + cosine (deployment)" if r.get("fit") == "all" else "80/20 (thesis)",
+                     "optimizer": r["optimizer"],
                      "epochs": r["epochs_run"], "best_epoch": r["best_epoch"], "seconds": r["seconds"],
-                     "train_acc": round(100 * r["train_acc"], 2), "val_acc": round(100 * r["val_acc"], 2),
+                     "train_acc": round(100 * r["train_acc"], 2), "val_acc": val,
                      "thesis_epochs": t.get("epochs"), "thesis_seconds": t.get("seconds"),
                      "thesis_val_acc": t.get("val_acc"),
-                     "val_label": label(round(100 * r["val_acc"], 2), t.get("val_acc")),
+                     "val_label": label(val, t.get("val_acc")) if val is not None else "n/a",
                      "time_label": label(r["seconds"], t.get("seconds"), higher_is_better=False),
                      "curves_png": r.get("curves_png")})
     sections["smp"] = rows
     rows = []
     for name, r in results.items():
-        if not name.startswith("scenarios/"):
+        if not name.startswith(("scenarios/", "scenarios-all/")):
             continue
         for kind, s in r["scenarios"].items():
             c = s["confusion"]
             t = (s.get("thesis") or {}).get("confusion")
             t_off = (s.get("thesis") or {}).get("off_diagonal")
-            rows.append({"map": r["map"], "res": r["res"], "scenario": kind, "games": s["games"],
+            opt = s.get("optimal_pair") or {}
+            rows.append({"map": r["map"], "res": r["res"], "policies": r.get("variant", "thesis SMPs"),
+                         "scenario": kind, "games": s["games"],
                          "X": c["X"], "Y": c["Y"], "Z": c["Z"], "W": c["W"], "off_diagonal": s["off_diagonal"],
                          "thesis": [t["X"], t["Y"], t["Z"], t["W"]] if t else None, "thesis_off_diagonal": t_off,
+                         "half_target": "met" if t_off is not None and s["off_diagonal"] <= t_off / 2 else
+                         ("missed" if t_off is not None else None),
+                         "optimal_pair_off_diagonal": opt.get("off_diagonal"),
                          "label": label(s["off_diagonal"], t_off, higher_is_better=False),
                          "figures": s.get("figures", {})})
     sections["scenarios"] = rows
@@ -464,13 +519,15 @@ SECTION_COLUMNS = {
                        ("thesis_evader_set", "thesis"), ("evader_label", ""), ("pursuer_set", "pursuer set"),
                        ("thesis_pursuer_set", "thesis"), ("pursuer_label", ""), ("E_seconds", "E time (s)"),
                        ("thesis_E_seconds", "thesis (s)"), ("speedup", "speed-up"), ("E_label", "")],
-    "smp": [("map", "map"), ("res", "res"), ("agent", "agent"), ("optimizer", "optimizer"), ("epochs", "epochs"),
+    "smp": [("map", "map"), ("res", "res"), ("agent", "agent"), ("fit", "fit"), ("optimizer", "optimizer"),
+            ("epochs", "epochs"),
             ("seconds", "time (s)"), ("thesis_seconds", "thesis (s)"), ("time_label", ""),
             ("train_acc", "train acc %"), ("val_acc", "val acc %"), ("thesis_val_acc", "thesis val %"),
             ("val_label", "")],
-    "scenarios": [("map", "map"), ("res", "res"), ("scenario", "scenario"), ("games", "games"), ("X", "X"),
-                  ("Y", "Y"), ("Z", "Z"), ("W", "W"), ("thesis", "thesis X/Y/Z/W"),
-                  ("off_diagonal", "Y+Z"), ("thesis_off_diagonal", "thesis Y+Z"), ("label", "")],
+    "scenarios": [("map", "map"), ("res", "res"), ("policies", "policies"), ("scenario", "scenario"),
+                  ("games", "games"), ("X", "X"), ("Y", "Y"), ("Z", "Z"), ("W", "W"), ("thesis", "thesis X/Y/Z/W"),
+                  ("off_diagonal", "Y+Z"), ("thesis_off_diagonal", "thesis Y+Z"), ("label", ""),
+                  ("half_target", "<= half thesis"), ("optimal_pair_off_diagonal", "exact-DMP pair Y+Z")],
     "rl": [("map", "map"), ("algo", "algorithm"), ("episodes", "episodes"), ("train_s", "train (s)"),
            ("thesis_hours", "thesis (h)"), ("time_label", ""), ("mean", "mean time in view"),
            ("thesis_mean", "thesis"), ("mean_label", ""), ("SMP", "SMP"), ("DMP", "DMP"),

@@ -70,6 +70,7 @@ VARIANTS: dict[str, tuple[str, dict]] = {
     "deep": ("6 hidden layers instead of 4", {"depth": 6}),
     "class-weights": ("cross-entropy weighted by inverse label frequency", {"class_weights": True}),
     "label-smoothing": ("cross-entropy with label smoothing 0.1", {"label_smoothing": 0.1}),
+    "cosine": ("learning rate annealed to 0 along a cosine over the epoch budget", {"lr_schedule": "cosine"}),
 }
 #: Presets of the training loop (not the model): name -> changes to :class:`TrainConfig`.
 PRESETS: dict[str, dict] = {
@@ -219,6 +220,7 @@ class TrainConfig:
         variants: names of :data:`VARIANTS` applied on top of the thesis set-up.
         hidden, depth, inputs: the network (set by variants; defaults = thesis).
         class_weights, label_smoothing: the loss (set by variants; defaults = plain cross-entropy).
+        lr_schedule: ``constant`` (thesis) or ``cosine`` (annealed to 0 over ``epochs``, per step).
         max_seconds: wall-clock budget; training stops after the epoch at which the next epoch
             would be expected to overrun it (None = no budget; results then depend on the machine).
         eval_batch: rows per forward pass when evaluating (memory bound only).
@@ -239,6 +241,7 @@ class TrainConfig:
     inputs: str = "raw"
     class_weights: bool = False
     label_smoothing: float = 0.0
+    lr_schedule: str = "constant"
     max_seconds: float | None = None
     eval_batch: int = 1 << 16
 
@@ -274,6 +277,8 @@ class TrainConfig:
             raise TrainError(
                 f"max_seconds {self.max_seconds!r}: must be a positive number (or none)"
             )
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise TrainError(f"lr_schedule {self.lr_schedule!r}: must be 'constant' or 'cosine'")
         if not 0 < self.target_accuracy <= 1:
             raise TrainError(f"target_accuracy {self.target_accuracy!r}: must be in (0, 1]")
         changes: dict = {}
@@ -411,6 +416,10 @@ def train_smp(
         ).float()
     loss_fn = nn.CrossEntropyLoss(weight=weight, label_smoothing=cfg.label_smoothing)
     opt = OPTIMIZERS[cfg.optimizer](model.parameters(), lr=cfg.lr)
+    schedule = None
+    if cfg.lr_schedule == "cosine":
+        total_steps = cfg.epochs * math.ceil(len(tr) / cfg.batch_size)
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=total_steps)
     gen = torch.Generator().manual_seed(cfg.seed)
 
     history: list[dict] = []
@@ -435,6 +444,8 @@ def train_smp(
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
+                if schedule is not None:
+                    schedule.step()
                 loss_sum += loss.detach().double() * len(yb)
                 correct += (logits.detach().argmax(1) == yb).sum()
             row = {

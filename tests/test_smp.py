@@ -267,6 +267,25 @@ def test_variants_train(env1, variants, check):
     assert result.history[-1]["train_loss"] < result.history[0]["train_loss"] * 1.5
 
 
+def test_cosine_variant_anneals_the_learning_rate(env1, monkeypatch):
+    """Variant ``cosine``: the rate falls along a cosine to 0 at the last step of the budget."""
+    seen = []
+    real_step = torch.optim.Adam.step
+
+    def step(self, *args, **kwargs):
+        seen.append(self.param_groups[0]["lr"])
+        return real_step(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", step)
+    ds = env1[1]["pursuer"]
+    result = train_smp(ds, TrainConfig(epochs=3, patience=None, variants=("cosine",)))
+    steps = 3 * math.ceil((len(ds.labels) - math.ceil(0.2 * len(ds.labels))) / 256)
+    assert len(seen) == steps and seen[0] == pytest.approx(1e-3)
+    expected = [0.5e-3 * (1 + math.cos(math.pi * k / steps)) for k in range(steps)]
+    assert seen == pytest.approx(expected, rel=1e-6, abs=1e-12)
+    assert result.summary["variant"] == "cosine"
+
+
 @pytest.mark.parametrize("optimizer", ["adamw", "adamax"])
 def test_other_optimizers(env1, optimizer):
     result = train_smp(env1[1]["evader"], TrainConfig(epochs=3, patience=None, optimizer=optimizer))

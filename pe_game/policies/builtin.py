@@ -27,18 +27,31 @@ def _reject_unknown(params: dict, allowed: set[str], ctx: PolicyContext, kind: s
 class DMPPolicy:
     """The deterministic motion policy of the solved table (see :mod:`pe_game.dmp`).
 
-    Continuous positions are mapped to the free subcell that contains them
-    (:func:`~pe_game.policies.base.points_to_cells`), so off-centre states play the DMP of their cell.
+    ``offsets="cell"`` (default, the thesis): continuous positions are mapped to the free subcell
+    that contains them (:func:`~pe_game.policies.base.points_to_cells`), so off-centre states play
+    the DMP of their cell. ``offsets="exact"`` (beyond the thesis): off-centre states play the DMP
+    of their own shifted-lattice game (:mod:`pe_game.offset_game`), which is optimal in the
+    continuous game; one small solve per offset pair, so meant for resolution-1 maps.
     """
 
-    def __init__(self, ctx: PolicyContext):
+    def __init__(self, ctx: PolicyContext, offsets: str = "cell"):
+        if offsets not in ("cell", "exact"):
+            raise PolicyError(f"{ctx.source}: dmp parameter 'offsets' = {offsets!r}: must be 'cell' or 'exact'")
         self.agent = ctx.agent
-        self.name = f"DMP-{ctx.agent}"
+        self.name = f"DMP-{ctx.agent}" + ("-exact-offsets" if offsets == "exact" else "")
         self.solution = ctx.solution
         self.grid = self.solution.grid
+        self.offset_games = None
+        if offsets == "exact":
+            from pe_game.offset_game import shared_offset_games
+
+            self.offset_games = shared_offset_games(self.solution)
 
     def reset(self, n_games: int, seed: int | None = None) -> None:
         pass
+
+    def _decide(self, sol, e: np.ndarray, p: np.ndarray) -> np.ndarray:
+        return evader_dmp(sol, e, p) if self.agent == "evader" else pursuer_dmp(sol, e, p)
 
     def act(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
         e = points_to_cells(self.grid, obs[:, 0:2])
@@ -46,9 +59,24 @@ class DMPPolicy:
         if (e < 0).any() or (p < 0).any():
             bad = obs[(e < 0) | (p < 0)][0]
             raise PolicyError(f"{self.name}: observation {bad.tolist()} lies outside the free space")
-        if self.agent == "evader":
-            return evader_dmp(self.solution, e, p)
-        return pursuer_dmp(self.solution, e, p)
+        if self.offset_games is None:
+            return self._decide(self.solution, e, p)
+        groups = self.offset_games.group_ids(obs[:, 0:2], obs[:, 2:4], e, p)
+        return self._action_table(groups)[groups, e, p]
+
+    def _action_table(self, groups: np.ndarray) -> np.ndarray:
+        """``(G, n, n)`` int8: this agent's DMP action in every state of each offset game."""
+        count = self.offset_games.count
+        table = getattr(self, "_table", None)
+        if table is None or len(table) < count:
+            n = self.grid.n
+            e_all, p_all = np.repeat(np.arange(n), n), np.tile(np.arange(n), n)
+            start = 0 if table is None else len(table)
+            new = [self._decide(self.offset_games.by_id(g), e_all, p_all).reshape(n, n).astype(np.int8)
+                   for g in range(start, count)]
+            table = np.concatenate(([table] if table is not None else []) + [np.stack(new)])
+            self._table = table
+        return table
 
 
 class RandomPolicy:
@@ -163,8 +191,8 @@ class LoopPolicy:
 
 def make_dmp(params: dict, ctx: PolicyContext):
     """Deterministic motion policy of the exact table (thesis eqs. 3.1-3.5)."""
-    _reject_unknown(params, set(), ctx, "dmp")
-    return DMPPolicy(ctx)
+    _reject_unknown(params, {"offsets"}, ctx, "dmp")
+    return DMPPolicy(ctx, params.get("offsets", "cell"))
 
 
 def make_random(params: dict, ctx: PolicyContext):

@@ -21,6 +21,9 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
     sizes = sections["datasets_and_E"][0]
     assert sizes["evader_label"] == sizes["pursuer_label"] == "exact match"
     assert {r["scenario"] for r in sections["scenarios"]} == {"evader", "pursuer", "simultaneous", "generalization"}
+    assert {r["policies"] for r in sections["scenarios"]} == {"thesis SMPs", "deployment SMPs (fit all, cosine)"}
+    general = [r for r in sections["scenarios"] if r["scenario"] == "generalization"]
+    assert all(r["optimal_pair_off_diagonal"] == 57 for r in general if r["policies"] == "thesis SMPs")
     assert {r["algo"] for r in sections["rl"]} == {"RMP", "IRMP", "MRMP"}
     md = (tmp_path / "rep/report.md").read_text()
     for title in SECTION_TITLES.values():
@@ -29,7 +32,8 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
     assert "data:image/png;base64," in html
     assert json.loads((tmp_path / "rep/report.json").read_text())["budget"] == "quick"
     ran = [line for line in logs if line.endswith(": running")]
-    assert len(ran) == 9  # solve, 2 SMPs, scenarios, exploit, 3 RL algorithms, self-play
+    # solve, 2 SMPs, 2 deployment SMPs, 2 x scenarios, exploit, 3 RL algorithms, self-play
+    assert len(ran) == 12
 
     logs.clear()
     reproduce(TINY, tmp_path / "rep", log=logs.append)

@@ -1,0 +1,69 @@
+"""Exact values from off-centre states: the shifted-lattice games of :mod:`pe_game.offset_game`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pe_game.evaluate import run_scenario
+from pe_game.game import Game, play
+from pe_game.offset_game import OffsetGames, exact_escape_lengths
+from pe_game.policies import PolicyContext, PolicyError, make_policy
+from pe_game.resources import scenarios_dir
+from pe_game.scenario import load_scenario, parse_overrides
+from pe_game.solver import solve
+from pe_game.states import cell_state_pool, perturb_states, sample_pool
+
+
+def _perturbed(game: Game, count: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    cells = sample_pool(game.grid, cell_state_pool(game), rng, count, False, "visible cell states")
+    return perturb_states(game, rng, cells)
+
+
+def test_zero_offset_is_the_cell_game():
+    sol = solve("env1", 1)
+    games = OffsetGames(sol)
+    assert games.solution(np.zeros(2), np.zeros(2)) is sol
+    shifted = games.solution(np.array([0.0, 1e-3]), np.zeros(2))
+    assert shifted.E.shape == sol.E.shape and shifted is not sol
+
+
+@pytest.mark.parametrize("name", ["env1", "env2"])
+def test_exact_dmp_pair_realises_the_offset_value_in_continuous_play(name):
+    """Theorem 1 off the centres: the offset-aware DMPs, played through the continuous game
+    (float visibility, path-checked moves), escape after exactly the offset game's E."""
+    game = Game(name, 1)
+    states = _perturbed(game, 60, seed=3)
+    ctx = {agent: PolicyContext(agent, game.map, 1) for agent in ("evader", "pursuer")}
+    evader = make_policy({"kind": "dmp", "offsets": "exact"}, ctx["evader"])
+    pursuer = make_policy({"kind": "dmp", "offsets": "exact"}, ctx["pursuer"])
+    horizon = 200
+    result = play(game, evader, pursuer, states[:, 0:2], states[:, 2:4], horizon)
+    exact = exact_escape_lengths(game.solution, states[:, 0:2], states[:, 2:4])
+    assert (result.illegal == 0).all()
+    assert np.array_equal(result.escape, exact)
+    # the perturbation changes the value of some states (otherwise this test would prove nothing)
+    cell = game.escape_length(states[:, 0:2], states[:, 2:4])
+    assert (cell != exact).any()
+
+
+def test_exact_pair_beats_the_cell_dmps_on_the_generalization_scenario():
+    """On env1 res 1 the cell DMPs disagree with the reference in 119 perturbed games (all Z);
+    exact play leaves only the games whose value the perturbation really changed."""
+    path = scenarios_dir() / "env1/res1/generalization.toml"
+    cell = run_scenario(load_scenario(path, parse_overrides(["evader.kind=dmp", "pursuer.kind=dmp"])))
+    exact = run_scenario(load_scenario(path, parse_overrides(
+        ["evader.kind=dmp", "pursuer.kind=dmp", 'evader.offsets="exact"', 'pursuer.offsets="exact"'])))
+    c_cell, c_exact = cell.confusion(), exact.confusion()
+    assert c_cell["Y"] + c_cell["Z"] == 119
+    game = Game("env1", 1)
+    value = exact_escape_lengths(game.solution, exact.initial[:, 0:2], exact.initial[:, 2:4])
+    changed = int(((value >= 0) != (exact.truth >= 0)).sum())
+    assert c_exact["Y"] + c_exact["Z"] == changed < c_cell["Y"] + c_cell["Z"]
+
+
+def test_bad_offsets_option_is_named():
+    ctx = PolicyContext("evader", Game("env1", 1).map, 1, source="s.toml")
+    with pytest.raises(PolicyError, match=r"s.toml: dmp parameter 'offsets' = 'nearest'"):
+        make_policy({"kind": "dmp", "offsets": "nearest"}, ctx)
