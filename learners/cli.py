@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import importlib
 
-from pe_game.commands import add_parser
+from pe_game.commands import add_parser, make_lazy
 
 #: top-level commands: name -> (module, help, examples)
 TOP_LEVEL: dict[str, tuple[str, str, str]] = {}
@@ -22,18 +22,22 @@ TRAIN["rl"] = ("learners.rl_cli", "pursuer deep RL against the loop evader (thes
 TRAIN["selfplay"] = ("learners.selfplay_cli", "min-max self-play of both players from their SMPs, exact exploitability per iteration", "  pe-game train selfplay env1                            40 iterations from runs/smp/env1/res1/{evader,pursuer}.safetensors\n  pe-game train selfplay env3 --iterations 60 --episodes 16384   the reported env3 run\n  pe-game train selfplay env1 --iterations 60 --resume   continue the run in runs/selfplay/env1/res1 up to 60\n  pe-game train selfplay env1 --evader-init runs/selfplay/env1/res1/best --out runs/sp2\n")
 
 
-def register(subparsers) -> None:
-    for name, (module, help_text, examples) in TOP_LEVEL.items():
+def _loader(module: str):
+    def load(parser) -> None:
         mod = importlib.import_module(module)
-        parser = add_parser(subparsers, name, help_text, examples)
         mod.add_arguments(parser)
         parser.set_defaults(func=mod.run)
+
+    return load
+
+
+def register(subparsers) -> None:
+    """Add the learners' commands; each imports its module (torch) only when it is used."""
+    for name, (module, help_text, examples) in TOP_LEVEL.items():
+        make_lazy(add_parser(subparsers, name, help_text, examples), _loader(module))
     if not TRAIN:
         return
     train = subparsers.add_parser("train", help="train a policy (smp, rl, selfplay)", description="Train a policy.")
     train_sub = train.add_subparsers(dest="learner", metavar="LEARNER")
     for name, (module, help_text, examples) in TRAIN.items():
-        mod = importlib.import_module(module)
-        parser = add_parser(train_sub, name, help_text, examples)
-        mod.add_arguments(parser)
-        parser.set_defaults(func=mod.run)
+        make_lazy(add_parser(train_sub, name, help_text, examples), _loader(module))

@@ -37,6 +37,7 @@ from learners.reinforce import loop_ceiling
 from learners.rl_config import RLConfigError, RLTask, evaluation_states, load_rl_config
 from pe_game.game import play
 from pe_game.policies import PolicyContext, make_policy
+from pe_game.report import write_text_atomic
 
 THESIS_NAMES = ("SMP", "RMP", "IRMP", "MRMP")
 
@@ -237,7 +238,8 @@ def write_scenarios(
     folder.mkdir(parents=True, exist_ok=True)
     states = evaluation_states(task, positions=positions)
     csv_path = folder / f"eval-{positions}.csv"
-    csv_path.write_text(
+    write_text_atomic(
+        csv_path,
         "e_y,e_x,p_y,p_x\n" + "".join(",".join(f"{v:.12g}" for v in row) + "\n" for row in states)
     )
     loop = json.dumps(task.loop)
@@ -256,7 +258,7 @@ def write_scenarios(
             f'[initial]\nmode = "file"\nfile = "{csv_path.name}"\n'
         )
         p = folder / f"{name.lower()}-{positions}.toml"
-        p.write_text(text)
+        write_text_atomic(p, text)
         written.append(p)
     return written
 
@@ -323,8 +325,8 @@ def main(argv: list[str] | None = None) -> int:
             states = evaluation_states(task, positions=positions)
             scores = evaluate(task, pursuers, states)
             rep = report(task, scores, states, positions)
-            (out / f"evaluation-{positions}.json").write_text(json.dumps(rep, indent=1))
-            (out / f"evaluation-{positions}.md").write_text(markdown(rep))
+            write_text_atomic(out / f"evaluation-{positions}.json", json.dumps(rep, indent=1))
+            write_text_atomic(out / f"evaluation-{positions}.md", markdown(rep))
             plots(rep, scores, out, positions)
             print(markdown(rep))
             if args.write_scenarios:
