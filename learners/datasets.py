@@ -137,6 +137,50 @@ def build_dataset(sol: Solution, agent: str) -> Dataset:
     return Dataset(features, labels.astype(np.int64), e, p, meta)
 
 
+def build_offset_dataset(sol: Solution, agent: str, games: int, seed: int = 1, sd: float | None = None) -> Dataset:
+    """Beyond the thesis: the cell set plus ``games`` shifted-lattice sets, labelled exactly.
+
+    Each extra set draws one evader and one pursuer offset (Gaussian, sd ``1/(4r)`` by default, the
+    generalization scenario's noise, clipped inside the subcell), solves that shifted game
+    (:mod:`pe_game.offset_game`) and adds its states at ``centre + offset`` with that game's DMP
+    labels: what an optimal player does off the centres. ``seed`` must differ from the evaluation
+    scenarios' (0) so that no evaluated start is a training state.
+    """
+    from pe_game.offset_game import OffsetGames
+
+    check_agent(agent)
+    if isinstance(games, bool) or not isinstance(games, int) or games < 1:
+        raise DatasetError(f"offset games {games!r}: must be an integer >= 1")
+    res = sol.grid.res
+    sd = 1.0 / (4 * res) if sd is None else float(sd)
+    limit = 0.499 / res
+    rng = np.random.default_rng(seed)
+    shifted = OffsetGames(sol, max_cached=1)
+    parts = [build_dataset(sol, agent)]
+    for _ in range(games):
+        d_e = np.clip(rng.normal(0.0, sd, 2), -limit, limit)
+        d_p = np.clip(rng.normal(0.0, sd, 2), -limit, limit)
+        ds = build_dataset(shifted.solution(d_e, d_p), agent)
+        feats = ds.features + np.concatenate([d_e, d_p]).astype(np.float32)
+        parts.append(Dataset(feats, ds.labels, ds.e_cells, ds.p_cells, ds.meta))
+    features = np.concatenate([d.features for d in parts])
+    labels = np.concatenate([d.labels for d in parts])
+    meta = dict(parts[0].meta) | {
+        "count": int(len(labels)),
+        "label_counts": np.bincount(labels, minlength=N_ACTIONS[agent]).tolist(),
+        "offset_games": games,
+        "offset_seed": seed,
+        "offset_sd": sd,
+    }
+    return Dataset(
+        features,
+        labels,
+        np.concatenate([d.e_cells for d in parts]),
+        np.concatenate([d.p_cells for d in parts]),
+        meta,
+    )
+
+
 def build_datasets(sol: Solution) -> dict[str, Dataset]:
     """Both data sets of a solved game, by agent."""
     return {agent: build_dataset(sol, agent) for agent in AGENTS}

@@ -519,6 +519,7 @@ def train_smp(
         "batch_size": cfg.batch_size,
         "seed": cfg.seed,
         "states": len(y_all),
+        "offset_games": int(meta.get("offset_games", 0)),
         "train_states": int(len(tr)),
         "val_states": int(len(va)),
         "parameters": count_parameters(model),

@@ -48,6 +48,14 @@ def add_arguments(parser) -> None:
         "or 25000 gradient steps, whichever is shorter, at least 10 epochs",
     )
     parser.add_argument(
+        "--offset-games",
+        type=int,
+        default=0,
+        metavar="N",
+        help="beyond the thesis: add N shifted-lattice data sets (random offsets, exact labels of the "
+        "continuous game) to the cell set, for play off the cell centres (default 0 = thesis set)",
+    )
+    parser.add_argument(
         "--fit",
         choices=FITS,
         default=d.fit,
@@ -172,7 +180,7 @@ def run(args) -> int:
     import torch
 
     from learners.checkpoints import expected_metadata
-    from learners.datasets import build_dataset, load_dataset
+    from learners.datasets import build_dataset, build_offset_dataset, load_dataset
     from learners.smp import train_smp, write_outputs
     from pe_game.grid import Grid, check_resolution
     from pe_game.solver import solve
@@ -200,7 +208,10 @@ def run(args) -> int:
             sol = solve(
                 grid, rule=args.rule, pursuer_stay=args.pursuer_stay, progress=not args.quiet
             )
-            datasets[agent] = build_dataset(sol, agent)
+            if args.offset_games:
+                datasets[agent] = build_offset_dataset(sol, agent, args.offset_games)
+            else:
+                datasets[agent] = build_dataset(sol, agent)
     check_writable(args.out / grid.map.name / f"res{grid.res}", "--out")
     summaries = []
     for ds in datasets.values():

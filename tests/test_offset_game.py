@@ -67,3 +67,29 @@ def test_bad_offsets_option_is_named():
     ctx = PolicyContext("evader", Game("env1", 1).map, 1, source="s.toml")
     with pytest.raises(PolicyError, match=r"s.toml: dmp parameter 'offsets' = 'nearest'"):
         make_policy({"kind": "dmp", "offsets": "nearest"}, ctx)
+
+
+def test_offset_dataset_adds_exactly_labelled_shifted_games():
+    from learners.datasets import DatasetError, build_dataset, build_offset_dataset
+    from pe_game.dmp import evader_dmp, pursuer_dmp
+
+    sol = solve("env1", 1)
+    for agent, rule in (("evader", evader_dmp), ("pursuer", pursuer_dmp)):
+        base = build_dataset(sol, agent)
+        ds = build_offset_dataset(sol, agent, 3, seed=5)
+        assert ds.meta["offset_games"] == 3 and ds.meta["count"] == len(ds.labels) > 3 * len(base.labels)
+        n = len(base.labels)
+        assert np.array_equal(ds.features[:n], base.features) and np.array_equal(ds.labels[:n], base.labels)
+        c = sol.grid.centres
+        d = ds.features[n:].astype(np.float64) - np.concatenate([c[ds.e_cells[n:]], c[ds.p_cells[n:]]], axis=1)
+        keys, inverse = np.unique(np.round(d, 3), axis=0, return_inverse=True)
+        assert len(keys) == 3 and (np.abs(keys) < 0.5).all()
+        games = OffsetGames(sol)
+        for k, key in enumerate(keys):
+            rows = n + np.flatnonzero(inverse.reshape(-1) == k)
+            exact = ds.features[rows[0]].astype(np.float64) - np.concatenate(
+                [c[ds.e_cells[rows[0]]], c[ds.p_cells[rows[0]]]])
+            shifted = games.solution(exact[:2], exact[2:])
+            assert np.array_equal(ds.labels[rows], rule(shifted, ds.e_cells[rows], ds.p_cells[rows]))
+    with pytest.raises(DatasetError, match="offset games 0"):
+        build_offset_dataset(sol, "evader", 0)

@@ -1,0 +1,86 @@
+"""Print the README's results tables from a ``pe-game reproduce`` report.
+
+    python tools/readme_tables.py runs/reproduce-full/report.json
+
+Only formats what the report holds (no number is typed by hand).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections import defaultdict
+
+
+def fmt(v, digits=2) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def main(path: str) -> None:
+    rep = json.load(open(path))
+    sec = rep["sections"]
+    print(f"Run: `pe-game reproduce --{rep['budget']} --jobs 2`, {rep['date']}, {rep['machine']}, "
+          f"{rep['seconds'] / 60:.0f} min end to end.\n")
+
+    print("E table (visibility + solve, seconds) and data-set sizes:\n")
+    print("| map, res | free cells | evader / pursuer set | thesis | ours (s) | thesis (s) | speed-up |")
+    print("|---|---|---|---|---|---|---|")
+    for r in sec["datasets_and_E"]:
+        same = "equal" if r["evader_label"] == r["pursuer_label"] == "exact match" else "DIFFERENT"
+        print(f"| {r['map']}, {r['res']} | {r['free_cells']} | {r['evader_set']} / {r['pursuer_set']} | {same} | "
+              f"{r['E_seconds']:.3f} | {fmt(r['thesis_E_seconds'])} | {fmt(r['speedup'], 0)}x |")
+
+    print("\nSMP training, thesis architecture (validation accuracy %, seconds per network on one core):\n")
+    print("| map, res | evader val | thesis | pursuer val | thesis | time evader / pursuer (s) | thesis (s) |")
+    print("|---|---|---|---|---|---|---|")
+    smp = defaultdict(dict)
+    for r in sec["smp"]:
+        if r["fit"].startswith("80/20"):
+            smp[(r["map"], r["res"])][r["agent"]] = r
+    for (m, res), a in smp.items():
+        e, p = a["evader"], a["pursuer"]
+        print(f"| {m}, {res} | {e['val_acc']:.2f} | {fmt(e['thesis_val_acc'])} | {p['val_acc']:.2f} | "
+              f"{fmt(p['thesis_val_acc'])} | {e['seconds']:.0f} / {p['seconds']:.0f} | "
+              f"{fmt(e['thesis_seconds'], 0)} / {fmt(p['thesis_seconds'], 0)} |")
+
+    print("\nOff-diagonal Y+Z of the four thesis scenarios (evader / pursuer / simultaneous / generalization):\n")
+    print("| map, res | thesis SMPs | deployment SMPs (fit all) | thesis | exact-DMP pair, generalization |")
+    print("|---|---|---|---|---|")
+    table = defaultdict(lambda: defaultdict(dict))
+    for r in sec["scenarios"]:
+        table[(r["map"], r["res"])][r["policies"]][r["scenario"]] = r
+    order = ("evader", "pursuer", "simultaneous", "generalization")
+    for (m, res), by in table.items():
+        thesis_rows = by.get("thesis SMPs", {})
+        deploy = next((v for k, v in by.items() if k.startswith("deployment")), {})
+
+        def line(rows):
+            return " / ".join(fmt(rows[k]["off_diagonal"]) if k in rows else "" for k in order)
+
+        thesis = " / ".join(fmt(thesis_rows[k]["thesis_off_diagonal"]) if k in thesis_rows else "" for k in order)
+        opt = thesis_rows.get("generalization", {}).get("optimal_pair_off_diagonal")
+        print(f"| {m}, {res} | {line(thesis_rows)} | {line(deploy) if deploy else ''} | "
+              f"{thesis if thesis.strip(' /') else ''} | {fmt(opt)} |")
+
+    print("\nPursuer RL, mean time in view on the thesis' evaluation states (continuous), one seed:\n")
+    print("| map | algorithm | ours | thesis | train (s) | thesis (h) | SMP | DMP | exact ceiling |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in sec["rl"]:
+        print(f"| {r['map']} | {r['algo']} | {fmt(r['mean'])} of {r['cap']} | {fmt(r['thesis_mean'])} | "
+              f"{r['train_s']:.0f} | {fmt(r['thesis_hours'])} | {fmt(r['SMP'])} | {fmt(r['DMP'])} | {fmt(r['ceiling'])} |")
+
+    print("\nSelf-play (exact mean exploitability gaps, time steps):\n")
+    print("| map | iterations | time (s) | evader gap: SMP -> self-play | pursuer gap: SMP -> self-play |")
+    print("|---|---|---|---|---|")
+    for r in sec["selfplay"]:
+        print(f"| {r['map']} | {r['iterations']} | {r['seconds']:.0f} | {fmt(r['start evader_mean_gap'], 3)} -> "
+              f"{fmt(r['final evader_mean_gap'], 3)} | {fmt(r['start pursuer_mean_gap'], 3)} -> "
+              f"{fmt(r['final pursuer_mean_gap'], 3)} |")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else "runs/reproduce-full/report.json")
