@@ -85,7 +85,7 @@ def test_offset_dataset_adds_exactly_labelled_shifted_games():
         keys, inverse = np.unique(np.round(d, 3), axis=0, return_inverse=True)
         assert len(keys) == 3 and (np.abs(keys) < 0.5).all()
         games = OffsetGames(sol)
-        for k, key in enumerate(keys):
+        for k in range(len(keys)):
             rows = n + np.flatnonzero(inverse.reshape(-1) == k)
             exact = ds.features[rows[0]].astype(np.float64) - np.concatenate(
                 [c[ds.e_cells[rows[0]]], c[ds.p_cells[rows[0]]]])
