@@ -35,7 +35,7 @@ def main(path: str) -> None:
               f"{r['E_seconds']:.3f} | {fmt(r['thesis_E_seconds'])} | {fmt(r['speedup'], 0)}x |")
 
     print("\nSMP training, thesis architecture (validation accuracy %, seconds per network on one core):\n")
-    print("| map, res | evader val | thesis | pursuer val | thesis | time evader / pursuer (s) | thesis (s) |")
+    print("| map, res | evader val | thesis | pursuer val | thesis | time evader / pursuer (s) | thesis (s, GPU) |")
     print("|---|---|---|---|---|---|---|")
     smp = defaultdict(dict)
     for r in sec["smp"]:
