@@ -51,6 +51,9 @@ class Budget:
     rl_best_variant: bool = False  # also train and evaluate our best variant (learners.reinforce)
     smp_deploy_pairs: tuple[tuple[str, int], ...] = ()  # also the fit=all SMPs and their scenarios
     optimal_pair_max_cells: int = 0  # exact-pair generalization reference where n <= this
+    #: (map, res) -> (offset games, epochs, optimizer): pursuer SMPs trained on exact shifted-lattice data,
+    #: evaluated with the deployment evader (needs the pair in ``smp_deploy_pairs``)
+    smp_offset_pursuers: dict = field(default_factory=dict)
     selfplay_iterations: int = 0
     selfplay_maps: tuple[str, ...] = ()
     note: str = ""
@@ -66,13 +69,15 @@ QUICK = Budget(
     rl_maps=("env1",),
     smp_deploy_pairs=(("env1", 1),),
     optimal_pair_max_cells=250,
+    smp_offset_pursuers={("env1", 1): (64, 60, "adam")},
     selfplay_iterations=20,
     selfplay_maps=("env1",),
     note="env1 at resolution 1 only (the other maps and resolutions are --full); SMPs: thesis "
     "architecture and optimiser (Adam, lr 1e-3, batch 256), up to 1000 epochs with early stopping after "
     "100 epochs without a better validation accuracy; pursuer RL on env1: thesis episodes (12000) and "
     "hyperparameters (Table 5.1), generalized training states, one seed; deployment SMPs (fit on every "
-    "state, cosine learning rate, until every DMP decision is reproduced, at most 1000 epochs); "
+    "state, cosine learning rate, until every DMP decision is reproduced, at most 1000 epochs) and a "
+    "pursuer SMP trained on the cell set plus 64 exactly labelled shifted-lattice games (60 epochs, cosine); "
     "self-play: 20 iterations (the default run is 40).",
 )
 FULL = Budget(
@@ -88,6 +93,9 @@ FULL = Budget(
     rl_best_variant=True,
     smp_deploy_pairs=(("env1", 1), ("env2", 1), ("env3", 1), ("env4", 1), ("env1", 2)),
     optimal_pair_max_cells=250,
+    smp_offset_pursuers={("env1", 1): (64, 60, "adam"), ("env2", 1): (32, 40, "adamw"),
+                         ("env3", 1): (8, 15, "adamw"), ("env4", 1): (32, 60, "adam"),
+                         ("env1", 2): (8, 15, "adam")},
     selfplay_iterations=20,
     selfplay_maps=("env1", "env3"),
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
@@ -96,7 +104,9 @@ FULL = Budget(
     "(about 5 minutes; the thesis' own epoch counts would take up to 40 minutes per large network "
     "here), early stopping after 100 epochs or 25000 steps without a better validation accuracy; "
     "pursuer RL: thesis episodes and hyperparameters (Tables 5.1, 5.5), one seed, plus our best "
-    "variant (PPO + entropy, 32000 episodes); self-play: 20 iterations on env1 and env3.",
+    "variant (PPO + entropy, 32000 episodes); deployment SMPs (fit all, cosine) and pursuer SMPs "
+    "trained with exactly labelled shifted-lattice games on env1-4 res 1 and env1 res 2; self-play: 20 "
+    "iterations on env1 and env3.",
 )
 
 
@@ -113,18 +123,20 @@ def step_solve(out: Path, map: str, res: int) -> dict:
 
 def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: int | str | None, batch: int,
              seed: int = 0, max_steps: int | None = None, optimizer: str = "adam", fit: str = "train",
-             variants: tuple[str, ...] = ()) -> dict:
+             variants: tuple[str, ...] = (), offset_games: int = 0) -> dict:
     """One SMP network; ``max_steps`` caps the epochs so that at most that many gradient steps run
     (deterministic, unlike a wall-clock budget). ``fit="all"`` is the deployment variant (every
-    state, until every DMP decision is reproduced)."""
+    state, until every DMP decision is reproduced); ``offset_games`` adds that many exactly
+    labelled shifted-lattice sets (:func:`learners.datasets.build_offset_dataset`)."""
     import torch
 
-    from learners.datasets import build_dataset
+    from learners.datasets import build_dataset, build_offset_dataset
     from learners.smp import TrainConfig, train_smp, write_outputs
     from pe_game.solver import solve
 
     torch.set_num_threads(1)
-    ds = build_dataset(solve(map, res), agent)
+    sol = solve(map, res)
+    ds = build_offset_dataset(sol, agent, offset_games) if offset_games else build_dataset(sol, agent)
     if max_steps is not None:
         n_train = len(ds.labels) - (0 if fit == "all" else math.ceil(0.2 * len(ds.labels)))
         epochs = max(1, min(epochs, max_steps // math.ceil(n_train / batch)))
@@ -293,6 +305,13 @@ def plan(budget: Budget, maps: list[str] | None) -> list[Step]:
                 kwargs["max_steps"] = budget.smp_max_steps[r]
             steps.append(Step(f"smp-all/{m}/res{r}/{agent}", "learners.reproduce:step_smp", kwargs,
                               deps=(f"solve/{m}/res{r}",)))
+        if (m, r) in budget.smp_offset_pursuers:
+            games, epochs, optimizer = budget.smp_offset_pursuers[(m, r)]
+            kwargs = {"map": m, "res": r, "agent": "pursuer", "epochs": epochs, "patience": None,
+                      "batch": budget.smp_batch, "variants": ["cosine"], "offset_games": games,
+                      "optimizer": optimizer}
+            steps.append(Step(f"smp-offsets/{m}/res{r}/pursuer", "learners.reproduce:step_smp", kwargs,
+                              deps=(f"solve/{m}/res{r}",)))
     return steps
 
 
@@ -316,6 +335,12 @@ def _checkpoint_steps(steps: list[Step], results: dict, budget: Budget, maps) ->
                             {"map": m, "res": r, "evader_checkpoint": dev, "pursuer_checkpoint": dpu,
                              "variant": "deployment SMPs (fit all, cosine)"},
                             (f"smp-all/{m}/res{r}/evader", f"smp-all/{m}/res{r}/pursuer")))
+            if (m, r) in budget.smp_offset_pursuers:
+                opu = results[f"smp-offsets/{m}/res{r}/pursuer"]["checkpoint"]
+                out.append(Step(f"scenarios-offsets/{m}/res{r}", "learners.reproduce:step_scenarios",
+                                {"map": m, "res": r, "evader_checkpoint": dev, "pursuer_checkpoint": opu,
+                                 "variant": "deployment evader + offset-trained pursuer"},
+                                (f"smp-all/{m}/res{r}/evader", f"smp-offsets/{m}/res{r}/pursuer")))
         if r == 1:
             out.append(Step(f"exploit/{m}/res{r}", "learners.reproduce:step_exploit", kwargs, deps))
             if m in budget.rl_maps:
@@ -398,12 +423,14 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
     sections["datasets_and_E"] = rows
     rows = []
     for name, r in results.items():
-        if not name.startswith(("smp/", "smp-all/")):
+        if not name.startswith(("smp/", "smp-all/", "smp-offsets/")):
             continue
         t = r.get("thesis") or {}
         val = round(100 * r["val_acc"], 2) if r.get("fit") != "all" else None
         rows.append({"map": r["map"], "res": r["res"], "agent": r["agent"],
-                     "fit": "all + cosine (deployment)" if r.get("fit") == "all" else "80/20 (thesis)",
+                     "fit": "all + cosine (deployment)" if r.get("fit") == "all" else
+                     (f"80/20, cells + {r['offset_games']} offset games, cosine" if r.get("offset_games")
+                      else "80/20 (thesis)"),
                      "optimizer": r["optimizer"],
                      "epochs": r["epochs_run"], "best_epoch": r["best_epoch"], "seconds": r["seconds"],
                      "train_acc": round(100 * r["train_acc"], 2), "val_acc": val,
@@ -415,7 +442,7 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
     sections["smp"] = rows
     rows = []
     for name, r in results.items():
-        if not name.startswith(("scenarios/", "scenarios-all/")):
+        if not name.startswith(("scenarios/", "scenarios-all/", "scenarios-offsets/")):
             continue
         for kind, s in r["scenarios"].items():
             c = s["confusion"]

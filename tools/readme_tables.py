@@ -39,7 +39,7 @@ def main(path: str) -> None:
     print("|---|---|---|---|---|---|---|")
     smp = defaultdict(dict)
     for r in sec["smp"]:
-        if r["fit"].startswith("80/20"):
+        if r["fit"] == "80/20 (thesis)":
             smp[(r["map"], r["res"])][r["agent"]] = r
     for (m, res), a in smp.items():
         e, p = a["evader"], a["pursuer"]
@@ -48,23 +48,29 @@ def main(path: str) -> None:
               f"{fmt(e['thesis_seconds'], 0)} / {fmt(p['thesis_seconds'], 0)} |")
 
     print("\nOff-diagonal Y+Z of the four thesis scenarios (evader / pursuer / simultaneous / generalization):\n")
-    print("| map, res | thesis SMPs | deployment SMPs (fit all) | thesis | exact-DMP pair, generalization |")
-    print("|---|---|---|---|---|")
+    print("| map, res | thesis SMPs | deployment SMPs (fit all) | deployment evader + offset-trained pursuer "
+          "| thesis | half the thesis | exact-DMP pair, generalization |")
+    print("|---|---|---|---|---|---|---|")
     table = defaultdict(lambda: defaultdict(dict))
     for r in sec["scenarios"]:
         table[(r["map"], r["res"])][r["policies"]][r["scenario"]] = r
     order = ("evader", "pursuer", "simultaneous", "generalization")
     for (m, res), by in table.items():
         thesis_rows = by.get("thesis SMPs", {})
-        deploy = next((v for k, v in by.items() if k.startswith("deployment")), {})
+        deploy = by.get("deployment SMPs (fit all, cosine)", {})
+        mixed = by.get("deployment evader + offset-trained pursuer", {})
 
         def line(rows):
             return " / ".join(fmt(rows[k]["off_diagonal"]) if k in rows else "" for k in order)
 
         thesis = " / ".join(fmt(thesis_rows[k]["thesis_off_diagonal"]) if k in thesis_rows else "" for k in order)
+        half = " / ".join(
+            fmt(thesis_rows[k]["thesis_off_diagonal"] / 2, 1)
+            if k in thesis_rows and thesis_rows[k]["thesis_off_diagonal"] is not None else "" for k in order)
         opt = thesis_rows.get("generalization", {}).get("optimal_pair_off_diagonal")
         print(f"| {m}, {res} | {line(thesis_rows)} | {line(deploy) if deploy else ''} | "
-              f"{thesis if thesis.strip(' /') else ''} | {fmt(opt)} |")
+              f"{line(mixed) if mixed else ''} | {thesis if thesis.strip(' /') else ''} | "
+              f"{half if half.strip(' /') else ''} | {fmt(opt)} |")
 
     print("\nPursuer RL, mean time in view on the thesis' evaluation states (continuous), one seed:\n")
     print("| map | algorithm | ours | thesis | train (s) | thesis (h) | SMP | DMP | exact ceiling |")
