@@ -31,9 +31,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import struct
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -43,6 +41,7 @@ from safetensors.torch import save as st_save
 
 from learners.datasets import AGENTS, ENCODING, check_meta
 from learners.models import ThesisMLP, build_model
+from pe_game.atomic import write_bytes_atomic
 from pe_game.maps import GameMap, load_map
 
 #: Bump when the checkpoint layout or the meaning of a field changes.
@@ -137,17 +136,7 @@ def save_checkpoint(path: str | Path, model: ThesisMLP, metadata: Mapping) -> Pa
             f"{path}: model has {model.architecture()['n_actions']} outputs, the {agent} has {len(ENCODING[agent])} actions"
         )
     blob = st_save(tensors, metadata={META_KEY: json.dumps(meta, sort_keys=True)})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(blob)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_bytes_atomic(path, blob)
 
 
 def _read_bytes(path: Path) -> bytes:

@@ -27,14 +27,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from pe_game.atomic import save_figure_atomic
 from pe_game.cache import atomic_savez
 from pe_game.dmp import evader_dmp, pursuer_dmp
 from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS, EvaderAction, PursuerAction
@@ -322,13 +321,4 @@ def plot_distribution(datasets: Mapping[str, Dataset], path: str | Path, title: 
 
 def save_figure(fig, path: Path) -> None:
     """``fig.savefig`` to a temporary name in the same folder, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format=path.suffix.lstrip(".") or "png", dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    save_figure_atomic(fig, path, dpi=120)

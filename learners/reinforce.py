@@ -76,7 +76,6 @@ import copy
 import csv
 import json
 import math
-import os
 import signal
 import threading
 import time
@@ -93,6 +92,7 @@ from torchrl.objectives.value.functional import reward2go
 
 from learners.models import ThesisMLP, build_model
 from learners.rl_config import Hyperparameters, RLConfigError, RLTask, load_rl_config
+from pe_game.atomic import atomic_file, save_figure_atomic, write_text_atomic
 from pe_game.game import pursuer_observation
 from pe_game.grid import N_PURSUER_ACTIONS, PURSUER_DELTAS
 from pe_game.policies.base import PolicyContext, PolicyError
@@ -809,16 +809,9 @@ def make_master(settings: Settings, task: RLTask, smp_net: torch.nn.Module | Non
     return NetPolicy(smp_net, "SMP-pursuer", masked=False)
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _atomic_torch_save(path: Path, obj) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    with atomic_file(path, "wb") as fh:
+        torch.save(obj, fh)
 
 
 def checkpoint_metadata(task: RLTask, settings: Settings, net: ThesisMLP, extra: dict) -> dict:
@@ -944,18 +937,16 @@ def prepare_run_dir(out: Path, identity: dict, resume: bool, overwrite: bool) ->
         raise RunDirError(
             f"{out}: nothing to resume (no run.json); run without --resume to start it"
         )
-    _atomic_write_text(run_file, json.dumps({"identity": identity}, indent=1))
+    write_text_atomic(run_file, json.dumps({"identity": identity}, indent=1))
     return resume and (out / "resume.pt").exists()
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with tmp.open("w", newline="") as fh:
+    with atomic_file(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
         w.writeheader()
         for row in rows:
             w.writerow({k: row[k] for k in CURVE_FIELDS})
-    os.replace(tmp, path)
 
 
 def curve_title(task: RLTask, settings: Settings) -> str:
@@ -996,10 +987,8 @@ def plot_curve(rows: list[dict], path: Path, title: str) -> None:
     ax.legend(loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    tmp = path.with_name(f".tmp{os.getpid()}-{path.name}")
-    fig.savefig(tmp, format="png", dpi=110)
+    save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def _new_net(settings: Settings, task: RLTask, smp_net: torch.nn.Module | None) -> torch.nn.Module:
@@ -1383,7 +1372,7 @@ def train(
                     .get(settings.algo),
                     "torch_threads": 1,
                 }
-                _atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
+                write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
         return TrainResult(net, best, best_update, rows, elapsed, interrupted, out)
     finally:
         torch.set_num_threads(old_threads)

@@ -35,6 +35,7 @@ import numpy as np
 
 from learners.reinforce import loop_ceiling
 from learners.rl_config import RLConfigError, RLTask, evaluation_states, load_rl_config
+from pe_game.atomic import save_figure_atomic
 from pe_game.game import play
 from pe_game.policies import PolicyContext, make_policy
 from pe_game.report import write_text_atomic
@@ -156,11 +157,9 @@ def markdown(rep: dict) -> str:
 def _save(fig, path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    tmp = path.with_name(f".tmp{os.getpid()}-{path.name}")
     fig.tight_layout()
-    fig.savefig(tmp, format="png", dpi=110)
+    save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def plots(rep: dict, scores: dict, out: Path, tag: str) -> list[Path]:

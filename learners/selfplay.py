@@ -114,6 +114,7 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.modules import MaskedCategorical
 
+from pe_game.atomic import atomic_file
 from pe_game.exploit import (
     DEFAULT_HORIZON,
     Exploitability,
@@ -776,9 +777,8 @@ def _publish(src: Path, dst: Path, only: str | None = None) -> None:
     """Copy player files of checkpoint folder ``src`` into ``dst`` (each copy renamed into place)."""
     dst.mkdir(parents=True, exist_ok=True)
     for agent in (only,) if only else AGENTS:
-        tmp = dst / f".{agent}.safetensors.tmp{os.getpid()}"
-        shutil.copyfile(src / f"{agent}.safetensors", tmp)
-        os.replace(tmp, dst / f"{agent}.safetensors")
+        with open(src / f"{agent}.safetensors", "rb") as fin, atomic_file(dst / f"{agent}.safetensors", "wb") as fh:
+            shutil.copyfileobj(fin, fh)
 
 
 def load_iteration(out: Path, nets: dict, opts: dict) -> dict:

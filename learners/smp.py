@@ -41,7 +41,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -54,6 +53,7 @@ from torch import nn
 from learners.checkpoints import load_checkpoint, read_metadata, save_checkpoint
 from learners.datasets import Dataset, check_agent, save_figure
 from learners.models import ThesisMLP, count_parameters
+from pe_game.atomic import write_text_atomic
 
 #: Optimizers offered (thesis Table 4.5 / C.1 used all three), by CLI name.
 OPTIMIZERS: dict[str, Callable[..., torch.optim.Optimizer]] = {
@@ -577,19 +577,6 @@ def checkpoint_path(out_root: str | Path, map_name: str, res: int, agent: str) -
     return run_dir(out_root, map_name, res) / f"{agent}.safetensors"
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def history_csv(history: Sequence[Mapping]) -> str:
     """The per-epoch history as CSV text (columns :data:`HISTORY_FIELDS`, plus fit_* for fit=all)."""
     fields = list(HISTORY_FIELDS) + [
@@ -660,14 +647,14 @@ def write_outputs(result: TrainResult, out_root: str | Path) -> dict[str, Path]:
     }
     folder.mkdir(parents=True, exist_ok=True)
     save_checkpoint(paths["checkpoint"], result.model, checkpoint_metadata(result))
-    _atomic_write_text(paths["csv"], history_csv(result.history))
+    write_text_atomic(paths["csv"], history_csv(result.history))
     title = f"SMP {s['agent']}: {s['map']} res {s['res']} ({s['variant']}, {s['optimizer']}, fit {s['fit']})"
     plot_curves(result.history, paths["png"], title)
     summary = s | {
         "config": result.config.to_dict(),
         "files": {k: str(v) for k, v in paths.items()},
     }
-    _atomic_write_text(paths["summary"], json.dumps(summary, indent=2, default=float) + "\n")
+    write_text_atomic(paths["summary"], json.dumps(summary, indent=2, default=float) + "\n")
     return paths
 
 

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 
+from pe_game.atomic import atomic_file
 from pe_game.grid import Grid
 from pe_game.resources import cache_dir
 
@@ -104,13 +103,5 @@ def store(solution) -> Path:
 
 def atomic_savez(path: Path, compressed: bool = False, **arrays) -> None:
     """``np.savez`` to ``path`` through a temporary file in the same folder, then rename."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            (np.savez_compressed if compressed else np.savez)(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(path, "wb") as fh:
+        (np.savez_compressed if compressed else np.savez)(fh, **arrays)

@@ -17,15 +17,10 @@ def _plt():
 
 
 def _save(fig, path: Path) -> Path:
-    import os
-    import tempfile
+    from pe_game.atomic import save_figure_atomic
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".png", dir=path.parent)
-    os.close(fd)
-    fig.savefig(tmp, dpi=110, bbox_inches="tight", metadata={"Software": None})
-    os.replace(tmp, path)
+    save_figure_atomic(fig, path, dpi=110, bbox_inches="tight", metadata={"Software": None})
     _plt().close(fig)
     return path
 
