@@ -42,6 +42,7 @@ class DMPPolicy:
         self.solution = ctx.solution
         self.grid = self.solution.grid
         self.offset_games = None
+        self._table: np.ndarray | None = None  # (G, n, n) actions per offset game, grown on demand
         if offsets == "exact":
             from pe_game.offset_game import shared_offset_games
 
@@ -67,7 +68,7 @@ class DMPPolicy:
     def _action_table(self, groups: np.ndarray) -> np.ndarray:
         """``(G, n, n)`` int8: this agent's DMP action in every state of each offset game."""
         count = self.offset_games.count
-        table = getattr(self, "_table", None)
+        table = self._table
         if table is None or len(table) < count:
             n = self.grid.n
             e_all, p_all = np.repeat(np.arange(n), n), np.tile(np.arange(n), n)
