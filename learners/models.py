@@ -10,6 +10,12 @@ Options beyond the thesis (named variants of issue 5; the defaults are the thesi
   (``y / height * 2 - 1``, ``x / width * 2 - 1``), a fixed (not learned) transform;
 * ``inputs="relative"``: the normalised coordinates plus the evader-minus-pursuer offset
   ``(e - p) / extent`` (6 features into the first layer);
+* ``inputs="lattice"``: the normalised coordinates plus each player's position inside its
+  subcell, ``frac(c * res) * 2 - 1`` per coordinate (8 features; ``res`` is stored with the
+  architecture). A game that starts off the cell centres keeps its offsets (every move is one
+  subcell long), and its exact optimal moves depend on them (:mod:`pe_game.offset_game`); a
+  network on raw coordinates must learn that sawtooth function itself. Not affine, so it does not
+  fold into the thesis architecture;
 * ``hidden`` and ``depth``: wider / deeper nets; ``hidden`` may also be a sequence of widths
   (Appendix B's ``4-20-100-20-5`` is ``hidden=(20, 100, 20)``), in which case ``depth`` is ignored.
 
@@ -26,7 +32,9 @@ from collections.abc import Mapping, Sequence
 import torch
 from torch import nn
 
-INPUT_MODES = ("raw", "normalized", "relative")
+INPUT_MODES = ("raw", "normalized", "relative", "lattice")
+#: input modes whose transform is affine (they fold into a raw, thesis-architecture network)
+AFFINE_INPUT_MODES = ("raw", "normalized", "relative")
 
 
 class ThesisMLP(nn.Module):
@@ -37,9 +45,10 @@ class ThesisMLP(nn.Module):
         hidden: width of every hidden layer, or a sequence of widths (then ``depth`` is ignored).
         depth: number of hidden layers when ``hidden`` is an int.
         in_features: observation width (4 for the thesis inputs).
-        inputs: ``"raw"`` (thesis), ``"normalized"`` or ``"relative"`` (see the module docstring);
-            the last two need ``in_features == 4``.
+        inputs: ``"raw"`` (thesis), ``"normalized"``, ``"relative"`` or ``"lattice"`` (see the
+            module docstring); all but ``raw`` need ``in_features == 4``.
         extent: ``(height, width)`` of the map in unit cells, used by the input transforms.
+        res: subcells per unit cell, used by ``inputs="lattice"``.
 
     Attributes:
         body: the ``nn.Sequential`` of linear and ReLU layers (last layer linear, logits).
@@ -53,6 +62,7 @@ class ThesisMLP(nn.Module):
         in_features: int = 4,
         inputs: str = "raw",
         extent: Sequence[float] = (1.0, 1.0),
+        res: int = 1,
     ):
         super().__init__()
         if inputs not in INPUT_MODES:
@@ -72,7 +82,10 @@ class ThesisMLP(nn.Module):
         if (ext <= 0).any():
             raise ValueError(f"extent {list(extent)!r}: must be positive")
         self.register_buffer("extent", ext)
-        first = in_features + (2 if inputs == "relative" else 0)
+        if isinstance(res, bool) or not isinstance(res, int) or res < 1:
+            raise ValueError(f"res {res!r}: must be an integer >= 1")
+        self.res = res
+        first = in_features + {"relative": 2, "lattice": 4}.get(inputs, 0)
         layers: list[nn.Module] = []
         for w in widths:
             layers += [nn.Linear(first, w), nn.ReLU()]
@@ -87,6 +100,9 @@ class ThesisMLP(nn.Module):
         scaled = obs / self.extent
         if self.inputs == "normalized":
             return scaled * 2 - 1
+        if self.inputs == "lattice":
+            sub = obs * self.res
+            return torch.cat([scaled * 2 - 1, (sub - torch.floor(sub)) * 2 - 1], dim=1)
         return torch.cat([scaled * 2 - 1, scaled[:, 0:2] - scaled[:, 2:4]], dim=1)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
@@ -97,7 +113,10 @@ class ThesisMLP(nn.Module):
     def folded(self) -> ThesisMLP:
         """An equivalent ``inputs="raw"`` network: the input transform (affine in the observation
         for every mode) folded into the first linear layer. Outputs agree up to float rounding;
-        a ``normalized`` or ``relative`` net is thus a thesis-architecture net, reparametrised."""
+        a ``normalized`` or ``relative`` net is thus a thesis-architecture net, reparametrised.
+        Raises ``ValueError`` for ``inputs="lattice"`` (not affine)."""
+        if self.inputs not in AFFINE_INPUT_MODES:
+            raise ValueError(f"inputs {self.inputs!r}: not an affine transform; it does not fold into a raw network")
         out = ThesisMLP(
             self.n_actions,
             tuple(self.widths),
@@ -123,7 +142,7 @@ class ThesisMLP(nn.Module):
     def architecture(self) -> dict:
         """JSON-able description; ``build_model(m.architecture())`` rebuilds the same module."""
         uniform = len(set(self.widths)) == 1
-        return {
+        arch = {
             "class": "ThesisMLP",
             "n_actions": self.n_actions,
             "hidden": self.widths[0] if uniform else list(self.widths),
@@ -132,6 +151,9 @@ class ThesisMLP(nn.Module):
             "inputs": self.inputs,
             "extent": [float(v) for v in self.extent[:2].tolist()],
         }
+        if self.inputs == "lattice":
+            arch["res"] = self.res
+        return arch
 
 
 def build_model(arch: Mapping) -> ThesisMLP:
@@ -146,6 +168,7 @@ def build_model(arch: Mapping) -> ThesisMLP:
         in_features=int(arch.get("in_features", 4)),
         inputs=str(arch.get("inputs", "raw")),
         extent=tuple(arch.get("extent", (1.0, 1.0))),
+        res=int(arch.get("res", 1)),
     )
 
 

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
+import numpy as np
+
 from learners.pipeline import Pipeline, Step
 from pe_game.report import environment_info, write_json_atomic, write_text_atomic
 
@@ -45,10 +47,16 @@ class Budget:
     smp_patience: int | str | None
     smp_batch: int
     smp_max_steps: dict = field(default_factory=dict)  # res -> most gradient steps (None = no cap)
+    #: resolutions whose thesis-protocol SMPs run the whole step budget without early stopping
+    #: (the thesis' fixed-epoch protocol; the best validation epoch is kept)
+    smp_full_budget_res: tuple[int, ...] = ()
     smp_thesis_optimizer: bool = False  # each network's optimiser from thesis Table 4.5 / C.1
     rl_episodes: dict = field(default_factory=dict)  # map -> episodes (None = thesis)
     rl_maps: tuple[str, ...] = RL_MAPS
     rl_best_variant: bool = False  # also train and evaluate our best variant (learners.reinforce)
+    #: training seeds of the thesis algorithms (seed 0 is step ``rl/MAP/ALGO``, others ``.../sSEED``);
+    #: with more than one, the report adds the mean and range over seeds next to the thesis' single run
+    rl_seeds: tuple[int, ...] = (0,)
     smp_deploy_pairs: tuple[tuple[str, int], ...] = ()  # also the fit=all SMPs and their scenarios
     optimal_pair_max_cells: int = 0  # exact-pair generalization reference where n <= this
     #: (map, res) -> (offset games, epochs, optimizer): pursuer SMPs trained on exact shifted-lattice data,
@@ -87,23 +95,27 @@ FULL = Budget(
     smp_patience="auto",
     smp_batch=256,
     smp_max_steps={1: 15000, 2: 40000, 3: 40000},
+    smp_full_budget_res=(1,),
     smp_thesis_optimizer=True,
     rl_episodes={},
     rl_maps=RL_MAPS,
     rl_best_variant=True,
+    rl_seeds=(0, 1, 2, 3, 4),
     smp_deploy_pairs=(("env1", 1), ("env2", 1), ("env3", 1), ("env4", 1), ("env1", 2)),
     optimal_pair_max_cells=250,
     smp_offset_pursuers={("env1", 1): (64, 60, "adam"), ("env2", 1): (32, 40, "adamw"),
-                         ("env3", 1): (8, 15, "adamw"), ("env4", 1): (32, 60, "adam"),
-                         ("env1", 2): (8, 15, "adam")},
+                         ("env3", 1): (32, 15, "adamw"), ("env4", 1): (96, 60, "adam"),
+                         ("env1", 2): (32, 15, "adam")},
     selfplay_iterations=20,
     selfplay_maps=("env1", "env3"),
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
     "network's thesis optimiser (Table 4.5 / C.1; Adam where the thesis gives none), up to 1000 epochs "
-    "and at most 15000 gradient steps at resolution 1 (about 2 minutes on one core) or 40000 above "
-    "(about 5 minutes; the thesis' own epoch counts would take up to 40 minutes per large network "
-    "here), early stopping after 100 epochs or 25000 steps without a better validation accuracy; "
-    "pursuer RL: thesis episodes and hyperparameters (Tables 5.1, 5.5), one seed, plus our best "
+    "and at most 15000 gradient steps at resolution 1 (about 2 minutes on one core), all of them run "
+    "as the thesis runs a fixed number of epochs, or 40000 above (about 5 minutes; the thesis' own "
+    "epoch counts would take up to 40 minutes per large network here) with early stopping after 100 "
+    "epochs or 25000 steps without a better validation accuracy; the best validation epoch is kept; "
+    "pursuer RL: thesis episodes and hyperparameters (Tables 5.1, 5.5), five training seeds (seed 0 in "
+    "the main table), plus our best "
     "variant (PPO + entropy, 32000 episodes); deployment SMPs (fit all, cosine) and pursuer SMPs "
     "trained with exactly labelled shifted-lattice games on env1-4 res 1 and env1 res 2; self-play: 20 "
     "iterations on env1 and env3.",
@@ -238,7 +250,7 @@ def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint
     scores = evaluate(task, pursuers, states)
     means = {k: float(v.mean()) for k, v in scores.items()}
     hyper = settings.hyper
-    return {"map": map, "algo": algo, "name": name, "label": settings.label, "episodes": hyper.episodes,
+    return {"map": map, "algo": algo, "name": name, "seed": seed, "label": settings.label, "episodes": hyper.episodes,
             "batch_size": hyper.batch_size, "train_seconds": round(result.seconds, 1),
             "best_test_reward": result.best_test, "evaluation_states": len(states), "cap": task.cap,
             "means": means, "thesis_means": dict(task.thesis.get("mean_escape", {})),
@@ -286,8 +298,9 @@ def plan(budget: Budget, maps: list[str] | None) -> list[Step]:
         steps.append(Step(f"solve/{m}/res{r}", "learners.reproduce:step_solve", {"map": m, "res": r}))
     for m, r in pairs:
         for agent in ("evader", "pursuer"):
+            patience = None if r in budget.smp_full_budget_res else budget.smp_patience
             kwargs = {"map": m, "res": r, "agent": agent, "epochs": budget.smp_epochs,
-                      "patience": budget.smp_patience, "batch": budget.smp_batch}
+                      "patience": patience, "batch": budget.smp_batch}
             if budget.smp_max_steps.get(r) is not None:
                 kwargs["max_steps"] = budget.smp_max_steps[r]
             if budget.smp_thesis_optimizer:
@@ -345,9 +358,12 @@ def _checkpoint_steps(steps: list[Step], results: dict, budget: Budget, maps) ->
             out.append(Step(f"exploit/{m}/res{r}", "learners.reproduce:step_exploit", kwargs, deps))
             if m in budget.rl_maps:
                 for algo in RL_ALGOS:
-                    out.append(Step(f"rl/{m}/{algo}", "learners.reproduce:step_rl",
-                                    {"map": m, "algo": algo, "episodes": budget.rl_episodes.get(m),
-                                     "smp_checkpoint": pu}, (f"smp/{m}/res{r}/pursuer",)))
+                    for seed in budget.rl_seeds:
+                        kw = {"map": m, "algo": algo, "episodes": budget.rl_episodes.get(m), "smp_checkpoint": pu}
+                        if seed:
+                            kw["seed"] = seed
+                        out.append(Step(f"rl/{m}/{algo}" + (f"/s{seed}" if seed else ""),
+                                        "learners.reproduce:step_rl", kw, (f"smp/{m}/res{r}/pursuer",)))
                 if budget.rl_best_variant:
                     out.append(Step(f"rl/{m}/best", "learners.reproduce:step_rl",
                                     {"map": m, "algo": "rmp", "episodes": None, "smp_checkpoint": pu,
@@ -472,10 +488,15 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
                          "nash_conv": m.get("exploit/nash_conv")})
     sections["exploitability"] = rows
     rows = []
+    by_algo: dict[tuple[str, str], list[dict]] = {}
     for name, r in results.items():
         if not name.startswith("rl/"):
             continue
         a = r.get("name", r["algo"].upper())
+        if a != "best":
+            by_algo.setdefault((r["map"], a), []).append(r)
+        if r.get("seed", 0):
+            continue  # other seeds: only in the "rl_seeds" section
         ours = r["means"].get(a)
         thesis = r["thesis_means"].get(a)
         hours = r.get("thesis_hours")
@@ -489,7 +510,9 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
                      "DMP": round(r["means"].get("DMP", float("nan")), 2),
                      "ceiling": round(r["means"].get("ceiling", float("nan")), 2),
                      "cap": r["cap"], "curves_png": r.get("curve_png")})
-    sections["rl"] = rows
+    order = {"RMP": 0, "IRMP": 1, "MRMP": 2}
+    sections["rl"] = sorted(rows, key=lambda row: (row["map"], order.get(row["algo"], 3)))
+    sections["rl_seeds"] = sorted(rl_seed_rows(by_algo), key=lambda row: (row["map"], order.get(row["algo"], 3)))
     rows = []
     for name, r in results.items():
         if not name.startswith("selfplay/"):
@@ -511,6 +534,33 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
         "steps": status,
         "sections": sections,
     }
+
+
+def rl_seed_rows(by_algo: dict[tuple[str, str], list[dict]]) -> list[dict]:
+    """Per (map, algorithm) with more than one seed: the seeds' mean time in view, its spread and range,
+    and how the thesis' single run compares (``within range`` when it lies between our worst and best
+    seed)."""
+    rows = []
+    for (m, a), runs in by_algo.items():
+        if len(runs) < 2:
+            continue
+        runs = sorted(runs, key=lambda r: r.get("seed", 0))
+        v = np.array([r["means"][a] for r in runs], dtype=np.float64)
+        thesis = runs[0]["thesis_means"].get(a)
+        if thesis is None:
+            where = None
+        elif v.mean() >= thesis:
+            where = "seed mean better"
+        elif v.max() >= thesis:
+            where = f"within range ({int((v >= thesis).sum())} of {len(v)} seeds better)"
+        else:
+            where = "every seed worse"
+        rows.append({"map": m, "algo": a, "seeds": len(v), "per_seed": [round(x, 2) for x in v],
+                     "mean": round(float(v.mean()), 2), "sd": round(float(v.std(ddof=1)), 2),
+                     "min": round(float(v.min()), 2), "max": round(float(v.max()), 2),
+                     "train_s_mean": round(float(np.mean([r["train_seconds"] for r in runs])), 1),
+                     "thesis_mean": thesis, "thesis_vs_seeds": where})
+    return rows
 
 
 def _table(rows: list[dict], cols: list[tuple[str, str]]) -> list[str]:
@@ -539,6 +589,7 @@ SECTION_TITLES = {
     "scenarios": "SMP evaluation scenarios: confusion matrices (Tables 4.7-4.10, C.2)",
     "exploitability": "Exact exploitability (beyond the thesis)",
     "rl": "Pursuer deep RL (Tables 5.2-5.6, Figs. 5.15, 5.25)",
+    "rl_seeds": "Pursuer deep RL over training seeds (the thesis reports one run)",
     "selfplay": "Min-max self-play (beyond the thesis)",
 }
 SECTION_COLUMNS = {
@@ -559,6 +610,9 @@ SECTION_COLUMNS = {
            ("thesis_hours", "thesis (h)"), ("time_label", ""), ("mean", "mean time in view"),
            ("thesis_mean", "thesis"), ("mean_label", ""), ("SMP", "SMP"), ("DMP", "DMP"),
            ("ceiling", "exact ceiling"), ("cap", "cap")],
+    "rl_seeds": [("map", "map"), ("algo", "algorithm"), ("seeds", "seeds"), ("per_seed", "per seed"),
+                 ("mean", "mean"), ("sd", "sd"), ("min", "min"), ("max", "max"), ("train_s_mean", "train (s)"),
+                 ("thesis_mean", "thesis"), ("thesis_vs_seeds", "thesis vs our seeds")],
     "selfplay": [("map", "map"), ("iterations", "iterations"), ("seconds", "time (s)"),
                  ("start evader_mean_gap", "SMP evader gap"), ("final evader_mean_gap", "self-play evader gap"),
                  ("start pursuer_mean_gap", "SMP pursuer gap"), ("final pursuer_mean_gap", "self-play pursuer gap"),

@@ -66,6 +66,8 @@ FITS = ("train", "all")
 VARIANTS: dict[str, tuple[str, dict]] = {
     "normalized": ("inputs scaled to [-1, 1] by the map extent", {"inputs": "normalized"}),
     "relative": ("normalized inputs plus the evader-minus-pursuer offset", {"inputs": "relative"}),
+    "lattice": ("normalized inputs plus each player's position inside its subcell (for off-centre play)",
+                {"inputs": "lattice"}),
     "wide": ("hidden layers of 512 instead of 256", {"hidden": 512}),
     "deep": ("6 hidden layers instead of 4", {"depth": 6}),
     "class-weights": ("cross-entropy weighted by inverse label frequency", {"class_weights": True}),
@@ -333,6 +335,7 @@ def build_network(ds: Dataset, cfg: TrainConfig) -> ThesisMLP:
         depth=cfg.depth,
         inputs=cfg.inputs,
         extent=ds.meta["extent"],
+        res=int(ds.meta["res"]),
     )
 
 

@@ -58,6 +58,7 @@ def test_roundtrip_identical_outputs(tmp_path):
     [
         {"inputs": "normalized", "extent": (5, 10)},
         {"inputs": "relative", "extent": (15, 15)},
+        {"inputs": "lattice", "extent": (5, 10), "res": 3},
         {"hidden": (20, 100, 20)},
         {"hidden": 32, "depth": 6},
     ],
@@ -197,3 +198,20 @@ def test_input_variants_fold_into_the_thesis_architecture(inputs):
     x = torch.rand(2000, 4) * 15
     assert torch.allclose(raw(x), net(x), atol=1e-4)
     assert (raw(x).argmax(1) == net(x).argmax(1)).float().mean() > 0.999  # up to near-ties
+
+
+def test_lattice_inputs_give_the_position_inside_the_subcell():
+    net = _net(5, inputs="lattice", extent=(5, 10), res=2)
+    # subcell centres (res 2: k/2 + 1/4) -> offset features 0; a quarter subcell off -> +-0.5
+    centre = torch.tensor([[0.25, 1.75, 4.75, 9.25]])
+    off = centre + torch.tensor([[0.125, -0.125, 0.0, 0.0625]])
+    for obs, want in ((centre, [0.0, 0.0, 0.0, 0.0]), (off, [0.5, -0.5, 0.0, 0.25])):
+        t = net.transform(obs)
+        assert t.shape == (1, 8)
+        assert torch.allclose(t[0, :4], obs[0] / torch.tensor([5.0, 10.0, 5.0, 10.0]) * 2 - 1)
+        assert torch.allclose(t[0, 4:], torch.tensor(want), atol=1e-6)
+    assert net.architecture()["res"] == 2 and "res" not in _net(5).architecture()
+    with pytest.raises(ValueError, match="not an affine"):
+        net.folded()
+    with pytest.raises(ValueError, match="res"):
+        ThesisMLP(5, inputs="lattice", res=0)

@@ -72,12 +72,20 @@ def main(path: str) -> None:
               f"{line(mixed) if mixed else ''} | {thesis if thesis.strip(' /') else ''} | "
               f"{half if half.strip(' /') else ''} | {fmt(opt)} |")
 
-    print("\nPursuer RL, mean time in view on the thesis' evaluation states (continuous), one seed:\n")
+    print("\nPursuer RL, mean time in view on the thesis' evaluation states (continuous), training seed 0:\n")
     print("| map | algorithm | ours | thesis | train (s) | thesis (h) | SMP | DMP | exact ceiling |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in sec["rl"]:
         print(f"| {r['map']} | {r['algo']} | {fmt(r['mean'])} of {r['cap']} | {fmt(r['thesis_mean'])} | "
               f"{r['train_s']:.0f} | {fmt(r['thesis_hours'])} | {fmt(r['SMP'])} | {fmt(r['DMP'])} | {fmt(r['ceiling'])} |")
+
+    if sec.get("rl_seeds"):
+        print("\nThesis algorithms over training seeds (mean time in view, continuous evaluation states):\n")
+        print("| map | algorithm | per seed | mean ± sd | thesis (one run) | thesis vs our seeds |")
+        print("|---|---|---|---|---|---|")
+        for r in sec["rl_seeds"]:
+            print(f"| {r['map']} | {r['algo']} | {' / '.join(fmt(x) for x in r['per_seed'])} | "
+                  f"{fmt(r['mean'])} ± {fmt(r['sd'])} | {fmt(r['thesis_mean'])} | {r['thesis_vs_seeds']} |")
 
     print("\nSelf-play (exact mean exploitability gaps, time steps):\n")
     print("| map | iterations | time (s) | evader gap: SMP -> self-play | pursuer gap: SMP -> self-play |")
