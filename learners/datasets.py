@@ -313,12 +313,6 @@ def plot_distribution(datasets: Mapping[str, Dataset], path: str | Path, title: 
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    save_figure(fig, path)
+    path = save_figure_atomic(fig, path, dpi=120)
     plt.close(fig)
     return path
-
-
-def save_figure(fig, path: Path) -> None:
-    """``fig.savefig`` to a temporary name in the same folder, then rename."""
-    save_figure_atomic(fig, path, dpi=120)

@@ -51,9 +51,9 @@ import torch
 from torch import nn
 
 from learners.checkpoints import load_checkpoint, read_metadata, save_checkpoint
-from learners.datasets import Dataset, check_agent, save_figure
+from learners.datasets import Dataset, check_agent
 from learners.models import ThesisMLP, count_parameters
-from pe_game.atomic import write_text_atomic
+from pe_game.atomic import save_figure_atomic, write_text_atomic
 
 #: Optimizers offered (thesis Table 4.5 / C.1 used all three), by CLI name.
 OPTIMIZERS: dict[str, Callable[..., torch.optim.Optimizer]] = {
@@ -615,7 +615,7 @@ def plot_curves(history: Sequence[Mapping], path: Path, title: str) -> Path:
         ax.legend()
     fig.suptitle(title)
     fig.tight_layout()
-    save_figure(fig, path)
+    save_figure_atomic(fig, path, dpi=120)
     plt.close(fig)
     return path
 

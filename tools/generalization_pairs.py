@@ -14,6 +14,7 @@ checkpoint is missing from the run are left out.
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -22,18 +23,12 @@ from pe_game.resources import scenarios_dir
 from pe_game.scenario import load_scenario
 
 
-def checkpoint(run: Path, step: str, map: str, res: int, agent: str) -> Path:
-    return (
-        run
-        / "steps"
-        / step
-        / map
-        / f"res{res}"
-        / agent
-        / map
-        / f"res{res}"
-        / f"{agent}.safetensors"
-    )
+def checkpoint(run: Path, step: str, map: str, res: int, agent: str) -> Path | None:
+    """The checkpoint that reproduce step ``{step}/{map}/res{res}/{agent}`` recorded, if it ran."""
+    result = run / "steps" / step / map / f"res{res}" / agent / "result.json"
+    if not result.exists():
+        return None
+    return Path(json.loads(result.read_text())["result"]["checkpoint"])
 
 
 def policies(run: Path, map: str, res: int, agent: str) -> dict[str, dict]:
@@ -44,7 +39,7 @@ def policies(run: Path, map: str, res: int, agent: str) -> dict[str, dict]:
     }[agent]
     for name, step in steps:
         path = checkpoint(run, step, map, res, agent)
-        if path.exists():
+        if path is not None and path.exists():
             out[name] = {"kind": "smp", "checkpoint": str(path.resolve())}
     return out
 
