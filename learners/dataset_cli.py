@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pe_game.visibility import RULES
+from pe_game.commands import add_game_arguments
 
 DEFAULT_OUT = Path("runs") / "datasets"
 
@@ -19,18 +19,7 @@ def add_arguments(parser) -> None:
     parser.add_argument(
         "map", metavar="MAP", help="built-in map name (see 'pe-game maps') or path to a map .toml"
     )
-    parser.add_argument(
-        "--res", type=int, default=1, help="resolution r: subcells per unit side (default 1)"
-    )
-    parser.add_argument(
-        "--rule", choices=RULES, default="thesis", help="visibility rule (default thesis)"
-    )
-    parser.add_argument(
-        "--no-pursuer-stay",
-        dest="pursuer_stay",
-        action="store_false",
-        help="solve with a pursuer that must move (the released program)",
-    )
+    add_game_arguments(parser, "solve with a pursuer that must move (the released program)")
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, help=f"output root (default {DEFAULT_OUT})"
     )

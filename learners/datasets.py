@@ -180,6 +180,14 @@ def build_offset_dataset(sol: Solution, agent: str, games: int, seed: int = 1, s
     )
 
 
+def training_dataset(sol: Solution, agent: str, offset_games: int = 0) -> Dataset:
+    """The set an SMP trains on: the thesis' cell set, or with ``offset_games > 0`` that set plus
+    as many exactly labelled shifted-lattice games (:func:`build_offset_dataset`)."""
+    if offset_games:
+        return build_offset_dataset(sol, agent, offset_games)
+    return build_dataset(sol, agent)
+
+
 def build_datasets(sol: Solution) -> dict[str, Dataset]:
     """Both data sets of a solved game, by agent."""
     return {agent: build_dataset(sol, agent) for agent in AGENTS}

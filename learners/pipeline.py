@@ -20,7 +20,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pe_game.report import write_json_atomic
+from pe_game.atomic import write_json_atomic
 
 #: Bump to invalidate every cached step (e.g. when result formats change).
 PIPELINE_VERSION = "1"

@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from learners.pipeline import Pipeline, Step
-from pe_game.report import environment_info, write_json_atomic, write_text_atomic
+from pe_game.atomic import write_json_atomic, write_text_atomic
+from pe_game.report import environment_info
 
 THESIS_PAIRS = [("env1", 1), ("env1", 2), ("env1", 3), ("env2", 1), ("env2", 2), ("env2", 3),
                 ("env3", 1), ("env3", 2), ("env4", 1), ("env4", 2)]
@@ -142,13 +143,13 @@ def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: i
     labelled shifted-lattice sets (:func:`learners.datasets.build_offset_dataset`)."""
     import torch
 
-    from learners.datasets import build_dataset, build_offset_dataset
+    from learners.datasets import training_dataset
     from learners.smp import TrainConfig, train_smp, write_outputs
     from pe_game.solver import solve
 
     torch.set_num_threads(1)
     sol = solve(map, res)
-    ds = build_offset_dataset(sol, agent, offset_games) if offset_games else build_dataset(sol, agent)
+    ds = training_dataset(sol, agent, offset_games)
     if max_steps is not None:
         n_train = len(ds.labels) - (0 if fit == "all" else math.ceil(0.2 * len(ds.labels)))
         epochs = max(1, min(epochs, max_steps // math.ceil(n_train / batch)))

@@ -35,10 +35,9 @@ import numpy as np
 
 from learners.reinforce import loop_ceiling
 from learners.rl_config import RLConfigError, RLTask, evaluation_states, load_rl_config
-from pe_game.atomic import save_figure_atomic
+from pe_game.atomic import save_figure_atomic, write_text_atomic
 from pe_game.game import play
 from pe_game.policies import PolicyContext, make_policy
-from pe_game.report import write_text_atomic
 
 THESIS_NAMES = ("SMP", "RMP", "IRMP", "MRMP")
 

@@ -114,7 +114,7 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.modules import MaskedCategorical
 
-from pe_game.atomic import atomic_file
+from pe_game.atomic import atomic_file, write_json_atomic, write_text_atomic
 from pe_game.exploit import (
     DEFAULT_HORIZON,
     Exploitability,
@@ -125,7 +125,6 @@ from pe_game.exploit import (
 from pe_game.game import Game
 from pe_game.maps import load_map
 from pe_game.policies.base import AGENTS, N_ACTIONS, PolicyContext, PolicyError
-from pe_game.report import write_json_atomic, write_text_atomic
 from pe_game.solver import INF, Solution, solve
 
 #: ``kind`` field of self-play checkpoints (metadata).

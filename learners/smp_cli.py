@@ -13,7 +13,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from pe_game.visibility import RULES
+from pe_game.commands import add_game_arguments
 
 DEFAULT_OUT = Path("runs") / "smp"
 
@@ -28,15 +28,8 @@ def add_arguments(parser) -> None:
     parser.add_argument(
         "--agent", required=True, help="evader, pursuer, or both (one after the other)"
     )
-    parser.add_argument("--res", type=int, default=1, help="resolution r (default 1)")
-    parser.add_argument(
-        "--rule", choices=RULES, default="thesis", help="visibility rule (default thesis)"
-    )
-    parser.add_argument(
-        "--no-pursuer-stay",
-        dest="pursuer_stay",
-        action="store_false",
-        help="DMPs of the table without the pursuer's stay move (the released program)",
+    add_game_arguments(
+        parser, "DMPs of the table without the pursuer's stay move (the released program)"
     )
     parser.add_argument(
         "--epochs", type=int, default=d.epochs, help=f"most epochs (default {d.epochs})"
@@ -180,7 +173,7 @@ def run(args) -> int:
     import torch
 
     from learners.checkpoints import expected_metadata
-    from learners.datasets import build_dataset, build_offset_dataset, load_dataset
+    from learners.datasets import load_dataset, training_dataset
     from learners.smp import train_smp, write_outputs
     from pe_game.grid import Grid, check_resolution
     from pe_game.solver import solve
@@ -208,10 +201,7 @@ def run(args) -> int:
             sol = solve(
                 grid, rule=args.rule, pursuer_stay=args.pursuer_stay, progress=not args.quiet
             )
-            if args.offset_games:
-                datasets[agent] = build_offset_dataset(sol, agent, args.offset_games)
-            else:
-                datasets[agent] = build_dataset(sol, agent)
+            datasets[agent] = training_dataset(sol, agent, args.offset_games)
     check_writable(args.out / grid.map.name / f"res{grid.res}", "--out")
     summaries = []
     for ds in datasets.values():

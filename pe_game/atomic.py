@@ -6,6 +6,7 @@ temporary behind. Every writer of results, checkpoints, caches and figures goes 
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from collections.abc import Iterator
@@ -35,6 +36,11 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     with atomic_file(path, "w") as fh:
         fh.write(text)
     return Path(path)
+
+
+def write_json_atomic(path: str | Path, data) -> Path:
+    """Write JSON (sorted keys, two-space indent, final newline) to ``path`` atomically."""
+    return write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:

@@ -1,22 +1,14 @@
-"""Report writing helpers: atomic JSON/text files, and environment facts for provenance."""
+"""Scenario reports (JSON, Markdown) and the environment facts every report carries for provenance."""
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 from pathlib import Path
 
 import numpy as np
 
-from pe_game.atomic import write_text_atomic
-
-__all__ = ["environment_info", "write_json_atomic", "write_text_atomic"]
-
-
-def write_json_atomic(path: str | Path, data) -> Path:
-    """Write JSON (sorted keys, stable formatting) atomically."""
-    return write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+from pe_game.atomic import write_json_atomic, write_text_atomic
 
 
 def environment_info(deterministic: bool = False) -> dict:

@@ -1,4 +1,4 @@
-"""Shared test set-up: headless pygame, a private table cache, thesis reference numbers."""
+"""Shared test set-up: headless pygame, a private table cache, reproducible hypothesis examples."""
 
 from __future__ import annotations
 
@@ -9,6 +9,13 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+# The suite's property tests draw the same examples on every run (CI stays reproducible, as every
+# other seeded part of the project); HYPOTHESIS_PROFILE=explore draws fresh ones to hunt bugs.
+settings.register_profile("reproducible", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "reproducible"))
 
 
 @pytest.fixture(autouse=True, scope="session")

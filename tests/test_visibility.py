@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given, reject, settings
 from hypothesis import strategies as st
 
 from pe_game.grid import Grid
@@ -97,10 +97,12 @@ def small_maps(draw):
             polys.append([[y0, x0], [y0, x1], [ym, x1], [ym, xm], [y1, xm], [y1, x0]])
         else:
             polys.append([[y0, x0], [y0, x1], [y1, x1], [y1, x0]])
-    try:
-        return parse_map({"height": h, "width": w, "obstacles": polys}, source="hypothesis")
-    except MapError:
-        return parse_map({"height": h, "width": w, "obstacles": polys[:1]}, source="hypothesis")
+    for obstacles in (polys, polys[:1]):  # overlapping polygons: fall back to the first alone
+        try:
+            return parse_map({"height": h, "width": w, "obstacles": obstacles}, source="hypothesis")
+        except MapError:
+            pass
+    reject()  # the first polygon alone covers every cell
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])

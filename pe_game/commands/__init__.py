@@ -2,6 +2,8 @@
 
 import argparse
 
+from pe_game.visibility import RULES
+
 
 def add_parser(subparsers, name: str, help_text: str, examples: str) -> argparse.ArgumentParser:
     """A subcommand parser with a help line and an examples epilog."""
@@ -11,6 +13,24 @@ def add_parser(subparsers, name: str, help_text: str, examples: str) -> argparse
         description=help_text,
         epilog="examples:\n" + examples,
         formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+
+
+def add_game_arguments(parser: argparse.ArgumentParser, stay_help: str) -> None:
+    """The options that fix the game besides the map: ``--res``, ``--rule``, ``--no-pursuer-stay``.
+
+    They set ``args.res`` (int, default 1), ``args.rule`` (default ``thesis``) and
+    ``args.pursuer_stay`` (default True); ``stay_help`` says what dropping the stay move changes
+    for this command.
+    """
+    parser.add_argument(
+        "--res", type=int, default=1, help="resolution r: subcells per unit side (default 1)"
+    )
+    parser.add_argument(
+        "--rule", choices=RULES, default="thesis", help="visibility rule (default thesis)"
+    )
+    parser.add_argument(
+        "--no-pursuer-stay", dest="pursuer_stay", action="store_false", help=stay_help
     )
 
 

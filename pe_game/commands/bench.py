@@ -33,7 +33,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from pe_game.report import write_json_atomic
+    from pe_game.atomic import write_json_atomic
 
     known = benchmarks()
     if args.name not in known:

@@ -26,13 +26,9 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from pe_game.atomic import write_json_atomic, write_text_atomic
     from pe_game.evaluate import run_scenario
-    from pe_game.report import (
-        comparison_markdown,
-        write_json_atomic,
-        write_scenario_report,
-        write_text_atomic,
-    )
+    from pe_game.report import comparison_markdown, write_scenario_report
     from pe_game.scenario import load_scenario, parse_overrides
 
     overrides = parse_overrides(args.overrides)

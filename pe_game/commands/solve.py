@@ -7,8 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pe_game.commands import add_parser
-from pe_game.visibility import RULES
+from pe_game.commands import add_game_arguments, add_parser
 
 EXAMPLES = """  pe-game solve env1
   pe-game solve env3 --res 2 --json
@@ -20,10 +19,7 @@ EXAMPLES = """  pe-game solve env1
 def register(subparsers) -> None:
     p = add_parser(subparsers, "solve", "solve the discrete game: visibility and escape table E", EXAMPLES)
     p.add_argument("map", metavar="MAP", help="built-in map name (see 'pe-game maps') or path to a map .toml")
-    p.add_argument("--res", type=int, default=1, help="resolution r: subcells per unit side (default 1)")
-    p.add_argument("--rule", choices=RULES, default="thesis", help="visibility rule (default thesis)")
-    p.add_argument("--no-pursuer-stay", dest="pursuer_stay", action="store_false",
-                   help="pursuer must move in the min-max recursion (the released program)")
+    add_game_arguments(p, "pursuer must move in the min-max recursion (the released program)")
     p.add_argument("--export", metavar="FILE.npz", help="write E (int32, -1 = infinite) and cells (row, col)")
     p.add_argument("--no-cache", dest="cache", action="store_false", help="recompute; don't read or write the cache")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")

@@ -6,10 +6,9 @@ import sys
 
 import numpy as np
 
-from pe_game.commands import add_parser
+from pe_game.commands import add_game_arguments, add_parser
 from pe_game.policies.registry import parse_policy_spec
 from pe_game.scenario import scenario_from_argument
-from pe_game.visibility import RULES
 
 EXAMPLES = """  pe-game watch env1                                   DMP vs DMP from a random visible cell state
   pe-game watch env3 --state 1.5 1.5 0.5 0.5 --save game.gif
@@ -43,18 +42,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--pursuer", default="dmp", metavar="SPEC", help="pursuer policy, as --evader (default dmp)"
     )
-    p.add_argument(
-        "--res", type=int, default=1, help="resolution r: subcells per unit side (default 1)"
-    )
-    p.add_argument(
-        "--rule", choices=RULES, default="thesis", help="visibility rule (default thesis)"
-    )
-    p.add_argument(
-        "--no-pursuer-stay",
-        dest="pursuer_stay",
-        action="store_false",
-        help="solve E without the pursuer's stay (the released program); affects DMPs and E",
-    )
+    add_game_arguments(p, "solve E without the pursuer's stay (the released program); affects DMPs and E")
     p.add_argument(
         "--state",
         type=float,
