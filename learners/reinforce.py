@@ -115,6 +115,8 @@ ENCODING = {
     "actions": "pursuer: 0 stay, 1 right, 2 up, 3 left, 4 down",
     "greedy": "argmax of the logits over the legal moves (lowest index on ties)",
 }
+#: The greedy rule of a checkpoint trained with ``Settings.actions = "all"``.
+GREEDY_ALL = "argmax of all five logits (lowest index on ties); an illegal move leaves the pursuer in place"
 CHECKPOINT_KIND = "pe-game/rl-pursuer"
 #: Seed offset of the extra selection states (``Settings.select_states``) from the evaluation seed.
 SELECT_SEED_OFFSET = 7919
@@ -259,8 +261,9 @@ class LoopEpisodes:
     ``alive`` is all False. Games that have ended ignore actions and earn 0.
     """
 
-    def __init__(self, task: RLTask):
+    def __init__(self, task: RLTask, all_actions: bool = False):
         self.task = task
+        self.all_actions = all_actions
         self.game = task.game
         self.cap = task.cap
         self.loop_centres = self.game.grid.centres[task.loop_cells]
@@ -286,7 +289,9 @@ class LoopEpisodes:
     def observe(self) -> tuple[np.ndarray, np.ndarray]:
         """Pursuer input ``[e', p]`` float32 ``(N, 4)`` and legal-move mask bool ``(N, 5)``.
 
-        Games that have ended get the mask "stay only" (their actions are ignored).
+        Games that have ended get the mask "stay only" (their actions are ignored). With
+        ``all_actions`` a live game offers all five moves (the thesis' literal action set); an
+        illegal one still leaves the pursuer in place.
         """
         mask = np.zeros((len(self.p), N_PURSUER_ACTIONS), dtype=bool)
         mask[:, 0] = True
@@ -294,6 +299,9 @@ class LoopEpisodes:
         if live.size:
             mask[live] = self.game.masks(self.p[live], "pursuer")
         self._mask = mask
+        if self.all_actions:
+            mask = mask.copy()
+            mask[live] = True
         return pursuer_observation(self.e_next, self.p), mask
 
     def step(self, actions: np.ndarray) -> np.ndarray:
@@ -410,9 +418,12 @@ def greedy_chooser(net: torch.nn.Module) -> Chooser:
     return choose
 
 
-def evaluate_greedy(task: RLTask, net: torch.nn.Module, states: np.ndarray) -> np.ndarray:
-    """Time in view of the greedy network from each state, float64 ``(N,)``."""
-    return collect(LoopEpisodes(task), states, greedy_chooser(net), record=False)
+def evaluate_greedy(
+    task: RLTask, net: torch.nn.Module, states: np.ndarray, all_actions: bool = False
+) -> np.ndarray:
+    """Time in view of the greedy network from each state, float64 ``(N,)`` (``all_actions``:
+    argmax over all five outputs, see :class:`LoopEpisodes`)."""
+    return collect(LoopEpisodes(task, all_actions), states, greedy_chooser(net), record=False)
 
 
 def legal_stay(actions: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -610,6 +621,9 @@ class Settings:
         smp: path of the SMP pursuer checkpoint (``irmp`` and ``mrmp`` with master ``smp``).
         optimizer: ``adam`` or ``sgd`` (plain gradient ascent, thesis line 20).
         ppo_epochs, ppo_minibatches, gae_lambda, clip_epsilon: the ``ppo`` variant's settings.
+        actions: ``legal`` (SPEC 4: exploration, policy and greedy choice over the legal moves)
+            or ``all`` (the thesis' Algorithm 3 line 11 read literally: all five moves, an
+            illegal one leaves the pursuer in place; its checkpoints then act unmasked).
         select_states, select_positions: beyond the thesis, this many extra random states
             (drawn like the evaluation states, with the evaluation seed plus
             :data:`SELECT_SEED_OFFSET`) join the test states that select the best weights. An
@@ -645,6 +659,7 @@ class Settings:
     clip_epsilon: float = 0.2
     select_states: int = 0
     select_positions: str = "cells"
+    actions: str = "legal"
 
     def validate(self) -> Settings:
         if self.algo not in ALGORITHMS:
@@ -679,6 +694,8 @@ class Settings:
             raise RLConfigError(
                 "select_states must be >= 0 and select_positions 'cells' or 'continuous'"
             )
+        if self.actions not in ("legal", "all"):
+            raise RLConfigError(f"actions {self.actions!r}: must be 'legal' or 'all'")
         if self.master not in ("smp", "dmp"):
             raise RLConfigError(f"master {self.master!r}: must be 'smp' or 'dmp'")
         if self.optimizer not in ("adam", "sgd"):
@@ -698,12 +715,16 @@ class Settings:
             extra += "+dmpmaster"
         if self.select_states:
             extra += f"+select{self.select_states}"
+        if self.actions == "all":
+            extra += "+allactions"
         return f"{self.algo}-{self.states}{extra}"
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["hyper"] = self.hyper.to_dict()
         d["variants"] = sorted(self.variants)
+        if self.actions == "legal":  # the default: runs and checkpoints made before it existed keep their identity
+            del d["actions"]
         return d
 
 
@@ -824,7 +845,7 @@ def checkpoint_metadata(task: RLTask, settings: Settings, net: ThesisMLP, extra:
         "rule": task.game.rule,
         "pursuer_stay": task.game.pursuer_stay,
         "agent": "pursuer",
-        "rl_encoding": ENCODING,
+        "rl_encoding": ENCODING if settings.actions == "legal" else ENCODING | {"greedy": GREEDY_ALL},
         "architecture": net.architecture(),
         "algo": settings.algo,
         "settings": settings.to_dict(),
@@ -1178,7 +1199,8 @@ def train(
         else:
             opt = torch.optim.SGD(params, lr=hp.alpha)
         rng = np.random.default_rng(settings.seed)
-        env = LoopEpisodes(task)
+        all_actions = settings.actions == "all"
+        env = LoopEpisodes(task, all_actions)
         best_state = copy.deepcopy(net.state_dict())
         best, best_update = -math.inf, -1
         rows: list[dict] = []
@@ -1305,7 +1327,7 @@ def train(
                 test = math.nan
                 if (u + 1) % settings.eval_every == 0 or u == n_updates - 1:
                     net.eval()
-                    test = float(evaluate_greedy(task, net, test_states).mean())
+                    test = float(evaluate_greedy(task, net, test_states, all_actions).mean())
                     if test > best:
                         best, best_update = test, u
                         best_state = copy.deepcopy(net.state_dict())
@@ -1407,7 +1429,8 @@ def make_rl_policy(params: dict, ctx: PolicyContext):
             f"{ctx.source}: field 'checkpoint' = {params['checkpoint']!r}: {exc}"
         ) from None
     name = params.get("name") or f"{str(meta.get('algo', 'rl')).upper()}-pursuer"
-    return NetPolicy(net, name)
+    masked = meta.get("settings", {}).get("actions", "legal") == "legal"
+    return NetPolicy(net, name, masked=masked)
 
 
 def bench(args) -> dict:

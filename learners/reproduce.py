@@ -101,7 +101,7 @@ FULL = Budget(
     rl_episodes={},
     rl_maps=RL_MAPS,
     rl_best_variant=True,
-    rl_seeds=(0, 1, 2, 3, 4),
+    rl_seeds=tuple(range(10)),
     smp_deploy_pairs=(("env1", 1), ("env2", 1), ("env3", 1), ("env4", 1), ("env1", 2)),
     optimal_pair_max_cells=250,
     smp_offset_pursuers={("env1", 1): (64, 60, "adam"), ("env2", 1): (32, 40, "adamw"),
@@ -115,7 +115,7 @@ FULL = Budget(
     "as the thesis runs a fixed number of epochs, or 40000 above (about 5 minutes; the thesis' own "
     "epoch counts would take up to 40 minutes per large network here) with early stopping after 100 "
     "epochs or 25000 steps without a better validation accuracy; the best validation epoch is kept; "
-    "pursuer RL: thesis episodes and hyperparameters (Tables 5.1, 5.5), five training seeds (seed 0 in "
+    "pursuer RL: thesis episodes and hyperparameters (Tables 5.1, 5.5), ten training seeds (seed 0 in "
     "the main table), plus our best "
     "variant (PPO + entropy, 32000 episodes); deployment SMPs (fit all, cosine) and pursuer SMPs "
     "trained with exactly labelled shifted-lattice games on env1-4 res 1 and env1 res 2; self-play: 20 "

@@ -170,6 +170,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--optimizer", default="adam", choices=("adam", "sgd"), help="optimiser (default adam)"
     )
     parser.add_argument(
+        "--actions",
+        default="legal",
+        choices=("legal", "all"),
+        help="legal (default, SPEC 4): explore and act over the legal moves; all: the thesis' "
+        "Algorithm 3 read literally, all five moves, an illegal one stays put",
+    )
+    parser.add_argument(
         "--preset",
         default="thesis",
         choices=("thesis", "best"),
@@ -256,6 +263,7 @@ def settings_from_args(args: argparse.Namespace, task) -> tuple:
         clip_epsilon=args.clip_epsilon,
         select_states=args.select_states,
         select_positions=args.select_positions,
+        actions=args.actions,
     ).validate()
     return task, settings
 

@@ -589,3 +589,34 @@ def test_settings_round_trip_through_checkpoint_metadata():
 
     s = Settings(algo="mrmp", variants=("ppo", "entropy"), select_states=5, master="dmp")
     assert settings_from_dict(json.loads(json.dumps(s.to_dict()))).to_dict() == s.to_dict()
+
+
+def test_all_actions_offers_five_moves_and_its_checkpoint_acts_unmasked(env1, tmp_path):
+    # the thesis' Algorithm 3 line 11 read literally: all five moves, an illegal one stays put
+    states = np.repeat(env1.s0[None], 400, axis=0)
+    env = LoopEpisodes(env1, all_actions=True)
+    env.start(states)
+    obs, mask = env.observe()
+    assert mask.all()  # the corner (0, 0) offers up and left too
+    b = Behaviour("rmp", make_actor(_net(0)), np.ones(400), np.random.default_rng(1))
+    a, mu, _ = b(obs, mask)
+    assert set(a.tolist()) == {0, 1, 2, 3, 4} and np.allclose(mu, 1 / 5)
+    p0 = env.p.copy()
+    env.step(np.full(400, 2))  # up from the top row: illegal, the pursuer stays
+    assert np.array_equal(env.p, p0)
+
+    s = _tiny(env1, episodes=24, actions="all")
+    assert s.label.endswith("+allactions") and Settings().to_dict().get("actions") is None
+    res = train(env1, s, tmp_path / "run", progress=False)
+    pol = make_policy(
+        {"kind": "rl", "checkpoint": str(tmp_path / "run" / "best.safetensors")},
+        PolicyContext("pursuer", env1.game.map, 1),
+    )
+    assert pol.masked is False
+    eval_states = evaluation_states(env1, n=20, seed=1)
+    assert (
+        play_pursuer(env1, pol, eval_states).tolist()
+        == evaluate_greedy(env1, res.net, eval_states, all_actions=True).astype(int).tolist()
+    )
+    with pytest.raises(RLConfigError, match="actions"):
+        Settings(actions="some").validate()
