@@ -63,7 +63,9 @@ Other options beyond the thesis (:class:`Settings`): ``select_states`` extra ran
 join the test states in choosing the best weights (the thesis' 6 or 7 test states are a coarse,
 early-saturating criterion), the network's input transform (``arch["inputs"]``), the size and
 positions of the generalized set (task fields), ``master = "dmp"`` (the exact DMP as Algorithm
-5's master), and every hyperparameter (``eps_max = eps_min = 0`` trains on-policy).
+5's master), ``actions = "all"`` (Algorithm 3 line 11 read literally: exploration, policy and
+greedy choice over all five moves, an illegal one staying put; measured worse than the legal
+moves), and every hyperparameter (``eps_max = eps_min = 0`` trains on-policy).
 
 :func:`loop_ceiling` is the exact ceiling: the best response to the loop, a dynamic programme
 over (loop index, pursuer lattice point) with the cap as horizon; it is exact for any start
