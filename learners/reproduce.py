@@ -361,7 +361,7 @@ def _checkpoint_steps(steps: list[Step], results: dict, budget: Budget, maps) ->
                 for algo in RL_ALGOS:
                     for seed in budget.rl_seeds:
                         kw = {"map": m, "algo": algo, "episodes": budget.rl_episodes.get(m), "smp_checkpoint": pu}
-                        if seed:
+                        if seed:  # seed 0 leaves it out: its step digest (cache) predates rl_seeds
                             kw["seed"] = seed
                         out.append(Step(f"rl/{m}/{algo}" + (f"/s{seed}" if seed else ""),
                                         "learners.reproduce:step_rl", kw, (f"smp/{m}/res{r}/pursuer",)))
@@ -512,8 +512,12 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
                      "ceiling": round(r["means"].get("ceiling", float("nan")), 2),
                      "cap": r["cap"], "curves_png": r.get("curve_png")})
     order = {"RMP": 0, "IRMP": 1, "MRMP": 2}
-    sections["rl"] = sorted(rows, key=lambda row: (row["map"], order.get(row["algo"], 3)))
-    sections["rl_seeds"] = sorted(rl_seed_rows(by_algo), key=lambda row: (row["map"], order.get(row["algo"], 3)))
+
+    def by_map_then_algo(row: dict) -> tuple:
+        return row["map"], order.get(row["algo"], 3)
+
+    sections["rl"] = sorted(rows, key=by_map_then_algo)
+    sections["rl_seeds"] = sorted(rl_seed_rows(by_algo), key=by_map_then_algo)
     rows = []
     for name, r in results.items():
         if not name.startswith("selfplay/"):
