@@ -65,7 +65,8 @@ early-saturating criterion), the network's input transform (``arch["inputs"]``),
 positions of the generalized set (task fields), ``master = "dmp"`` (the exact DMP as Algorithm
 5's master), ``actions = "all"`` (Algorithm 3 line 11 read literally: exploration, policy and
 greedy choice over all five moves, an illegal one staying put; measured worse than the legal
-moves), and every hyperparameter (``eps_max = eps_min = 0`` trains on-policy).
+moves), ``exploit = "greedy"`` (line 13 read as the argmax of ``pi``, the thesis' "epsilon-greedy
+as in Q-learning"; measured worse for RMP), and every hyperparameter (``eps_max = eps_min = 0`` trains on-policy).
 
 :func:`loop_ceiling` is the exact ceiling: the best response to the loop, a dynamic programme
 over (loop index, pursuer lattice point) with the cap as horizon; it is exact for any start
@@ -111,6 +112,11 @@ VARIANTS = {
     "entropy": "entropy bonus entropy_coef * H(pi)",
     "ppo": "torchrl ClipPPOLoss + GAE with a value network in place of the REINFORCE update",
 }
+#: How Algorithms 3-5 take the training policy's action when not exploring (line 13, "choose an
+#: action using pi_train"): ``sample`` draws it from ``pi`` (SPEC 4); ``greedy`` takes its argmax
+#: over the legal moves, the thesis' "epsilon-greedy strategy as in Q-learning" (5.1) read
+#: literally, with the argmax the thesis also uses for "a trajectory ~ pi_train" in its test part.
+EXPLOIT_RULES = ("sample", "greedy")
 #: Observation encoding and action encoding written into every checkpoint.
 ENCODING = {
     "observation": "[e'_y, e'_x, p_y, p_x] float32 unit coordinates (evader already moved)",
@@ -451,17 +457,21 @@ class Behaviour:
         eps: np.ndarray,
         rng: np.random.Generator,
         master=None,
+        exploit: str = "sample",
     ):
         if algo not in ALGORITHMS:
             raise ValueError(f"algo {algo!r}: must be one of {', '.join(ALGORITHMS)}")
         if algo == "mrmp" and master is None:
             raise ValueError("Algorithm 5 (mrmp) needs a master policy")
-        self.algo, self.actor, self.eps, self.rng, self.master = (
+        if exploit not in EXPLOIT_RULES:
+            raise ValueError(f"exploit {exploit!r}: must be one of {', '.join(EXPLOIT_RULES)}")
+        self.algo, self.actor, self.eps, self.rng, self.master, self.exploit = (
             algo,
             actor,
             np.asarray(eps, dtype=np.float64),
             rng,
             master,
+            exploit,
         )
 
     def __call__(self, obs: np.ndarray, mask: np.ndarray):
@@ -470,16 +480,19 @@ class Behaviour:
         u = self.rng.random(n)
         x = self.rng.random(n)
         v = self.rng.random((n, mask.shape[1]))
-        cum = np.cumsum(probs, axis=1)
-        a_pi = np.argmax(cum > (u * cum[:, -1])[:, None], axis=1)
         legal = mask > 0
+        if self.exploit == "greedy":  # argmax over the legal moves (probs are 0 elsewhere)
+            a_pi = np.argmax(np.where(legal, probs, -1.0), axis=1)
+        else:
+            cum = np.cumsum(probs, axis=1)
+            a_pi = np.argmax(cum > (u * cum[:, -1])[:, None], axis=1)
         explore = x < self.eps
         if self.algo == "mrmp":
             alt = legal_stay(self.master.act(obs, mask.astype(np.int8)), mask)
         else:
             alt = np.argmax(np.where(legal, v, -1.0), axis=1)
         a = np.where(explore, alt, a_pi).astype(np.int64)
-        pi_a = probs[np.arange(n), a]
+        pi_a = probs[np.arange(n), a] if self.exploit == "sample" else (a == a_pi).astype(np.float64)
         if self.algo == "mrmp":
             mu = self.eps * (a == alt) + (1 - self.eps) * pi_a
         else:
@@ -626,6 +639,8 @@ class Settings:
         actions: ``legal`` (SPEC 4: exploration, policy and greedy choice over the legal moves)
             or ``all`` (the thesis' Algorithm 3 line 11 read literally: all five moves, an
             illegal one leaves the pursuer in place; its checkpoints then act unmasked).
+        exploit: ``sample`` (SPEC 4) or ``greedy`` (:data:`EXPLOIT_RULES`): the training
+            policy's action when the behaviour rule does not explore.
         select_states, select_positions: beyond the thesis, this many extra random states
             (drawn like the evaluation states, with the evaluation seed plus
             :data:`SELECT_SEED_OFFSET`) join the test states that select the best weights. An
@@ -662,6 +677,7 @@ class Settings:
     select_states: int = 0
     select_positions: str = "cells"
     actions: str = "legal"
+    exploit: str = "sample"
 
     def validate(self) -> Settings:
         if self.algo not in ALGORITHMS:
@@ -698,6 +714,10 @@ class Settings:
             )
         if self.actions not in ("legal", "all"):
             raise RLConfigError(f"actions {self.actions!r}: must be 'legal' or 'all'")
+        if self.exploit not in EXPLOIT_RULES:
+            raise RLConfigError(f"exploit {self.exploit!r}: must be one of {', '.join(EXPLOIT_RULES)}")
+        if self.exploit == "greedy" and "ppo" in self.variants:
+            raise RLConfigError("exploit 'greedy' does not combine with variant 'ppo' (PPO samples its own policy)")
         if self.master not in ("smp", "dmp"):
             raise RLConfigError(f"master {self.master!r}: must be 'smp' or 'dmp'")
         if self.optimizer not in ("adam", "sgd"):
@@ -719,14 +739,19 @@ class Settings:
             extra += f"+select{self.select_states}"
         if self.actions == "all":
             extra += "+allactions"
+        if self.exploit == "greedy":
+            extra += "+greedyexploit"
         return f"{self.algo}-{self.states}{extra}"
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["hyper"] = self.hyper.to_dict()
         d["variants"] = sorted(self.variants)
-        if self.actions == "legal":  # the default: runs and checkpoints made before it existed keep their identity
+        # the defaults: runs and checkpoints made before these options existed keep their identity
+        if self.actions == "legal":
             del d["actions"]
+        if self.exploit == "sample":
+            del d["exploit"]
         return d
 
 
@@ -1290,7 +1315,7 @@ def train(
                 eps = epsilon(t0 + np.arange(nb), hp)
                 net.train()
                 roll = collect(
-                    env, train_states[idx], Behaviour(settings.algo, actor, eps, rng, master)
+                    env, train_states[idx], Behaviour(settings.algo, actor, eps, rng, master, settings.exploit)
                 )
                 loss_value = 0.0
                 if roll.valid.any() and loss_mod is not None:

@@ -177,6 +177,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "Algorithm 3 read literally, all five moves, an illegal one stays put",
     )
     parser.add_argument(
+        "--exploit",
+        default="sample",
+        choices=("sample", "greedy"),
+        help="the training policy's move when not exploring: sample (default, SPEC 4) draws it "
+        "from pi; greedy takes its argmax (the thesis' 'epsilon-greedy as in Q-learning')",
+    )
+    parser.add_argument(
         "--preset",
         default="thesis",
         choices=("thesis", "best"),
@@ -264,6 +271,7 @@ def settings_from_args(args: argparse.Namespace, task) -> tuple:
         select_states=args.select_states,
         select_positions=args.select_positions,
         actions=args.actions,
+        exploit=args.exploit,
     ).validate()
     return task, settings
 

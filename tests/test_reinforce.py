@@ -25,6 +25,7 @@ from learners.reinforce import (
     discounted_returns,
     epsilon,
     evaluate_greedy,
+    greedy_actions,
     load_rl_checkpoint,
     loop_ceiling,
     make_actor,
@@ -620,3 +621,34 @@ def test_all_actions_offers_five_moves_and_its_checkpoint_acts_unmasked(env1, tm
     )
     with pytest.raises(RLConfigError, match="actions"):
         Settings(actions="some").validate()
+
+
+def test_greedy_exploit_takes_the_argmax_of_pi_when_not_exploring(env1):
+    # "an epsilon-greedy strategy as in Q-learning" (thesis 5.1) read literally: line 13 takes
+    # the training policy's argmax; exploration (eps) stays uniform over the legal moves
+    states = evaluation_states(env1, n=200, seed=5)
+    env = LoopEpisodes(env1)
+    env.start(states)
+    obs, mask = env.observe()
+    net = _net(2)
+    want = greedy_actions(net, obs, mask)
+    a, mu, other = Behaviour(
+        "rmp", make_actor(net), np.zeros(200), np.random.default_rng(0), exploit="greedy"
+    )(obs, mask)
+    assert not other.any() and a.tolist() == want.tolist() and np.allclose(mu, 1.0)
+    a, mu, other = Behaviour(
+        "rmp", make_actor(net), np.full(200, 0.5), np.random.default_rng(0), exploit="greedy"
+    )(obs, mask)
+    assert other.any() and (~other).any()
+    assert a[~other].tolist() == want[~other].tolist()
+    n_legal = mask.sum(axis=1)
+    assert np.allclose(mu, 0.5 / n_legal + 0.5 * (a == want))  # the behaviour probability of a
+
+    s = _tiny(env1, episodes=24, exploit="greedy")
+    assert s.label.endswith("+greedyexploit") and "exploit" not in Settings().to_dict()
+    assert s.to_dict()["exploit"] == "greedy"
+    train(env1, s, None, progress=False)
+    with pytest.raises(RLConfigError, match="exploit"):
+        Settings(exploit="argmax").validate()
+    with pytest.raises(RLConfigError, match="ppo"):
+        Settings(exploit="greedy", variants=("ppo",)).validate()
