@@ -165,10 +165,11 @@ def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: i
 
 
 def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str,
-                   optimal_pair: bool = False, variant: str = "thesis SMPs") -> dict:
+                   optimal_pair: bool = False, variant: str = "thesis SMPs", exact_truth: bool = False) -> dict:
     """The four thesis scenarios with these SMPs. ``optimal_pair`` also plays the generalization
     states with the offset-exact DMPs (:mod:`pe_game.offset_game`): the Y+Z that optimal play in the
-    continuous game shows against the cell reference."""
+    continuous game shows against the cell reference. ``exact_truth`` also scores the generalization
+    games against the exact value of each perturbed start (``[output] exact_truth``)."""
     from pe_game.evaluate import run_scenario
     from pe_game.report import comparison_markdown, write_scenario_report
     from pe_game.resources import scenarios_dir
@@ -182,6 +183,8 @@ def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursue
         for agent, ckpt in (("evader", evader_checkpoint), ("pursuer", pursuer_checkpoint)):
             if getattr(plain, agent)["kind"] == "smp":
                 overrides[f"{agent}.checkpoint"] = ckpt
+        if exact_truth and plain.initial.get("mode") == "perturbed":
+            overrides["output.exact_truth"] = True
         scn = load_scenario(path, overrides)
         result = run_scenario(scn)
         s = write_scenario_report(result, out / kind)
@@ -339,21 +342,24 @@ def _checkpoint_steps(steps: list[Step], results: dict, budget: Budget, maps) ->
         deps = (f"smp/{m}/res{r}/evader", f"smp/{m}/res{r}/pursuer")
         kwargs = {"map": m, "res": r, "evader_checkpoint": ev, "pursuer_checkpoint": pu}
         scenario_kwargs = dict(kwargs)
+        exact = {}  # the exact references (optimal pair, exact truth) where the map is small enough
         if _free_cells(m, r) <= budget.optimal_pair_max_cells:
             scenario_kwargs["optimal_pair"] = True
+            exact = {"exact_truth": True}
+        scenario_kwargs |= exact
         out.append(Step(f"scenarios/{m}/res{r}", "learners.reproduce:step_scenarios", scenario_kwargs, deps))
         if (m, r) in budget.smp_deploy_pairs:
             dev = results[f"smp-all/{m}/res{r}/evader"]["checkpoint"]
             dpu = results[f"smp-all/{m}/res{r}/pursuer"]["checkpoint"]
             out.append(Step(f"scenarios-all/{m}/res{r}", "learners.reproduce:step_scenarios",
                             {"map": m, "res": r, "evader_checkpoint": dev, "pursuer_checkpoint": dpu,
-                             "variant": "deployment SMPs (fit all, cosine)"},
+                             "variant": "deployment SMPs (fit all, cosine)"} | exact,
                             (f"smp-all/{m}/res{r}/evader", f"smp-all/{m}/res{r}/pursuer")))
             if (m, r) in budget.smp_offset_pursuers:
                 opu = results[f"smp-offsets/{m}/res{r}/pursuer"]["checkpoint"]
                 out.append(Step(f"scenarios-offsets/{m}/res{r}", "learners.reproduce:step_scenarios",
                                 {"map": m, "res": r, "evader_checkpoint": dev, "pursuer_checkpoint": opu,
-                                 "variant": "deployment evader + offset-trained pursuer"},
+                                 "variant": "deployment evader + offset-trained pursuer"} | exact,
                                 (f"smp-all/{m}/res{r}/evader", f"smp-offsets/{m}/res{r}/pursuer")))
         if r == 1:
             out.append(Step(f"exploit/{m}/res{r}", "learners.reproduce:step_exploit", kwargs, deps))
@@ -466,6 +472,7 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
             t = (s.get("thesis") or {}).get("confusion")
             t_off = (s.get("thesis") or {}).get("off_diagonal")
             opt = s.get("optimal_pair") or {}
+            ex = s.get("exact_truth") or {}
             rows.append({"map": r["map"], "res": r["res"], "policies": r.get("variant", "thesis SMPs"),
                          "scenario": kind, "games": s["games"],
                          "X": c["X"], "Y": c["Y"], "Z": c["Z"], "W": c["W"], "off_diagonal": s["off_diagonal"],
@@ -473,6 +480,9 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
                          "half_target": "met" if t_off is not None and s["off_diagonal"] <= t_off / 2 else
                          ("missed" if t_off is not None else None),
                          "optimal_pair_off_diagonal": opt.get("off_diagonal"),
+                         "exact_off_diagonal": ex.get("off_diagonal"),
+                         "half_target_exact": None if not ex or t_off is None else
+                         ("met" if ex["off_diagonal"] <= t_off / 2 else "missed"),
                          "label": label(s["off_diagonal"], t_off, higher_is_better=False),
                          "figures": s.get("figures", {})})
     sections["scenarios"] = rows
@@ -597,6 +607,14 @@ SECTION_TITLES = {
     "rl_seeds": "Pursuer deep RL over training seeds (the thesis reports one run)",
     "selfplay": "Min-max self-play (beyond the thesis)",
 }
+#: A paragraph under a section's title: what its less obvious columns mean.
+SECTION_NOTES = {
+    "scenarios": "Ground truth is `E` of the cells each start was drawn from (thesis 4.3). For the "
+                 "generalization scenario on maps with few free cells, *exact-DMP pair Y+Z* is how often "
+                 "optimal play from the perturbed starts itself disagrees with that reference, and "
+                 "*Y+Z vs exact value* scores the same games against the exact escape length of the "
+                 "continuous game from each perturbed start (`pe_game.offset_game`, beyond the thesis).",
+}
 SECTION_COLUMNS = {
     "datasets_and_E": [("map", "map"), ("res", "res"), ("free_cells", "free cells"), ("evader_set", "evader set"),
                        ("thesis_evader_set", "thesis"), ("evader_label", ""), ("pursuer_set", "pursuer set"),
@@ -610,7 +628,8 @@ SECTION_COLUMNS = {
     "scenarios": [("map", "map"), ("res", "res"), ("policies", "policies"), ("scenario", "scenario"),
                   ("games", "games"), ("X", "X"), ("Y", "Y"), ("Z", "Z"), ("W", "W"), ("thesis", "thesis X/Y/Z/W"),
                   ("off_diagonal", "Y+Z"), ("thesis_off_diagonal", "thesis Y+Z"), ("label", ""),
-                  ("half_target", "<= half thesis"), ("optimal_pair_off_diagonal", "exact-DMP pair Y+Z")],
+                  ("half_target", "<= half thesis"), ("optimal_pair_off_diagonal", "exact-DMP pair Y+Z"),
+                  ("exact_off_diagonal", "Y+Z vs exact value"), ("half_target_exact", "<= half (exact value)")],
     "rl": [("map", "map"), ("algo", "algorithm"), ("episodes", "episodes"), ("train_s", "train (s)"),
            ("thesis_hours", "thesis (h)"), ("time_label", ""), ("mean", "mean time in view"),
            ("thesis_mean", "thesis"), ("mean_label", ""), ("SMP", "SMP"), ("DMP", "DMP"),
@@ -647,6 +666,8 @@ def render_markdown(report: dict, root: Path | None = None) -> str:
              "(times: lower is better; off-diagonal Y+Z: lower is better).", ""]
     for key, title in SECTION_TITLES.items():
         lines += [f"## {title}", ""]
+        if key in SECTION_NOTES:
+            lines += [SECTION_NOTES[key], ""]
         rows = report["sections"].get(key, [])
         if key in SECTION_COLUMNS:
             lines += _table(rows, SECTION_COLUMNS[key])
@@ -682,6 +703,8 @@ def render_html(report: dict) -> str:
              f"{report['seconds']} s.</p><p>Budget: {html.escape(report['budget_note'])}</p>"]
     for key, title in SECTION_TITLES.items():
         parts.append(f"<h2>{html.escape(title)}</h2>")
+        if key in SECTION_NOTES:
+            parts.append(f"<p>{html.escape(SECTION_NOTES[key])}</p>")
         rows = report["sections"].get(key, [])
         if not rows:
             parts.append("<p>(not run)</p>")

@@ -10,6 +10,10 @@ Confusion matrix (thesis Table 4.6), escape meaning "within the horizon" for the
 * ``Y``: the DMPs escape but the evaluated policies do not;
 * ``Z``: the evaluated policies escape but the DMPs do not (``E`` infinite);
 * ``W``: neither escapes.
+
+With ``[output] exact_truth = true`` the runner also records the exact escape length of the
+continuous game from each start (:func:`pe_game.offset_game.exact_escape_lengths`; beyond the
+thesis) and :meth:`ScenarioResult.confusion_exact` scores the games against it.
 """
 
 from __future__ import annotations
@@ -41,20 +45,19 @@ class ScenarioResult:
     illegal: np.ndarray  # (N, 2) illegal moves (evader, pursuer)
     trajectory: np.ndarray | None  # (T + 1, N, 4) or None
     seconds: float
+    exact_truth: np.ndarray | None = None  # (N,) int64 exact value from the actual start, -1 = infinite
 
     @property
     def games(self) -> int:
         return len(self.escape)
 
     def confusion(self) -> dict[str, int]:
-        dmp_escapes = self.truth >= 0
-        ours = self.escape >= 0
-        return {
-            "X": int((dmp_escapes & ours).sum()),
-            "Y": int((dmp_escapes & ~ours).sum()),
-            "Z": int((~dmp_escapes & ours).sum()),
-            "W": int((~dmp_escapes & ~ours).sum()),
-        }
+        """Thesis Table 4.6 against ``E`` of the origin cells."""
+        return confusion_matrix(self.truth, self.escape)
+
+    def confusion_exact(self) -> dict[str, int] | None:
+        """Table 4.6 against the exact value of each actual start (``None`` unless recorded)."""
+        return None if self.exact_truth is None else confusion_matrix(self.exact_truth, self.escape)
 
     def differences(self) -> np.ndarray:
         """Escape length minus ``E`` for the games where both escape (the X games)."""
@@ -67,6 +70,18 @@ class ScenarioResult:
 
     def capped_truth(self) -> np.ndarray:
         return np.where(self.truth >= 0, self.truth, self.scenario.horizon)
+
+
+def confusion_matrix(truth: np.ndarray, escape: np.ndarray) -> dict[str, int]:
+    """``X, Y, Z, W`` of thesis Table 4.6; ``truth`` and ``escape`` use ``-1`` for "no escape"."""
+    dmp_escapes = np.asarray(truth) >= 0
+    ours = np.asarray(escape) >= 0
+    return {
+        "X": int((dmp_escapes & ours).sum()),
+        "Y": int((dmp_escapes & ~ours).sum()),
+        "Z": int((~dmp_escapes & ours).sum()),
+        "W": int((~dmp_escapes & ~ours).sum()),
+    }
 
 
 def resolve_games(scn: Scenario, game: Game) -> int:
@@ -134,5 +149,10 @@ def run_scenario(scn: Scenario, progress: bool = False, record: bool | None = No
     seconds = time.perf_counter() - t0
     E = game.solution.E[origin[:, 0], origin[:, 1]]
     truth = np.where(E == INF, -1, E).astype(np.int64)
+    exact = None
+    if scn.output.get("exact_truth", False):
+        from pe_game.offset_game import exact_escape_lengths
+
+        exact = exact_escape_lengths(game.solution, states[:, 0:2], states[:, 2:4])
     return ScenarioResult(scn, evader.name, pursuer.name, states, origin, truth, result.escape,
-                          result.illegal, result.trajectory, seconds)
+                          result.illegal, result.trajectory, seconds, exact)

@@ -63,6 +63,15 @@ def scenario_summary(result) -> dict:
     if thesis:
         x, y, z, w = thesis
         out["thesis"] = {"confusion": {"X": x, "Y": y, "Z": z, "W": w}, "off_diagonal": y + z}
+    exact = result.confusion_exact()
+    if exact is not None:
+        out["exact_truth"] = {
+            "confusion": exact,
+            "off_diagonal": exact["Y"] + exact["Z"],
+            # starts whose exact value disagrees with their origin cell's E on escape / no escape
+            "reference_disagreements": int(((result.exact_truth >= 0) != (result.truth >= 0)).sum()),
+        }
+        out["per_game"]["exact_E"] = result.exact_truth.tolist()
     return out
 
 
@@ -116,6 +125,24 @@ def scenario_markdown(s: dict, seconds: float | None = None) -> str:
         t = s["thesis"]["confusion"]
         lines += [f"Thesis: X = {t['X']}, Y = {t['Y']}, Z = {t['Z']}, W = {t['W']} "
                   f"(off-diagonal {s['thesis']['off_diagonal']}; ours {s['off_diagonal']}).", ""]
+    if "exact_truth" in s:
+        e = s["exact_truth"]["confusion"]
+        lines += [
+            "## Against the exact value of each start (beyond the thesis)",
+            "",
+            "The same games, with the exact DMP-vs-DMP escape length of the continuous game from each "
+            "actual start as the reference, in place of `E` of the cell it was drawn from. "
+            f"The two references disagree on {s['exact_truth']['reference_disagreements']} of "
+            f"{s['games']} starts.",
+            "",
+            "| | policies escape | policies don't |",
+            "|---|---|---|",
+            f"| exact DMPs escape | X = {e['X']} | Y = {e['Y']} |",
+            f"| exact DMPs don't | Z = {e['Z']} | W = {e['W']} |",
+            "",
+            f"Off-diagonal {s['exact_truth']['off_diagonal']} (against the cells: {s['off_diagonal']}).",
+            "",
+        ]
     lines += [
         f"Mean escape length {s['mean_escape']:.3f} (DMPs {s['mean_escape_dmp']:.3f}); no escape counts as the horizon.",
         f"Illegal moves: evader {s['illegal_moves']['evader']}, pursuer {s['illegal_moves']['pursuer']}.",

@@ -29,9 +29,18 @@ A scenario is TOML (relative paths resolve against the scenario file's folder)::
 
     [output]
     trajectories = false                  # keep every game's trajectory in the report folder
+    exact_truth = false                   # also score against the exact value of the continuous
+                                          # game from each start (beyond the thesis; see below)
 
     [thesis]                              # optional: the thesis' numbers for this set-up
     confusion = [118, 22, 0, 152]         # X, Y, Z, W of Table 4.6
+
+``exact_truth``: the thesis' ground truth is ``E`` of the cells a start was drawn from. From a
+perturbed start the continuous game is a different game (two shifted lattices,
+:mod:`pe_game.offset_game`), whose exact DMP-vs-DMP escape length can differ; with this key the
+report adds a second confusion matrix against that exact value. It costs one shifted-lattice solve
+per distinct start (about 1 s for 300 starts on env1 res 1, minutes on env2 res 3); at cell
+centres the two references agree.
 
 Every problem is reported as a :class:`ScenarioError` naming the file, the key and the value.
 """
@@ -228,8 +237,11 @@ def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
     _validate_initial(initial, fail, base)
     output = dict(data.get("output", {}))
     for key in output:
-        if key not in ("trajectories", "dir"):
-            fail(f"output.{key}", output[key], "unknown key (known: trajectories, dir)")
+        if key not in ("trajectories", "dir", "exact_truth"):
+            fail(f"output.{key}", output[key], "unknown key (known: trajectories, dir, exact_truth)")
+    for key in ("trajectories", "exact_truth"):
+        if key in output and not isinstance(output[key], bool):
+            fail(f"output.{key}", output[key], "must be true or false")
     thesis = dict(data.get("thesis", {}))
     conf = thesis.get("confusion")
     if conf is not None and (not isinstance(conf, list) or len(conf) != 4):

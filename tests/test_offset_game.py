@@ -63,6 +63,39 @@ def test_exact_pair_beats_the_cell_dmps_on_the_generalization_scenario():
     assert c_exact["Y"] + c_exact["Z"] == changed < c_cell["Y"] + c_cell["Z"]
 
 
+def test_exact_truth_scores_the_exact_pair_perfectly(tmp_path):
+    """``[output] exact_truth``: against the exact value of each start the exact DMP pair has no
+    off-diagonal games, while the cell reference counts every start the perturbation changed; at
+    cell centres the two references agree."""
+    from pe_game.report import write_scenario_report
+
+    path = scenarios_dir() / "env1/res1/generalization.toml"
+    exact_pair = ["evader.kind=dmp", "pursuer.kind=dmp", 'evader.offsets="exact"', 'pursuer.offsets="exact"']
+    res = run_scenario(load_scenario(path, parse_overrides(exact_pair + ["output.exact_truth=true"])))
+    c_exact, c_cell = res.confusion_exact(), res.confusion()
+    assert c_exact["Y"] == c_exact["Z"] == 0
+    changed = int(((res.exact_truth >= 0) != (res.truth >= 0)).sum())
+    assert changed > 0 and c_cell["Y"] + c_cell["Z"] == changed
+    summary = write_scenario_report(res, tmp_path, plots=False)
+    assert summary["exact_truth"]["off_diagonal"] == 0
+    assert summary["exact_truth"]["reference_disagreements"] == changed
+    assert "Against the exact value of each start" in (tmp_path / "report.md").read_text()
+    assert run_scenario(load_scenario(path, parse_overrides(exact_pair))).confusion_exact() is None
+
+    centres = scenarios_dir() / "env1/res1/simultaneous.toml"
+    dmp = ["evader.kind=dmp", "pursuer.kind=dmp", "output.exact_truth=true", "games=40"]
+    res = run_scenario(load_scenario(centres, parse_overrides(dmp)))
+    assert np.array_equal(res.exact_truth, res.truth)
+
+
+def test_exact_truth_must_be_a_bool():
+    from pe_game.scenario import ScenarioError
+
+    path = scenarios_dir() / "env1/res1/generalization.toml"
+    with pytest.raises(ScenarioError, match=r"output.exact_truth.*'yes'.*true or false"):
+        load_scenario(path, parse_overrides(["output.exact_truth=yes"]))
+
+
 def test_bad_offsets_option_is_named():
     ctx = PolicyContext("evader", Game("env1", 1).map, 1, source="s.toml")
     with pytest.raises(PolicyError, match=r"s.toml: dmp parameter 'offsets' = 'nearest'"):

@@ -49,8 +49,9 @@ def main(path: str) -> None:
 
     print("\nOff-diagonal Y+Z of the four thesis scenarios (evader / pursuer / simultaneous / generalization):\n")
     print("| map, res | thesis SMPs | deployment SMPs (fit all) | deployment evader + offset-trained pursuer "
-          "| thesis | half the thesis | exact-DMP pair, generalization |")
-    print("|---|---|---|---|---|---|---|")
+          "| thesis | half the thesis | exact-DMP pair, generalization "
+          "| generalization against the exact value: thesis SMPs / deployment / deployment + offset |")
+    print("|---|---|---|---|---|---|---|---|")
     table = defaultdict(lambda: defaultdict(dict))
     for r in sec["scenarios"]:
         table[(r["map"], r["res"])][r["policies"]][r["scenario"]] = r
@@ -68,9 +69,12 @@ def main(path: str) -> None:
             fmt(thesis_rows[k]["thesis_off_diagonal"] / 2, 1)
             if k in thesis_rows and thesis_rows[k]["thesis_off_diagonal"] is not None else "" for k in order)
         opt = thesis_rows.get("generalization", {}).get("optimal_pair_off_diagonal")
+        exact = [rows.get("generalization", {}).get("exact_off_diagonal") for rows in (thesis_rows, deploy, mixed)]
+        exact_text = " / ".join(fmt(v) if v is not None else "" for v in exact) if any(
+            v is not None for v in exact) else ""
         print(f"| {m}, {res} | {line(thesis_rows)} | {line(deploy) if deploy else ''} | "
               f"{line(mixed) if mixed else ''} | {thesis if thesis.strip(' /') else ''} | "
-              f"{half if half.strip(' /') else ''} | {fmt(opt)} |")
+              f"{half if half.strip(' /') else ''} | {fmt(opt)} | {exact_text} |")
 
     print("\nPursuer RL, mean time in view on the thesis' evaluation states (continuous), training seed 0:\n")
     print("| map | algorithm | ours | thesis | train (s) | thesis (h) | SMP | DMP | exact ceiling |")

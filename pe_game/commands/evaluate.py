@@ -10,7 +10,8 @@ from pe_game.commands import add_parser
 EXAMPLES = """  pe-game evaluate scenarios/env1/res1/dmp.toml
   pe-game evaluate scenarios/env1/res1/{evader,pursuer,simultaneous,generalization}.toml --out runs/env1-res1
   pe-game evaluate scenarios/env1/res1/evader.toml --set evader.kind=dmp --json   # DMP stands in for the SMP
-  pe-game evaluate my_scenario.toml --set games=1000 --set seed=3"""
+  pe-game evaluate my_scenario.toml --set games=1000 --set seed=3
+  pe-game evaluate scenarios/env1/res2/generalization.toml --exact-truth   # also against the exact game"""
 
 
 def register(subparsers) -> None:
@@ -22,6 +23,9 @@ def register(subparsers) -> None:
                    help="override a scenario key (dotted, TOML value), e.g. evader.kind=dmp; repeatable")
     p.add_argument("--json", action="store_true", help="print the summary JSON (an object, or a list for several)")
     p.add_argument("--no-plots", dest="plots", action="store_false", help="skip PNG plots (faster)")
+    p.add_argument("--exact-truth", action="store_true",
+                   help="also score against the exact value of the continuous game from each start "
+                   "(= --set output.exact_truth=true; beyond the thesis, slow on large maps)")
     p.set_defaults(func=run)
 
 
@@ -32,6 +36,8 @@ def run(args) -> int:
     from pe_game.scenario import load_scenario, parse_overrides
 
     overrides = parse_overrides(args.overrides)
+    if args.exact_truth:
+        overrides["output.exact_truth"] = True
     scenarios = [load_scenario(path, overrides) for path in args.scenarios]
     names = [s.name for s in scenarios]
     if len(set(names)) != len(names):
@@ -52,6 +58,9 @@ def run(args) -> int:
             if "thesis" in summary:
                 t = summary["thesis"]["confusion"]
                 line += f"\n    thesis: X={t['X']} Y={t['Y']} Z={t['Z']} W={t['W']}"
+            if "exact_truth" in summary:
+                e = summary["exact_truth"]["confusion"]
+                line += f"\n    against the exact value of each start: X={e['X']} Y={e['Y']} Z={e['Z']} W={e['W']}"
             print(line)
     if several:
         write_text_atomic(root / "comparison.md", comparison_markdown(summaries))
@@ -66,5 +75,5 @@ def run(args) -> int:
 
 def _brief(s: dict) -> dict:
     keys = ("scenario", "games", "confusion", "mean_escape", "mean_escape_dmp", "off_diagonal", "agreement",
-            "evader", "pursuer", "horizon", "seed", "thesis", "difference_histogram")
+            "evader", "pursuer", "horizon", "seed", "thesis", "exact_truth", "difference_histogram")
     return {k: s[k] for k in keys if k in s}
