@@ -166,11 +166,13 @@ def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: i
 
 def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str,
                    optimal_pair: bool = False, variant: str = "thesis SMPs", exact_truth: bool = False) -> dict:
-    """The four thesis scenarios with these SMPs. ``optimal_pair`` also plays the generalization
-    states with the offset-exact DMPs (:mod:`pe_game.offset_game`): the Y+Z that optimal play in the
-    continuous game shows against the cell reference. ``exact_truth`` also scores the generalization
-    games against the exact value of each perturbed start (``[output] exact_truth``)."""
-    from pe_game.evaluate import run_scenario
+    """The four thesis scenarios with these SMPs. ``exact_truth`` also scores the generalization
+    games against the exact value of each perturbed start (``[output] exact_truth``).
+    ``optimal_pair`` adds the confusion of the offset-exact DMP pair (:mod:`pe_game.offset_game`)
+    against the cell reference: the Y+Z that optimal play in the continuous game shows there. That
+    pair escapes after exactly the exact value (Theorem 1 off the centres, tested in
+    ``tests/test_offset_game.py``), so it is read off the same exact values, not played again."""
+    from pe_game.evaluate import confusion_matrix, run_scenario
     from pe_game.report import comparison_markdown, write_scenario_report
     from pe_game.resources import scenarios_dir
     from pe_game.scenario import load_scenario
@@ -183,17 +185,16 @@ def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursue
         for agent, ckpt in (("evader", evader_checkpoint), ("pursuer", pursuer_checkpoint)):
             if getattr(plain, agent)["kind"] == "smp":
                 overrides[f"{agent}.checkpoint"] = ckpt
-        if exact_truth and plain.initial.get("mode") == "perturbed":
+        perturbed = plain.initial.get("mode") == "perturbed"
+        if perturbed and (exact_truth or optimal_pair):
             overrides["output.exact_truth"] = True
         scn = load_scenario(path, overrides)
         result = run_scenario(scn)
         s = write_scenario_report(result, out / kind)
         s.pop("per_game", None)
         s["figures"] = {name: str((out / kind / f"{name}.png").resolve()) for name in ("confusion", "difference")}
-        if optimal_pair and plain.initial.get("mode") == "perturbed":
-            exact = {f"{agent}.{key}": value for agent in ("evader", "pursuer")
-                     for key, value in (("kind", "dmp"), ("offsets", "exact"))}
-            c = run_scenario(load_scenario(path, exact)).confusion()
+        if optimal_pair and perturbed:
+            c = confusion_matrix(result.truth, result.exact_truth)
             s["optimal_pair"] = {"confusion": c, "off_diagonal": c["Y"] + c["Z"]}
         summaries[kind] = s
     write_text_atomic(out / "comparison.md", comparison_markdown(list(summaries.values())))
@@ -425,6 +426,13 @@ def label(ours, thesis, higher_is_better: bool = True, tol: float = 0.0) -> str:
     return "better" if (ours > thesis) == higher_is_better else "worse"
 
 
+def _half_target(off_diagonal: int | None, thesis_off_diagonal: int | None) -> str | None:
+    """Issue 5's target on one scenario: ``met`` when Y+Z is at most half the thesis' Y+Z."""
+    if off_diagonal is None or thesis_off_diagonal is None:
+        return None
+    return "met" if off_diagonal <= thesis_off_diagonal / 2 else "missed"
+
+
 def build_report(budget: Budget, results: dict, status: dict, seconds: float) -> dict:
     sections = {}
     rows = []
@@ -477,12 +485,10 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
                          "scenario": kind, "games": s["games"],
                          "X": c["X"], "Y": c["Y"], "Z": c["Z"], "W": c["W"], "off_diagonal": s["off_diagonal"],
                          "thesis": [t["X"], t["Y"], t["Z"], t["W"]] if t else None, "thesis_off_diagonal": t_off,
-                         "half_target": "met" if t_off is not None and s["off_diagonal"] <= t_off / 2 else
-                         ("missed" if t_off is not None else None),
+                         "half_target": _half_target(s["off_diagonal"], t_off),
                          "optimal_pair_off_diagonal": opt.get("off_diagonal"),
                          "exact_off_diagonal": ex.get("off_diagonal"),
-                         "half_target_exact": None if not ex or t_off is None else
-                         ("met" if ex["off_diagonal"] <= t_off / 2 else "missed"),
+                         "half_target_exact": _half_target(ex.get("off_diagonal"), t_off),
                          "label": label(s["off_diagonal"], t_off, higher_is_better=False),
                          "figures": s.get("figures", {})})
     sections["scenarios"] = rows
