@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from pe_game.evaluate import run_scenario
-from pe_game.exploit import exploitability
+from pe_game.analysis.evaluate import run_scenario
+from pe_game.analysis.exploit import exploitability
+from pe_game.analysis.scenario import parse_scenario
 from pe_game.grid import PURSUER_DELTAS
 from pe_game.policies import PolicyContext, make_policy, register_policy_kind
-from pe_game.scenario import parse_scenario
 from pe_game.solver import solve
 
 

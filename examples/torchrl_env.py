@@ -17,8 +17,8 @@ from torchrl.envs import PettingZooWrapper
 from torchrl.envs.utils import check_env_specs
 from torchrl.modules import MaskedCategorical
 
-from pe_game.env import TrackingEnv
-from pe_game.torchrl_env import BatchedTrackingEnv
+from pe_game.envs.batched import BatchedTrackingEnv
+from pe_game.envs.parallel import TrackingEnv
 
 
 class MaskedRandom(torch.nn.Module):

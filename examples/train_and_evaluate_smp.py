@@ -11,9 +11,9 @@ from pathlib import Path
 
 from learners.datasets import build_dataset
 from learners.smp import TrainConfig, train_smp, write_outputs
-from pe_game.evaluate import run_scenario
+from pe_game.analysis.evaluate import run_scenario
+from pe_game.analysis.scenario import load_scenario
 from pe_game.resources import scenarios_dir
-from pe_game.scenario import load_scenario
 from pe_game.solver import solve
 
 

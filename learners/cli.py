@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import importlib
 
-from pe_game.commands import add_parser, make_lazy
+from pe_game.cli.base import add_parser, make_lazy
 
 #: top-level commands: name -> (module, help, examples)
 TOP_LEVEL: dict[str, tuple[str, str, str]] = {}

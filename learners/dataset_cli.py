@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pe_game.commands import add_game_arguments
+from pe_game.cli.base import add_game_arguments
 
 DEFAULT_OUT = Path("runs") / "datasets"
 

@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from learners.pipeline import Pipeline, Step
+from pe_game.analysis.report import environment_info
 from pe_game.atomic import write_json_atomic, write_text_atomic
-from pe_game.report import environment_info
 
 THESIS_PAIRS = [("env1", 1), ("env1", 2), ("env1", 3), ("env2", 1), ("env2", 2), ("env2", 3),
                 ("env3", 1), ("env3", 2), ("env4", 1), ("env4", 2)]
@@ -172,10 +172,10 @@ def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursue
     against the cell reference: the Y+Z that optimal play in the continuous game shows there. That
     pair escapes after exactly the exact value (Theorem 1 off the centres, tested in
     ``tests/test_offset_game.py``), so it is read off the same exact values, not played again."""
-    from pe_game.evaluate import confusion_matrix, run_scenario
-    from pe_game.report import comparison_markdown, write_scenario_report
+    from pe_game.analysis.evaluate import confusion_matrix, run_scenario
+    from pe_game.analysis.report import comparison_markdown, write_scenario_report
+    from pe_game.analysis.scenario import load_scenario
     from pe_game.resources import scenarios_dir
-    from pe_game.scenario import load_scenario
 
     summaries = {}
     for kind in SCENARIO_KINDS:
@@ -202,7 +202,7 @@ def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursue
 
 
 def step_exploit(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str) -> dict:
-    from pe_game.exploit import exploitability
+    from pe_game.analysis.exploit import exploitability
     from pe_game.maps import load_map
     from pe_game.policies import PolicyContext, make_policy
     from pe_game.solver import solve

@@ -7,7 +7,7 @@ policy that is good against *every* opponent, i.e. one that minimises its exploi
     evader:  min_pi_e  max_pi_p  J(pi_e, pi_p)      pursuer:  max_pi_p  min_pi_e  J(pi_e, pi_p)
 
 with ``J`` the mean escape length (time steps, H-step game, uniform visible start states). Here
-the inner ``max`` / ``min`` is solved *exactly* by the oracle of :mod:`pe_game.exploit` (the best
+the inner ``max`` / ``min`` is solved *exactly* by the oracle of :mod:`pe_game.analysis.exploit` (the best
 response, a retrograde analysis of the solved game), and the outer one is learned by RL: each
 player's network is improved from episodes played in the batched torchrl environment against
 the exact best response to itself. This is *exploitability descent* (Lockhart et al., IJCAI
@@ -23,11 +23,11 @@ training; each one's opponent is the worst case for it.)
 
 1. *Tables.* Both networks are read greedily (argmax of the logits over the legal moves, lowest
    index on ties; this is how the ``selfplay`` policy kind acts) on all their decision states,
-   and :func:`pe_game.exploit.exploitability` gives, exactly, each side's exploitability (the
+   and :func:`pe_game.analysis.exploit.exploitability` gives, exactly, each side's exploitability (the
    curve's point ``k - 1``) and each side's best response: the pursuer ``BR_p`` to the evader,
    the evader ``BR_e`` to the pursuer.
 2. *Episodes* (:func:`collect`, ``2 * episodes`` games in one
-   :class:`~pe_game.torchrl_env.BatchedTrackingEnv`, group ``evader`` and group ``pursuer``):
+   :class:`~pe_game.envs.batched.BatchedTrackingEnv`, group ``evader`` and group ``pursuer``):
 
    * block A, the evader learns: start ``s0 = (e, p)`` uniform over the visible states with
      finite ``E`` (where ``E`` is infinite the evader's gap is 0 whatever it does); the greedy
@@ -114,14 +114,14 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.modules import MaskedCategorical
 
-from pe_game.atomic import atomic_file, write_json_atomic, write_text_atomic
-from pe_game.exploit import (
+from pe_game.analysis.exploit import (
     DEFAULT_HORIZON,
     Exploitability,
     PolicyTable,
     exploitability,
     state_batch,
 )
+from pe_game.atomic import atomic_file, write_json_atomic, write_text_atomic
 from pe_game.game import Game
 from pe_game.maps import load_map
 from pe_game.policies.base import AGENTS, N_ACTIONS, PolicyContext, PolicyError
@@ -366,7 +366,7 @@ def unmasked_exploitability(sol: Solution, evader: nn.Module, pursuer: nn.Module
 
 
 def measure(sol: Solution, evader: nn.Module, pursuer: nn.Module, horizon: int) -> Tables:
-    """Read both networks and run the exact oracle (:func:`pe_game.exploit.exploitability`)."""
+    """Read both networks and run the exact oracle (:func:`pe_game.analysis.exploit.exploitability`)."""
     greedy_e, tab_e = greedy_table(sol, evader, "evader", "selfplay-evader")
     greedy_p, tab_p = greedy_table(sol, pursuer, "pursuer", "selfplay-pursuer")
     res = exploitability(sol, evader=tab_e, pursuer=tab_p, horizon=horizon, method="exact")
@@ -426,7 +426,7 @@ def _explore(rng: np.random.Generator, mask: np.ndarray, greedy: np.ndarray) -> 
 
 def make_env(game: Game, episodes: int, horizon: int):
     """The batched torchrl env of a run: ``2 * episodes`` games (block A, then block B)."""
-    from pe_game.torchrl_env import BatchedTrackingEnv
+    from pe_game.envs.batched import BatchedTrackingEnv
 
     return BatchedTrackingEnv(game, num_envs=2 * episodes, horizon=horizon)
 
@@ -449,7 +449,7 @@ def collect(
     (the step where the greedy pursuer loses sight, if it does) in half of the games and uniform
     in ``[0, D)`` in the others, ``D`` the greedy game's length, known exactly from the oracle.
     ``explore=False`` plays the greedy action at ``t*`` too (then ``ret == base`` exactly, the
-    identity the tests check). ``env`` is a :class:`~pe_game.torchrl_env.BatchedTrackingEnv` of
+    identity the tests check). ``env`` is a :class:`~pe_game.envs.batched.BatchedTrackingEnv` of
     ``2 N`` games over ``sol``'s game, driven with ``step_and_maybe_reset``; games that end are
     reset by torchrl and ignored from then on.
     """
@@ -890,7 +890,7 @@ def read_curve_csv(path: Path) -> list[dict]:
 
 def plot_curve(curve: list[dict], path: Path, title: str) -> Path:
     """Exploitability of both players against training time; dashed lines at iteration 0 (SMPs)."""
-    from pe_game.plots import _plt, _save
+    from pe_game.analysis.plots import _plt, _save
 
     plt = _plt()
     t = [r["seconds"] for r in curve]

@@ -13,7 +13,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from pe_game.commands import add_game_arguments
+from pe_game.cli.base import add_game_arguments
 
 DEFAULT_OUT = Path("runs") / "smp"
 

@@ -13,6 +13,7 @@ import hashlib
 import json
 import warnings
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -47,6 +48,16 @@ def cache_path(grid: Grid, rule: str, pursuer_stay: bool) -> Path:
     return cache_dir() / f"{grid.map.name}-r{grid.res}-{rule}-{stay}-{key[:20]}.npz"
 
 
+class CachedTables(NamedTuple):
+    """What a cache file holds: the visibility table, ``E`` as exported (``-1`` = infinite), and
+    the seconds its visibility table and ``E`` took when they were computed."""
+
+    visible: np.ndarray
+    E: np.ndarray
+    visibility_seconds: float
+    solve_seconds: float
+
+
 def _arrays_digest(E: np.ndarray, visible_bits: np.ndarray) -> str:
     h = hashlib.sha256()
     h.update(np.ascontiguousarray(E).tobytes())
@@ -54,10 +65,8 @@ def _arrays_digest(E: np.ndarray, visible_bits: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def load(grid: Grid, rule: str, pursuer_stay: bool):
-    """The cached :class:`~pe_game.solver.Solution`, or None (missing, stale or corrupt)."""
-    from pe_game.solver import INF, Solution
-
+def load(grid: Grid, rule: str, pursuer_stay: bool) -> CachedTables | None:
+    """The cached tables of a game, or None (missing, stale or corrupt)."""
     path = cache_path(grid, rule, pursuer_stay)
     if not path.exists():
         return None
@@ -79,11 +88,10 @@ def load(grid: Grid, rule: str, pursuer_stay: bool):
     except Exception as exc:  # any unreadable file is rebuilt
         warnings.warn(f"cache file {path} is unusable ({exc}); rebuilding it", CacheWarning, stacklevel=3)
         return None
-    E = np.where(E < 0, INF, E).astype(np.int32)
-    return Solution(grid, rule, pursuer_stay, visible, E, float(times[0]), float(times[1]), True)
+    return CachedTables(visible, E, float(times[0]), float(times[1]))
 
 
-def store(solution) -> Path:
+def store(solution) -> Path:  # a pe_game.solver.Solution
     """Write a solution to its cache file atomically; returns the path."""
     path = cache_path(solution.grid, solution.rule, solution.pursuer_stay)
     path.parent.mkdir(parents=True, exist_ok=True)

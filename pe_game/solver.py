@@ -31,6 +31,7 @@ from functools import cached_property
 
 import numpy as np
 
+from pe_game import cache as table_cache
 from pe_game.grid import Grid
 from pe_game.maps import GameMap
 from pe_game.visibility import check_rule, visibility_table
@@ -252,14 +253,15 @@ def solve(
 
     ``cache=False`` recomputes (and does not touch the cache), so the reported times are true.
     """
-    from pe_game import cache as table_cache
-
     check_rule(rule)
     grid = game_map if isinstance(game_map, Grid) else Grid(game_map, res)
     if cache:
         hit = table_cache.load(grid, rule, pursuer_stay)
         if hit is not None:
-            return hit
+            E = np.where(hit.E < 0, INF, hit.E).astype(np.int32)
+            return Solution(
+                grid, rule, pursuer_stay, hit.visible, E, hit.visibility_seconds, hit.solve_seconds, True
+            )
     vt = visibility_table(grid, rule)
     t0 = time.perf_counter()
     E = escape_table(vt.visible, grid, pursuer_replies(grid, pursuer_stay), progress)

@@ -1,4 +1,4 @@
-"""The PettingZoo ParallelEnv (pe_game.env.TrackingEnv): ecosystem checkers, rules, seeding, bad input."""
+"""The PettingZoo ParallelEnv (pe_game.envs.parallel.TrackingEnv): ecosystem checkers, rules, seeding, bad input."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from pettingzoo.test import max_cycles_test, parallel_api_test, parallel_seed_test
 
-import pe_game.env as env_module
-from pe_game.env import EVADER, PURSUER, Phase, TrackingEnv
+import pe_game.envs.parallel as env_module
+from pe_game.envs.parallel import EVADER, PURSUER, Phase, TrackingEnv
 from pe_game.game import Game
 from pe_game.grid import Grid
 from pe_game.maps import builtin_map_names

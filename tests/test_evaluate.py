@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from pe_game.evaluate import run_scenario
+from pe_game.analysis.evaluate import run_scenario
+from pe_game.analysis.report import write_scenario_report
+from pe_game.analysis.scenario import ScenarioError, load_scenario, parse_overrides, parse_scenario
 from pe_game.policies import PolicyError
-from pe_game.report import write_scenario_report
 from pe_game.resources import scenarios_dir
-from pe_game.scenario import ScenarioError, load_scenario, parse_overrides, parse_scenario
 
 DMP_BOTH = parse_overrides(["evader.kind=dmp", "pursuer.kind=dmp"])
 CELL_SCENARIOS = sorted(

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pe_game.evaluate import run_scenario
+from pe_game.analysis.evaluate import run_scenario
+from pe_game.analysis.scenario import load_scenario, parse_overrides
 from pe_game.game import Game, play
 from pe_game.offset_game import OffsetGames, exact_escape_lengths
 from pe_game.policies import PolicyContext, PolicyError, make_policy
 from pe_game.resources import scenarios_dir
-from pe_game.scenario import load_scenario, parse_overrides
 from pe_game.solver import solve
 from pe_game.states import cell_state_pool, perturb_states, sample_pool
 
@@ -67,7 +67,7 @@ def test_exact_truth_scores_the_exact_pair_perfectly(tmp_path):
     """``[output] exact_truth``: against the exact value of each start the exact DMP pair has no
     off-diagonal games, while the cell reference counts every start the perturbation changed; at
     cell centres the two references agree."""
-    from pe_game.report import write_scenario_report
+    from pe_game.analysis.report import write_scenario_report
 
     path = scenarios_dir() / "env1/res1/generalization.toml"
     exact_pair = ["evader.kind=dmp", "pursuer.kind=dmp", 'evader.offsets="exact"', 'pursuer.offsets="exact"']
@@ -89,7 +89,7 @@ def test_exact_truth_scores_the_exact_pair_perfectly(tmp_path):
 
 
 def test_exact_truth_must_be_a_bool():
-    from pe_game.scenario import ScenarioError
+    from pe_game.analysis.scenario import ScenarioError
 
     path = scenarios_dir() / "env1/res1/generalization.toml"
     with pytest.raises(ScenarioError, match=r"output.exact_truth.*'yes'.*true or false"):

@@ -550,8 +550,8 @@ def test_rl_eval_report_and_scenarios(env1, tmp_path):
     for name in ("bars-cells.png", "box-cells.png", "hist-cells.png", "evaluation-continuous.md"):
         assert (out / name).stat().st_size > 100
     # the scenario files run through pe-game's scenario runner with the same games
-    from pe_game.evaluate import run_scenario
-    from pe_game.scenario import load_scenario
+    from pe_game.analysis.evaluate import run_scenario
+    from pe_game.analysis.scenario import load_scenario
 
     res = run_scenario(load_scenario(tmp_path / "scn" / "rmp-cells.toml"))
     states = evaluation_states(env1, n=20, positions="cells")

@@ -11,7 +11,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from pe_game.cli import main  # noqa: E402
-from pe_game.env import EVADER, TrackingEnv  # noqa: E402
+from pe_game.envs.parallel import EVADER, TrackingEnv  # noqa: E402
 from pe_game.game import Game  # noqa: E402
 from pe_game.policies import PolicyContext, make_policy  # noqa: E402
 from pe_game.policies.base import PolicyError  # noqa: E402

@@ -6,9 +6,14 @@ from pathlib import Path
 
 import pytest
 
+from pe_game.analysis.scenario import (
+    ScenarioError,
+    load_scenario,
+    parse_overrides,
+    thesis_sample_size,
+)
 from pe_game.policies import policy_kinds
 from pe_game.resources import scenarios_dir
-from pe_game.scenario import ScenarioError, load_scenario, parse_overrides, thesis_sample_size
 from pe_game.solver import solve
 from tests.thesis_numbers import SIMULATIONS
 

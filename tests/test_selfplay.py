@@ -31,8 +31,8 @@ from learners.selfplay import (
     selfplay_loss,
     train,
 )
+from pe_game.analysis.exploit import exploitability, policy_table, state_batch
 from pe_game.cli import main as cli_main
-from pe_game.exploit import exploitability, policy_table, state_batch
 from pe_game.game import Game
 from pe_game.maps import load_map
 from pe_game.policies import PolicyContext, PolicyError, make_policy
@@ -181,7 +181,7 @@ def test_tiny_cli_run_completes_reloads_and_reports_exploitability(smp_dir, sol,
         assert p["final_mean_gap"] == pytest.approx(rows[-1][f"{agent}_mean_gap"], rel=1e-9)
         assert p["smp_unmasked_mean_gap"] >= 0
     # reload the final players through the policy kind: the exploitability of the public path
-    # (pe_game.exploit reading the Policy) equals the curve's last point
+    # (pe_game.analysis.exploit reading the Policy) equals the curve's last point
     ctx = {a: PolicyContext(a, load_map("env1"), 1, base_dir=smp_dir) for a in ("evader", "pursuer")}
     pols = {a: make_policy({"kind": "selfplay", "checkpoint": str(out / "final")}, ctx[a]) for a in ctx}
     res = exploitability(sol, evader=pols["evader"], pursuer=pols["pursuer"], horizon=50)
@@ -239,8 +239,8 @@ def test_resume_continues_exactly_as_an_uninterrupted_run(smp_dir):
 def test_selfplay_players_in_a_scenario_against_the_dmps(smp_dir, sol):
     """A scenario pits a self-play evader against the DMP pursuer: the optimal pursuer keeps it at
     least as long in sight as E says (never shorter), whatever the evader learned."""
-    from pe_game.evaluate import run_scenario
-    from pe_game.scenario import load_scenario
+    from pe_game.analysis.evaluate import run_scenario
+    from pe_game.analysis.scenario import load_scenario
 
     train(SelfPlayConfig(map="env1", iterations=1, horizon=30, **TINY), smp_dir / "run")
     scn = smp_dir / "sp.toml"

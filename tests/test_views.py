@@ -9,18 +9,20 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test, render_test
+from pettingzoo.utils.conversions import parallel_to_aec
 from tensordict import TensorDict
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from pe_game.env import EVADER, PURSUER, Phase, TrackingEnv
+from pe_game.envs.batched import BatchedTrackingEnv
+from pe_game.envs.parallel import EVADER, PURSUER, Phase, TrackingEnv
+from pe_game.envs.parallel import env as aec_env
+from pe_game.envs.single_agent import SingleAgentEnv
 from pe_game.game import Game
 from pe_game.maps import builtin_map_names
 from pe_game.policies import PolicyContext, make_policy
 from pe_game.policies.base import PolicyError
 from pe_game.states import visible_cell_states
-from pe_game.torchrl_env import BatchedTrackingEnv
-from pe_game.views import SingleAgentEnv, aec_env, to_aec
 
 MAPS = builtin_map_names()
 ENV1_LOOP = [
@@ -72,7 +74,7 @@ def test_aec_api_and_render(name):
 
 def test_aec_cycle_is_one_phase():
     par = TrackingEnv(map="env1")
-    aec = to_aec(par)
+    aec = parallel_to_aec(par)
     aec.reset(options={"state": [0.5, 0.5, 0.5, 9.5]})
     assert aec.agent_selection == EVADER
     aec.step(0)  # evader: right

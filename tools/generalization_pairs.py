@@ -18,9 +18,9 @@ import json
 import sys
 from pathlib import Path
 
-from pe_game.evaluate import run_scenario
+from pe_game.analysis.evaluate import run_scenario
+from pe_game.analysis.scenario import load_scenario
 from pe_game.resources import scenarios_dir
-from pe_game.scenario import load_scenario
 
 
 def checkpoint(run: Path, step: str, map: str, res: int, agent: str) -> Path | None:

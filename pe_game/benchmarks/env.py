@@ -2,10 +2,10 @@
 
 Measured in one run, on env3 at resolution 1, one thread:
 
-* ``parallel_time_steps_per_s`` -- :class:`~pe_game.env.TrackingEnv` time steps (two env steps
+* ``parallel_time_steps_per_s`` -- :class:`~pe_game.envs.parallel.TrackingEnv` time steps (two env steps
   each) per second, random legal actions (uniform over the mask), episodes reset as they end;
 * ``batched_time_steps_per_s`` -- game time steps per second of
-  :class:`~pe_game.torchrl_env.BatchedTrackingEnv` at batch 4096 through torchrl's
+  :class:`~pe_game.envs.batched.BatchedTrackingEnv` at batch 4096 through torchrl's
   ``step_and_maybe_reset`` (partial resets included), ``torch.set_num_threads(1)``, random
   legal actions for the moving group;
 * ``ratio`` -- batched over parallel;
@@ -65,7 +65,7 @@ def random_legal(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 def bench_parallel(seconds: float) -> dict:
     """Time steps per second of the ParallelEnv with random legal actions."""
-    from pe_game.env import EVADER, PURSUER, TrackingEnv
+    from pe_game.envs.parallel import EVADER, PURSUER, TrackingEnv
 
     env = TrackingEnv(map=MAP, horizon=HORIZON)
     rng = np.random.default_rng(0)
@@ -101,7 +101,7 @@ def bench_batched(seconds: float, batch: int = BATCH) -> dict:
     """Game time steps per second of the batched torchrl env (``step_and_maybe_reset``)."""
     import torch
 
-    from pe_game.torchrl_env import BatchedTrackingEnv
+    from pe_game.envs.batched import BatchedTrackingEnv
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -149,7 +149,7 @@ def bench_batched(seconds: float, batch: int = BATCH) -> dict:
 def bench_render(seconds: float) -> dict:
     """``rgb_array`` frames per second at 600 px, along a random game."""
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    from pe_game.env import EVADER, PURSUER, TrackingEnv
+    from pe_game.envs.parallel import EVADER, PURSUER, TrackingEnv
 
     env = TrackingEnv(map=MAP, horizon=HORIZON, render_mode="rgb_array", render_size=RENDER_SIZE)
     rng = np.random.default_rng(1)

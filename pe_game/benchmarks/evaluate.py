@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import time
 
-from pe_game.evaluate import run_scenario
+from pe_game.analysis.evaluate import run_scenario
+from pe_game.analysis.scenario import load_scenario, parse_overrides
 from pe_game.resources import scenarios_dir
-from pe_game.scenario import load_scenario, parse_overrides
 
 DMP = ["evader.kind=dmp", "pursuer.kind=dmp"]
 

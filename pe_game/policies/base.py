@@ -12,7 +12,7 @@ batch (policies with per-game state, e.g. loops, re-initialise it; stochastic on
 
 Stochastic policies may also implement the optional method ``action_probs(obs, mask) -> (N, A)``
 float64: the distribution ``act`` samples from, rows summing to 1, memoryless (the same for the
-same observation and mask). Exact analyses (:mod:`pe_game.exploit`) use it when present and
+same observation and mask). Exact analyses (:mod:`pe_game.analysis.exploit`) use it when present and
 otherwise take ``act`` as deterministic (one-hot).
 """
 

@@ -12,7 +12,6 @@ import numpy as np
 from pe_game.dmp import evader_dmp, pursuer_dmp
 from pe_game.grid import EVADER_DELTAS, Grid
 from pe_game.policies.base import PolicyContext, PolicyError, points_to_cells
-from pe_game.policies.registry import register_policy_kind
 
 
 def _reject_unknown(params: dict, allowed: set[str], ctx: PolicyContext, kind: str) -> None:
@@ -245,8 +244,11 @@ def _make_human(params: dict, ctx: PolicyContext):
     return make_human(params, ctx)
 
 
-register_policy_kind("dmp", make_dmp)
-register_policy_kind("random", make_random)
-register_policy_kind("loop", make_loop)
-register_policy_kind("python", make_python)
-register_policy_kind("human", _make_human)
+#: The built-in policy kinds by name (the registry starts from this table).
+BUILTIN_KINDS = {
+    "dmp": make_dmp,
+    "random": make_random,
+    "loop": make_loop,
+    "python": make_python,
+    "human": _make_human,
+}

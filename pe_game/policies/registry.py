@@ -32,11 +32,18 @@ def register_policy_kind(name: str, factory: PolicyFactory, description: str = "
     _DESCRIPTIONS[name] = description or (doc.splitlines()[0] if doc else "")
 
 
-def _load_entry_points() -> None:
+def _register_builtin_and_plugin_kinds() -> None:
+    """Add the built-in kinds and the entry-point kinds once; kinds registered earlier by name
+    with :func:`register_policy_kind` keep their factory."""
     global _ENTRY_POINTS_LOADED
     if _ENTRY_POINTS_LOADED:
         return
     _ENTRY_POINTS_LOADED = True
+    from pe_game.policies.builtin import BUILTIN_KINDS
+
+    for name, factory in BUILTIN_KINDS.items():
+        if name not in _KINDS:
+            register_policy_kind(name, factory)
     for ep in entry_points(group="pe_game.policies"):
         if ep.name in _KINDS:
             continue
@@ -50,9 +57,7 @@ def _load_entry_points() -> None:
 
 def policy_kinds() -> dict[str, str]:
     """Known kinds and a one-line description of each."""
-    from pe_game.policies import builtin  # noqa: F401  (registers the built-in kinds)
-
-    _load_entry_points()
+    _register_builtin_and_plugin_kinds()
     return dict(sorted(_DESCRIPTIONS.items()))
 
 

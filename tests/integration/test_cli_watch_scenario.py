@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+from pe_game.analysis.evaluate import run_scenario
+from pe_game.analysis.scenario import load_scenario
 from pe_game.cli import main
-from pe_game.evaluate import run_scenario
 from pe_game.resources import scenarios_dir
-from pe_game.scenario import load_scenario
 
 
 def test_watch_scenario_game_writes_gif(tmp_path, capsys):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from pe_game.commands import add_parser
+from pe_game.cli.base import add_parser
 
 EXAMPLES = """  pe-game maps
   pe-game maps --json

@@ -1,10 +1,9 @@
-"""Views of :class:`~pe_game.env.TrackingEnv` for learners: AEC and single-agent Gymnasium.
+"""A single-agent Gymnasium view of :class:`~pe_game.envs.parallel.TrackingEnv` for learners.
 
-* :func:`aec_env` / :func:`to_aec` -- PettingZoo's ``parallel_to_aec`` of the ordered-step env:
-  each AEC cycle is one phase, both agents act in it (the idle one's mask allows one action).
-* :class:`SingleAgentEnv` -- a ``gymnasium.Env`` for one side against a fixed opponent
-  :class:`~pe_game.policies.Policy` (the thesis' pursuer-only RL: the pursuer learns against the
-  loop evader). One ``step`` is one full time step for the learner.
+:class:`SingleAgentEnv` is a ``gymnasium.Env`` for one side against a fixed opponent
+:class:`~pe_game.policies.Policy` (the thesis' pursuer-only RL: the pursuer learns against the
+loop evader). One ``step`` is one full time step for the learner. The AEC view is
+:func:`pe_game.envs.parallel.env`.
 """
 
 from __future__ import annotations
@@ -13,21 +12,10 @@ from collections.abc import Mapping
 
 import gymnasium
 import numpy as np
-from pettingzoo.utils.conversions import parallel_to_aec
 
-from pe_game.env import EVADER, PURSUER, Phase, TrackingEnv, check_action
+from pe_game.envs.parallel import EVADER, PURSUER, Phase, TrackingEnv, check_action
 from pe_game.policies.base import AGENTS as SIDES
 from pe_game.policies.base import Policy, PolicyError
-
-
-def to_aec(par_env: TrackingEnv):
-    """The AEC view of an existing parallel env."""
-    return parallel_to_aec(par_env)
-
-
-def aec_env(**kwargs):
-    """A new :class:`TrackingEnv` (same arguments) seen through the AEC API."""
-    return parallel_to_aec(TrackingEnv(**kwargs))
 
 
 class SingleAgentEnv(gymnasium.Env):
@@ -35,7 +23,7 @@ class SingleAgentEnv(gymnasium.Env):
 
     ## Spaces
 
-    As :class:`~pe_game.env.TrackingEnv` for ``agent``: ``Dict(observation=Box(float32, (4,)),
+    As :class:`~pe_game.envs.parallel.TrackingEnv` for ``agent``: ``Dict(observation=Box(float32, (4,)),
     action_mask=Box(int8, (A,)))`` and ``Discrete(4)`` (evader) or ``Discrete(5)`` (pursuer).
     :meth:`action_masks` returns the current mask as bool (the ``sb3-contrib`` convention).
 
@@ -59,7 +47,7 @@ class SingleAgentEnv(gymnasium.Env):
     ## Arguments
 
     ``agent`` (``"evader"`` | ``"pursuer"``), ``opponent`` (a Policy playing the other side),
-    then the arguments of :class:`~pe_game.env.TrackingEnv` (``map``, ``res``, ``rule``,
+    then the arguments of :class:`~pe_game.envs.parallel.TrackingEnv` (``map``, ``res``, ``rule``,
     ``horizon``, ``render_mode``, ``reset_options``, ...).
     """
 

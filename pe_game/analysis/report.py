@@ -92,7 +92,7 @@ def write_scenario_report(result, out_dir: str | Path, plots: bool = True) -> di
 
 
 def _scenario_plots(result, summary: dict, out_dir: Path) -> None:
-    from pe_game import plots
+    from pe_game.analysis import plots
 
     scn = result.scenario
     title = f"{scn.name}: {result.evader_name} vs {result.pursuer_name} ({result.games} games)"

@@ -1,6 +1,6 @@
 """A batched torchrl environment over :class:`pe_game.game.Game`: ``N`` games stepped together.
 
-:class:`BatchedTrackingEnv` is the training twin of :class:`~pe_game.env.TrackingEnv`: the same
+:class:`BatchedTrackingEnv` is the training twin of :class:`~pe_game.envs.parallel.TrackingEnv`: the same
 rules (the same ``Game`` methods, at batch ``N`` instead of 1), the same ordered step (each env
 step is one phase: evader, then pursuer), the same rewards, ends and masks. Its tensordict is
 kept lean for speed (every leaf costs time in torchrl's step, ``step_mdp`` and partial resets):
@@ -44,7 +44,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from pe_game.env import DEFAULT_HORIZON, Phase, _check_int, make_game
+from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, _check_int, make_game
 from pe_game.game import Game
 from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS
 from pe_game.maps import GameMap

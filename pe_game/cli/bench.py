@@ -6,7 +6,7 @@ import importlib
 import json
 from importlib.metadata import entry_points
 
-from pe_game.commands import add_parser
+from pe_game.cli.base import add_parser
 
 EXAMPLES = """  pe-game bench solver
   pe-game bench solver --json > bench_solver.json

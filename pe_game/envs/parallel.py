@@ -478,9 +478,9 @@ def parallel_env(**kwargs) -> TrackingEnv:
 
 def env(**kwargs):
     """The AEC view of a :class:`TrackingEnv` (PettingZoo module convention)."""
-    from pe_game.views import aec_env
+    from pettingzoo.utils.conversions import parallel_to_aec
 
-    return aec_env(**kwargs)
+    return parallel_to_aec(TrackingEnv(**kwargs))
 
 
 __all__ = [

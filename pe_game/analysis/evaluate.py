@@ -23,10 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pe_game.analysis.scenario import Scenario, ScenarioError, read_states_file, thesis_sample_size
 from pe_game.game import Game, play
 from pe_game.policies import make_policy
 from pe_game.policies.base import points_to_cells
-from pe_game.scenario import Scenario, ScenarioError, read_states_file, thesis_sample_size
 from pe_game.solver import INF
 from pe_game.states import cell_state_pool, check_states, default_sd, perturb_states, sample_pool
 

@@ -17,12 +17,12 @@ import sys
 from importlib.metadata import entry_points
 
 COMMAND_MODULES = [
-    "pe_game.commands.solve",
-    "pe_game.commands.maps",
-    "pe_game.commands.bench",
-    "pe_game.commands.exploit",
-    "pe_game.commands.evaluate",
-    "pe_game.commands.watch",
+    "pe_game.cli.solve",
+    "pe_game.cli.maps",
+    "pe_game.cli.bench",
+    "pe_game.cli.exploit",
+    "pe_game.cli.evaluate",
+    "pe_game.cli.watch",
 ]
 
 

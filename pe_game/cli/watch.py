@@ -6,9 +6,9 @@ import sys
 
 import numpy as np
 
-from pe_game.commands import add_game_arguments, add_parser
+from pe_game.analysis.scenario import scenario_from_argument
+from pe_game.cli.base import add_game_arguments, add_parser
 from pe_game.policies.registry import parse_policy_spec
-from pe_game.scenario import scenario_from_argument
 
 EXAMPLES = """  pe-game watch env1                                   DMP vs DMP from a random visible cell state
   pe-game watch env3 --state 1.5 1.5 0.5 0.5 --save game.gif
@@ -131,7 +131,7 @@ def run(args) -> int:
 def _replay_scenario(scenario, args) -> int:
     """Replay game K of a scenario exactly as ``pe-game evaluate`` played it (whole batch, same
     seed), then show or save it."""
-    from pe_game.evaluate import run_scenario
+    from pe_game.analysis.evaluate import run_scenario
     from pe_game.game import Game
     from pe_game.render import render_game
 
@@ -183,9 +183,9 @@ def play_recorded(
 def play_interactive(
     game, evader, pursuer, state, horizon: int, seed: int, fps: float, size: int
 ) -> np.ndarray:
-    """Play through :class:`~pe_game.env.TrackingEnv` in a window, redrawn after every phase
+    """Play through :class:`~pe_game.envs.parallel.TrackingEnv` in a window, redrawn after every phase
     (so a person sees the evader's move before the pursuer's); returns the per-time-step states."""
-    from pe_game.env import EVADER, PURSUER, TrackingEnv
+    from pe_game.envs.parallel import EVADER, PURSUER, TrackingEnv
 
     env = TrackingEnv(
         game, horizon=horizon, render_mode="human", render_size=size, reset_options={"state": state}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pe_game.commands import add_parser
+from pe_game.cli.base import add_parser
 
 EXAMPLES = """  pe-game evaluate scenarios/env1/res1/dmp.toml
   pe-game evaluate scenarios/env1/res1/{evader,pursuer,simultaneous,generalization}.toml --out runs/env1-res1
@@ -16,7 +16,7 @@ EXAMPLES = """  pe-game evaluate scenarios/env1/res1/dmp.toml
 
 def register(subparsers) -> None:
     p = add_parser(subparsers, "evaluate", "play scenario files and write reports", EXAMPLES)
-    p.add_argument("scenarios", nargs="+", metavar="SCENARIO.toml", help="scenario files (see pe_game.scenario)")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO.toml", help="scenario files (see pe_game.analysis.scenario)")
     p.add_argument("--out", metavar="DIR", help="report folder (default runs/evaluate/<scenario name>, or "
                    "runs/evaluate/comparison for several)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -30,10 +30,10 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from pe_game.analysis.evaluate import run_scenario
+    from pe_game.analysis.report import comparison_markdown, write_scenario_report
+    from pe_game.analysis.scenario import load_scenario, parse_overrides
     from pe_game.atomic import write_json_atomic, write_text_atomic
-    from pe_game.evaluate import run_scenario
-    from pe_game.report import comparison_markdown, write_scenario_report
-    from pe_game.scenario import load_scenario, parse_overrides
 
     overrides = parse_overrides(args.overrides)
     if args.exact_truth:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pe_game.commands import add_game_arguments, add_parser
+from pe_game.cli.base import add_game_arguments, add_parser
 
 EXAMPLES = """  pe-game solve env1
   pe-game solve env3 --res 2 --json
