@@ -18,19 +18,19 @@ from learners.datasets import (
     plot_distribution,
     save_dataset,
 )
+from pe_game import thesis
 from pe_game.cli import main
 from pe_game.solver import INF, solve
-from tests.thesis_numbers import DATASETS
 
 EVADER_STEPS = [(0, 1), (-1, 0), (0, -1), (1, 0)]  # right, up, left, down (thesis 4.1)
 PURSUER_STEPS = [(0, 0), (0, 1), (-1, 0), (0, -1), (1, 0)]  # stay, right, up, left, down
 
 
-@pytest.mark.parametrize(("name", "res"), sorted(DATASETS))
+@pytest.mark.parametrize(("name", "res"), sorted(thesis.dataset_sizes()))
 def test_sizes_equal_thesis(name, res):
     sol = solve(name, res)
     sets = build_datasets(sol)
-    assert (len(sets["evader"]), len(sets["pursuer"])) == DATASETS[(name, res)]
+    assert (len(sets["evader"]), len(sets["pursuer"])) == thesis.dataset_sizes()[(name, res)]
     for agent, ds in sets.items():
         assert ds.features.dtype == np.float32 and ds.features.shape == (len(ds), 4)
         assert (
@@ -103,7 +103,7 @@ def test_pursuer_set_includes_one_move_states():
     sol = solve("env1", 1)
     ds = build_dataset(sol, "pursuer")
     extra = ~sol.visible[ds.e_cells, ds.p_cells]
-    assert extra.sum() == DATASETS[("env1", 1)][1] - DATASETS[("env1", 1)][0]
+    assert extra.sum() == thesis.dataset_sizes()[("env1", 1)][1] - thesis.dataset_sizes()[("env1", 1)][0]
     # there the DMP moves to a cell that sees the evader again
     nxt = sol.grid.pursuer_next[ds.p_cells[extra], ds.labels[extra]]
     assert (nxt >= 0).all() and sol.visible[ds.e_cells[extra], nxt].all()

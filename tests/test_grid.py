@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pe_game import thesis
 from pe_game.grid import EVADER_DELTAS, PURSUER_DELTAS, Grid
 from pe_game.maps import MapError
-from tests.thesis_numbers import FREE_CELLS
 
 
-@pytest.mark.parametrize(("name", "res"), sorted(FREE_CELLS))
+@pytest.mark.parametrize(("name", "res"), sorted(thesis.free_cells()))
 def test_free_cells(name, res):
-    assert Grid(name, res).n == FREE_CELLS[(name, res)]
+    assert Grid(name, res).n == thesis.free_cells()[(name, res)]
 
 
 def test_row_major_order_and_centres():

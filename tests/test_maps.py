@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from pe_game import thesis
 from pe_game.cli import main
 from pe_game.maps import MapError, builtin_map_names, load_map, parse_map
-from tests.thesis_numbers import FREE_CELLS
 
 ENV1 = {"height": 5, "width": 10, "obstacles": [[[2, 2], [2, 7], [3, 7], [3, 2]]]}
 
@@ -22,7 +22,7 @@ def test_builtin_maps_are_the_thesis_maps():
 
 @pytest.mark.parametrize("name", ["env1", "env2", "env3", "env4"])
 def test_free_cells_at_res1(name):
-    assert int((~load_map(name).blocked_cells()).sum()) == FREE_CELLS[(name, 1)]
+    assert int((~load_map(name).blocked_cells()).sum()) == thesis.free_cells()[(name, 1)]
 
 
 def test_map_by_path_and_roundtrip(tmp_path):

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from pe_game import thesis
 from pe_game.analysis.scenario import (
     ScenarioError,
     load_scenario,
@@ -15,7 +16,6 @@ from pe_game.analysis.scenario import (
 from pe_game.policies import policy_kinds
 from pe_game.resources import scenarios_dir
 from pe_game.solver import solve
-from tests.thesis_numbers import SIMULATIONS
 
 BUILTIN = sorted(p for p in scenarios_dir().rglob("*.toml") if "maps" not in p.parts and p.parent.name.startswith("res"))
 
@@ -42,7 +42,7 @@ def test_eq_4_1_is_292_on_env1():
     assert thesis_sample_size(1209) == 292
 
 
-@pytest.mark.parametrize(("name", "res"), sorted(SIMULATIONS))
+@pytest.mark.parametrize(("name", "res"), sorted(thesis.simulations()))
 def test_eq_4_1_matches_every_thesis_value(name, res):
     m = thesis_sample_size(solve(name, res).visible_states)
     if (name, res) == ("env2", 3):
@@ -50,7 +50,7 @@ def test_eq_4_1_matches_every_thesis_value(name, res):
         # C.1, reproduced exactly) gives 383.7 -> 384; 382 is the env2 res 2 value (N = 67480).
         assert m == 384
         return
-    assert m == SIMULATIONS[(name, res)]
+    assert m == thesis.simulations()[(name, res)]
 
 
 def _write(tmp_path: Path, text: str) -> Path:

@@ -26,12 +26,12 @@ from learners.smp import (
     train_smp,
     write_outputs,
 )
+from pe_game import thesis
 from pe_game.cli import main
 from pe_game.game import Game, play
 from pe_game.maps import load_map
 from pe_game.policies import PolicyContext, PolicyError, make_policy
 from pe_game.solver import INF, solve
-from tests.thesis_numbers import DATASETS
 
 #: thesis Table 4.4 / C.1 validation counts (the table's typos left out: env1 res 2 evader's
 #: training count "1585" and env2 res 3 pursuer's validation count "14417")
@@ -68,9 +68,9 @@ def fitted(env1, tmp_path_factory):
     return out, results
 
 
-@pytest.mark.parametrize(("name", "res"), sorted(DATASETS))
+@pytest.mark.parametrize(("name", "res"), sorted(thesis.dataset_sizes()))
 def test_split_reproduces_thesis_partition(name, res):
-    for n, val in zip(DATASETS[(name, res)], THESIS_VALIDATION[(name, res)], strict=True):
+    for n, val in zip(thesis.dataset_sizes()[(name, res)], THESIS_VALIDATION[(name, res)], strict=True):
         tr, va = split_indices(n, 0.2, seed=3)
         assert len(tr) + len(va) == n and len(va) == math.ceil(0.2 * n)
         if val is not None:

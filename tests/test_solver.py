@@ -7,6 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from pe_game import thesis
 from pe_game.grid import Grid
 from pe_game.solver import (
     INF,
@@ -18,7 +19,6 @@ from pe_game.solver import (
 )
 from pe_game.visibility import visibility_table
 from tests.test_visibility import small_maps
-from tests.thesis_numbers import ENV3_INFINITE
 
 
 def _both(grid: Grid, stay: bool, rule: str = "thesis"):
@@ -44,7 +44,7 @@ def test_fast_equals_literal_on_random_maps(game_map, stay, rule):
 
 @pytest.mark.parametrize("stay", [True, False])
 def test_env3_infinite_states(stay):
-    assert solve("env3", 1, pursuer_stay=stay).infinite_states == ENV3_INFINITE[stay]
+    assert solve("env3", 1, pursuer_stay=stay).infinite_states == thesis.env3_res1_infinite_states(stay)
 
 
 def test_table_satisfies_its_recursion():

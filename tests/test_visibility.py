@@ -8,23 +8,23 @@ import shapely
 from hypothesis import HealthCheck, given, reject, settings
 from hypothesis import strategies as st
 
+from pe_game import thesis
 from pe_game.grid import Grid
 from pe_game.maps import MapError, load_map, parse_map
 from pe_game.solver import solve
 from pe_game.visibility import RULES, ContinuousVisibility, check_rule, visibility_table
-from tests.thesis_numbers import DATASETS, INTERIOR_RES1
 
 
-@pytest.mark.parametrize(("name", "res"), sorted(DATASETS))
+@pytest.mark.parametrize(("name", "res"), sorted(thesis.dataset_sizes()))
 def test_dataset_sizes_equal_the_thesis(name, res):
     sol = solve(name, res)
-    assert (sol.visible_states, sol.pursuer_states) == DATASETS[(name, res)]
+    assert (sol.visible_states, sol.pursuer_states) == thesis.dataset_sizes()[(name, res)]
 
 
-@pytest.mark.parametrize("name", sorted(INTERIOR_RES1))
+@pytest.mark.parametrize("name", sorted(thesis.interior_dataset_sizes_res1()))
 def test_interior_rule_sizes(name):
     sol = solve(name, 1, rule="interior")
-    assert (sol.visible_states, sol.pursuer_states) == INTERIOR_RES1[name]
+    assert (sol.visible_states, sol.pursuer_states) == thesis.interior_dataset_sizes_res1()[name]
 
 
 @pytest.mark.parametrize("rule", RULES)

@@ -10,17 +10,12 @@ import tracemalloc
 
 import numpy as np
 
+from pe_game import thesis
 from pe_game.grid import Grid
 from pe_game.solver import escape_table, evader_moves, literal_algorithm2, pursuer_replies
 from pe_game.visibility import visibility_table
 
 #: Thesis Tables 3.1 / 4.3: seconds to compute E with its O(n^6) method (i7-9750H laptop).
-THESIS_SECONDS = {
-    ("env1", 1): 0.17, ("env1", 2): 37.34, ("env1", 3): 2371.34,
-    ("env2", 1): 1.49, ("env2", 2): 693.99, ("env2", 3): 34136.2,
-    ("env3", 1): 54.26, ("env3", 2): 35795.43,
-    ("env4", 1): 6.38, ("env4", 2): 4510.03,
-}
 #: (map, res) where the literal Algorithm 2 runs beside the fast one.
 LITERAL = {("env1", 1), ("env1", 2), ("env2", 1), ("env4", 1)}
 FULL = [(m, r) for m in ("env1", "env2", "env3", "env4") for r in (1, 2, 3)] + [("env3", 4)]
@@ -56,7 +51,7 @@ def measure(map_name: str, res: int, literal: bool) -> dict:
         "map": map_name, "res": res, "free_cells": grid.n, "states": grid.n**2,
         "visibility_s": round(t_vis, 4), "solve_s": round(t_solve, 4), "total_s": round(t_vis + t_solve, 4),
         "peak_MB": round(peak / 2**20, 1),
-        "thesis_s": THESIS_SECONDS.get((map_name, res)),
+        "thesis_s": thesis.e_table_seconds().get((map_name, res)),
     }
     row["speedup_vs_thesis"] = round(row["thesis_s"] / row["solve_s"], 1) if row["thesis_s"] else None
     row["literal_s"] = None
