@@ -93,7 +93,7 @@ from tensordict.nn import TensorDictModule
 from torchrl.modules import MaskedCategorical, ProbabilisticActor
 from torchrl.objectives.value.functional import reward2go
 
-from learners.models import ThesisMLP, build_model
+from learners.nets import ThesisMLP, build_model
 from learners.rl_config import Hyperparameters, RLConfigError, RLTask, load_rl_config
 from pe_game.atomic import atomic_file, save_figure_atomic, write_text_atomic
 from pe_game.game import pursuer_observation
@@ -630,7 +630,7 @@ class Settings:
         iw_clip: truncation of the importance ratio (variant ``iw``).
         entropy_coef: weight of the entropy bonus (variant ``entropy``).
         eval_every: updates between greedy test evaluations (thesis: 1).
-        arch: architecture of a randomly initialised network (see :func:`learners.models.build_model`);
+        arch: architecture of a randomly initialised network (see :func:`learners.nets.build_model`);
             IRMP takes the SMP's.
         master: ``smp`` (thesis) or ``dmp`` (the exact DMP pursuer, beyond the thesis) for ``mrmp``.
         smp: path of the SMP pursuer checkpoint (``irmp`` and ``mrmp`` with master ``smp``).
@@ -830,7 +830,7 @@ def game_expect(game_map, res: int, rule: str) -> dict:
 
 def load_smp(path: str | Path, task: RLTask) -> tuple[torch.nn.Module, dict]:
     """The SMP pursuer network of ``path``, checked against the task's map and resolution."""
-    from learners.checkpoints import load_checkpoint
+    from learners.nets import load_checkpoint
 
     p = Path(path)
     if not p.exists():
@@ -882,8 +882,8 @@ def checkpoint_metadata(task: RLTask, settings: Settings, net: ThesisMLP, extra:
 
 
 def save_rl_checkpoint(path: Path, net: ThesisMLP, metadata: dict) -> None:
-    """Write weights + metadata with :func:`learners.checkpoints.save_checkpoint` (atomic rename)."""
-    from learners.checkpoints import save_checkpoint
+    """Write weights + metadata with :func:`learners.nets.save_checkpoint` (atomic rename)."""
+    from learners.nets import save_checkpoint
 
     save_checkpoint(path, net, metadata)
 
@@ -892,7 +892,7 @@ def load_rl_checkpoint(
     path: str | Path, expect: dict | None = None
 ) -> tuple[torch.nn.Module, dict]:
     """An RL (or SMP) pursuer network and its metadata; ``expect`` entries must match."""
-    from learners.checkpoints import load_checkpoint
+    from learners.nets import load_checkpoint
 
     return load_checkpoint(Path(path), expect=expect)
 

@@ -83,7 +83,7 @@ kept in ``best/`` (the players never meet during training, so the two choices ar
 **Files** (``out``, default ``runs/selfplay/MAP/resR``): ``run.json`` (identity: settings and the
 initial networks' digests), ``curve.csv`` / ``curve.json`` / ``curve.png`` (exploitability of
 both players per iteration against training time), ``checkpoints/iter_NNNNN/`` (``evader`` and
-``pursuer`` ``.safetensors`` via :mod:`learners.checkpoints`, ``optimizer.safetensors`` with both
+``pursuer`` ``.safetensors`` via :mod:`learners.nets`, ``optimizer.safetensors`` with both
 Adam states, ``state.json``: iteration, seconds, curve, best), ``latest.json``, ``final/`` and
 ``best/`` (player checkpoints for the ``selfplay`` policy kind), ``summary.json``. Every file is
 written to a temporary name and renamed; a checkpoint folder is renamed into place whole, then
@@ -302,7 +302,7 @@ def make_selfplay_policy(params: dict, ctx: PolicyContext) -> SelfPlayPolicy:
     """A self-play checkpoint (greedy); ``checkpoint`` = a player ``.safetensors`` file or a
     folder holding ``evader.safetensors`` / ``pursuer.safetensors`` (e.g. a run's ``best/``),
     optional ``name``."""
-    from learners.checkpoints import expected_metadata, load_checkpoint
+    from learners.nets import game_fields, load_checkpoint
 
     extra = sorted(set(params) - {"checkpoint", "name"})
     if extra:
@@ -312,7 +312,7 @@ def make_selfplay_policy(params: dict, ctx: PolicyContext) -> SelfPlayPolicy:
     path = _checkpoint_file(ctx.resolve(params["checkpoint"]), ctx.agent)
     if not path.exists():
         raise PolicyError(f"{ctx.source}: field 'checkpoint' = {params['checkpoint']!r}: {path} not found")
-    expect = expected_metadata(ctx.game_map, ctx.res, ctx.rule, ctx.pursuer_stay, ctx.agent)
+    expect = game_fields(ctx.game_map, ctx.res, ctx.rule, ctx.pursuer_stay, ctx.agent)
     try:
         net, meta = load_checkpoint(path, expect=expect)
     except ValueError as exc:
@@ -646,7 +646,7 @@ def default_smp_path(map_name: str, res: int, agent: str) -> Path:
 
 def load_player(path: str | Path, cfg: SelfPlayConfig, agent: str) -> tuple[nn.Module, dict]:
     """A player network checked against the run's game (map digest, res, rule, stay, agent)."""
-    from learners.checkpoints import expected_metadata, load_checkpoint
+    from learners.nets import game_fields, load_checkpoint
 
     p = _checkpoint_file(Path(path), agent)
     if not p.exists():
@@ -654,7 +654,7 @@ def load_player(path: str | Path, cfg: SelfPlayConfig, agent: str) -> tuple[nn.M
             f"{agent} initial network {p} not found: train the SMP with 'pe-game train smp {load_map(cfg.map).name} "
             f"--agent {agent} --res {cfg.res}' or pass --{agent}-init PATH"
         )
-    expect = expected_metadata(cfg.map, cfg.res, cfg.rule, cfg.pursuer_stay, agent)
+    expect = game_fields(cfg.map, cfg.res, cfg.rule, cfg.pursuer_stay, agent)
     try:
         return load_checkpoint(p, expect=expect)
     except ValueError as exc:
@@ -741,7 +741,7 @@ def save_iteration(out: Path, cfg: SelfPlayConfig, sol: Solution, k: int, nets: 
                    curve: list[dict], best: dict, baseline: dict, seconds: float, init: dict) -> Path:
     """Write checkpoint ``k`` (both players, both Adam states, state.json) atomically, point
     ``latest.json`` at it, refresh ``final/`` and prune old checkpoints; returns its folder."""
-    from learners.checkpoints import save_checkpoint
+    from learners.nets import save_checkpoint
 
     final = _iter_dir(out, k)
     tmp = final.with_name(f".tmp-{final.name}-{os.getpid()}")
@@ -782,7 +782,7 @@ def _publish(src: Path, dst: Path, only: str | None = None) -> None:
 
 def load_iteration(out: Path, nets: dict, opts: dict) -> dict:
     """Restore the checkpoint ``latest.json`` names into ``nets`` / ``opts``; returns its state.json."""
-    from learners.checkpoints import load_checkpoint
+    from learners.nets import load_checkpoint
 
     latest = out / "latest.json"
     if not latest.exists():
@@ -970,7 +970,7 @@ def train(
                 if getattr(init[a], "n_actions", N_ACTIONS[a]) != N_ACTIONS[a]:
                     raise SelfPlayError(f"init {a} network has {init[a].n_actions} outputs, the {a} has {N_ACTIONS[a]} actions")
                 nets[a] = copy.deepcopy(init[a]).eval()
-            from learners.checkpoints import tensors_digest
+            from learners.nets import tensors_digest
 
             init_info = {a: {"path": "<in memory>", "sha256": tensors_digest(nets[a].state_dict())} for a in AGENTS}
         opts = {a: _new_optimizer(nets[a], cfg) for a in AGENTS}

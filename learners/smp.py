@@ -1,6 +1,6 @@
 """Supervised motion policies (SMPs, thesis chapter 4): training, the ``smp`` policy kind, benchmark.
 
-Training (thesis section 4.3, defaults = the thesis): the :class:`~learners.models.ThesisMLP`
+Training (thesis section 4.3, defaults = the thesis): the :class:`~learners.nets.ThesisMLP`
 ``4 -> 256 x 4 (ReLU) -> 4 | 5`` on a DMP data set (:mod:`learners.datasets`), cross-entropy,
 Adam, learning rate ``1e-3``, batch 256 (the last, smaller batch of an epoch included), a seeded
 random 80/20 split (``ceil(0.2 N)`` validation states, which reproduces every train/validation
@@ -50,9 +50,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from learners.checkpoints import load_checkpoint, read_metadata, save_checkpoint
 from learners.datasets import Dataset, check_agent
-from learners.models import ThesisMLP, count_parameters
+from learners.nets import (
+    ThesisMLP,
+    count_parameters,
+    load_checkpoint,
+    read_metadata,
+    save_checkpoint,
+)
 from pe_game.atomic import save_figure_atomic, write_text_atomic
 
 #: Optimizers offered (thesis Table 4.5 / C.1 used all three), by CLI name.
@@ -335,7 +340,6 @@ def build_network(ds: Dataset, cfg: TrainConfig) -> ThesisMLP:
         depth=cfg.depth,
         inputs=cfg.inputs,
         extent=ds.meta["extent"],
-        res=int(ds.meta["res"]),
     )
 
 

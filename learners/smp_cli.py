@@ -172,8 +172,8 @@ def format_summary(s: dict) -> str:
 def run(args) -> int:
     import torch
 
-    from learners.checkpoints import expected_metadata
     from learners.datasets import load_dataset, training_dataset
+    from learners.nets import game_fields
     from learners.smp import train_smp, write_outputs
     from pe_game.grid import Grid, check_resolution
     from pe_game.solver import solve
@@ -195,7 +195,7 @@ def run(args) -> int:
         agent
     ) in agents:  # load or build every set first: bad input fails before anything is written
         if args.data is not None:
-            expect = expected_metadata(grid.map, grid.res, args.rule, args.pursuer_stay, agent)
+            expect = game_fields(grid.map, grid.res, args.rule, args.pursuer_stay, agent)
             datasets[agent] = load_dataset(args.data, expect=expect)
         else:
             sol = solve(

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from learners.models import ThesisMLP
+from learners.nets import ThesisMLP
 from learners.reinforce import (
     Behaviour,
     CeilingPolicy,
@@ -339,7 +339,7 @@ def test_run_dir_checkpoint_resume_and_refusal(env1, tmp_path):
 
 
 def test_rl_policy_kind_and_smp_for_another_map(env1, env3, tmp_path):
-    from learners.checkpoints import CheckpointError, save_checkpoint
+    from learners.nets import CheckpointError, save_checkpoint
 
     res = train(env1, _tiny(env1, episodes=24), tmp_path / "run", progress=False)
     ckpt = tmp_path / "run" / "best.safetensors"

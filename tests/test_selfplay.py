@@ -1,7 +1,7 @@
 """Min-max self-play (learners.selfplay): tiny-budget runs, exact cross-checks, seeding, resume,
 the ``selfplay`` policy kind in scenarios, and bad input.
 
-The initial networks are small :class:`~learners.models.ThesisMLP` s saved as SMP checkpoints at
+The initial networks are small :class:`~learners.nets.ThesisMLP` s saved as SMP checkpoints at
 the default path ``runs/smp/env1/res1/AGENT.safetensors`` under a temporary working folder, so
 the runs go through the real loading path; every run is a few iterations of a few hundred games.
 """
@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from learners.checkpoints import expected_metadata, save_checkpoint
-from learners.models import ThesisMLP
+from learners.nets import ThesisMLP, game_fields, save_checkpoint
 from learners.selfplay import (
     Decisions,
     SelfPlayConfig,
@@ -47,7 +46,7 @@ def tiny_net(agent: str, seed: int) -> ThesisMLP:
 
 
 def save_player(path: Path, net: ThesisMLP, agent: str, map_name: str = "env1", res: int = 1) -> Path:
-    meta = {"map": map_name, **expected_metadata(map_name, res, agent=agent), "kind": "smp"}
+    meta = {"map": map_name, **game_fields(map_name, res, agent=agent), "kind": "smp"}
     return save_checkpoint(path, net, meta)
 
 

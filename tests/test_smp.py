@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import torch
 
-from learners.checkpoints import expected_metadata, load_checkpoint
 from learners.datasets import build_dataset, dataset_path, save_dataset
+from learners.nets import game_fields, load_checkpoint
 from learners.smp import (
     TrainConfig,
     TrainError,
@@ -102,7 +102,7 @@ def test_small_training_lowers_loss_and_reloads_identically(env1, tmp_path):
     paths = write_outputs(result, tmp_path)
     assert paths["checkpoint"] == tmp_path / "env1" / "res1" / "evader.safetensors"
     model, meta = load_checkpoint(
-        paths["checkpoint"], expect=expected_metadata("env1", 1, agent="evader")
+        paths["checkpoint"], expect=game_fields("env1", 1, agent="evader")
     )
     assert np.array_equal(predict(model, ds.features), predict(result.model, ds.features))
     assert meta["kind"] == "smp" and meta["training"]["best_epoch"] == s["best_epoch"]
@@ -111,7 +111,7 @@ def test_small_training_lowers_loss_and_reloads_identically(env1, tmp_path):
     assert paths["png"].read_bytes()[:4] == b"\x89PNG"
     assert json.loads(paths["summary"].read_text())["val_acc"] == pytest.approx(s["val_acc"])
     with pytest.raises(ValueError, match="field 'res' = 1, expected 2"):
-        load_checkpoint(paths["checkpoint"], expect=expected_metadata("env1", 2, agent="evader"))
+        load_checkpoint(paths["checkpoint"], expect=game_fields("env1", 2, agent="evader"))
 
 
 def test_early_stopping_keeps_best_epoch(env1):

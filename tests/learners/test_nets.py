@@ -6,18 +6,20 @@ import json
 import pickle
 import struct
 
+import numpy as np
 import pytest
 import torch
 from safetensors.torch import save_file
 
-from learners.checkpoints import (
+from learners.nets import (
     CheckpointError,
-    expected_metadata,
+    ThesisMLP,
+    build_model,
+    game_fields,
     load_checkpoint,
     read_metadata,
     save_checkpoint,
 )
-from learners.models import ThesisMLP, build_model
 from pe_game.maps import load_map
 
 
@@ -43,7 +45,7 @@ def test_roundtrip_identical_outputs(tmp_path):
     path = save_checkpoint(
         tmp_path / "p.safetensors", net, _meta(agent="pursuer") | {"note": [1, 2]}
     )
-    model, meta = load_checkpoint(path, expect=expected_metadata("env1", 1, agent="pursuer"))
+    model, meta = load_checkpoint(path, expect=game_fields("env1", 1, agent="pursuer"))
     assert isinstance(model, ThesisMLP) and not model.training
     x = torch.rand(64, 4) * torch.tensor([5.0, 10.0, 5.0, 10.0])
     assert torch.equal(model(x), net(x))
@@ -56,9 +58,7 @@ def test_roundtrip_identical_outputs(tmp_path):
 @pytest.mark.parametrize(
     "kw",
     [
-        {"inputs": "normalized", "extent": (5, 10)},
         {"inputs": "relative", "extent": (15, 15)},
-        {"inputs": "lattice", "extent": (5, 10), "res": 3},
         {"hidden": (20, 100, 20)},
         {"hidden": 32, "depth": 6},
     ],
@@ -89,14 +89,14 @@ def test_thesis_architecture():
 @pytest.mark.parametrize(
     ("expect", "message"),
     [
-        (expected_metadata("env1", 2), "field 'res' = 1, expected 2"),
-        (expected_metadata("env2", 1), "field 'map_digest'"),
+        (game_fields("env1", 2), "field 'res' = 1, expected 2"),
+        (game_fields("env2", 1), "field 'map_digest'"),
         (
-            expected_metadata("env1", 1, rule="interior"),
+            game_fields("env1", 1, rule="interior"),
             "field 'rule' = 'thesis', expected 'interior'",
         ),
         (
-            expected_metadata("env1", 1, agent="pursuer"),
+            game_fields("env1", 1, agent="pursuer"),
             "field 'agent' = 'evader', expected 'pursuer'",
         ),
     ],
@@ -187,7 +187,7 @@ def test_save_errors_leave_nothing(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
-@pytest.mark.parametrize("inputs", ["raw", "normalized", "relative"])
+@pytest.mark.parametrize("inputs", ["raw", "relative"])
 def test_input_variants_fold_into_the_thesis_architecture(inputs):
     net = _net(5, inputs=inputs, extent=(15, 15))
     raw = net.folded()
@@ -200,18 +200,93 @@ def test_input_variants_fold_into_the_thesis_architecture(inputs):
     assert (raw(x).argmax(1) == net(x).argmax(1)).float().mean() > 0.999  # up to near-ties
 
 
-def test_lattice_inputs_give_the_position_inside_the_subcell():
-    net = _net(5, inputs="lattice", extent=(5, 10), res=2)
-    # subcell centres (res 2: k/2 + 1/4) -> offset features 0; a quarter subcell off -> +-0.5
-    centre = torch.tensor([[0.25, 1.75, 4.75, 9.25]])
-    off = centre + torch.tensor([[0.125, -0.125, 0.0, 0.0625]])
-    for obs, want in ((centre, [0.0, 0.0, 0.0, 0.0]), (off, [0.5, -0.5, 0.0, 0.25])):
-        t = net.transform(obs)
-        assert t.shape == (1, 8)
-        assert torch.allclose(t[0, :4], obs[0] / torch.tensor([5.0, 10.0, 5.0, 10.0]) * 2 - 1)
-        assert torch.allclose(t[0, 4:], torch.tensor(want), atol=1e-6)
-    assert net.architecture()["res"] == 2 and "res" not in _net(5).architecture()
-    with pytest.raises(ValueError, match="not an affine"):
-        net.folded()
-    with pytest.raises(ValueError, match="res"):
-        ThesisMLP(5, inputs="lattice", res=0)
+def test_checkpoint_with_a_removed_input_mode_fails_in_one_line_saying_retrain(tmp_path):
+    net = _net(4)
+    path = save_checkpoint(tmp_path / "old.safetensors", net, _meta())
+    blob = path.read_bytes()
+    (size,) = struct.unpack("<Q", blob[:8])
+    header = json.loads(blob[8 : 8 + size])
+    meta = json.loads(header["__metadata__"]["pe_game"])
+    meta["architecture"]["inputs"] = "lattice"  # an input mode older versions had
+    header["__metadata__"]["pe_game"] = json.dumps(meta)
+    new = json.dumps(header).encode()
+    path.write_bytes(struct.pack("<Q", len(new)) + new + blob[8 + size :])
+    with pytest.raises(CheckpointError) as err:
+        load_checkpoint(path)
+    msg = str(err.value)
+    assert "\n" not in msg and "'lattice'" in msg and "retrain" in msg
+
+
+# -- the greedy network policy and the learned kinds ----------------------------------------------
+
+
+class _FixedLogits(torch.nn.Module):
+    """A 'network' whose logits are given per row; the observation's first value is the row."""
+
+    n_actions = 5
+
+    def __init__(self, logits):
+        super().__init__()
+        self.logits = torch.tensor(logits, dtype=torch.float32)
+
+    def forward(self, obs):
+        return self.logits[obs[:, 0].long()]
+
+
+def test_greedy_actions_masked_unmasked_ties_and_rows_without_legal_moves():
+    from learners.nets import greedy_actions
+
+    net = _FixedLogits([[0, 3, 3, 1, 2], [5, 1, 1, 1, 1], [0, 1, 2, 3, 4]])
+    obs = np.zeros((3, 4), dtype=np.float32)
+    obs[:, 0] = [0, 1, 2]
+    mask = np.array([[1, 1, 1, 1, 1], [0, 1, 0, 1, 1], [0, 0, 0, 0, 0]], dtype=np.int8)
+    # ties go to the lowest index; an illegal best is skipped when masked; no legal move: all count
+    assert greedy_actions(net, obs, mask).tolist() == [1, 1, 4]
+    assert greedy_actions(net, obs, mask, masked=False).tolist() == [1, 0, 4]
+    # batching gives the same answer as one pass
+    assert greedy_actions(net, obs, mask, batch=1).tolist() == [1, 1, 4]
+
+
+def _ctx(agent, tmp_path, game_map="env1"):
+    from pe_game.policies import PolicyContext
+
+    return PolicyContext(agent, load_map(game_map), 1, base_dir=tmp_path, source="spec.toml")
+
+
+@pytest.mark.parametrize("kind", ["smp", "rl", "selfplay"])
+def test_every_learned_kind_is_one_greedy_policy_checked_against_the_game(tmp_path, kind):
+    from learners.nets import NetPolicy
+    from pe_game.policies import PolicyError, make_policy
+
+    net = _net(5)
+    save_checkpoint(tmp_path / "run" / "pursuer.safetensors", net, _meta(agent="pursuer"))
+    spec = {"kind": kind, "checkpoint": "run/pursuer.safetensors"}
+    policy = make_policy(spec, _ctx("pursuer", tmp_path))
+    assert isinstance(policy, NetPolicy) and policy.masked == (kind != "smp")
+    obs = np.random.default_rng(0).uniform(0, 5, (50, 4)).astype(np.float32)
+    mask = np.ones((50, 5), dtype=np.int8)
+    mask[:, 1] = 0
+    with torch.no_grad():
+        logits = net(torch.as_tensor(obs)).numpy()
+    want = np.argmax(np.where(mask > 0, logits, -np.inf), 1) if policy.masked else logits.argmax(1)
+    assert policy.act(obs, mask).tolist() == want.tolist()
+    # a folder holding AGENT.safetensors is accepted too
+    assert make_policy({"kind": kind, "checkpoint": "run"}, _ctx("pursuer", tmp_path)).agent == "pursuer"
+    with pytest.raises(PolicyError, match="map_digest"):
+        make_policy(spec, _ctx("pursuer", tmp_path, "env3"))
+    with pytest.raises(PolicyError, match="not found; train it with 'pe-game train"):
+        make_policy({"kind": kind, "checkpoint": "nothing.safetensors"}, _ctx("pursuer", tmp_path))
+    with pytest.raises(PolicyError, match="no parameter 'epochs'"):
+        make_policy(spec | {"epochs": 3}, _ctx("pursuer", tmp_path))
+
+
+def test_rl_kind_plays_the_pursuer_only_and_refuses_removed_training_options(tmp_path):
+    from pe_game.policies import PolicyError, make_policy
+
+    save_checkpoint(tmp_path / "e.safetensors", _net(4), _meta(agent="evader"))
+    with pytest.raises(PolicyError, match="plays the pursuer"):
+        make_policy({"kind": "rl", "checkpoint": "e.safetensors"}, _ctx("evader", tmp_path))
+    old = _meta(agent="pursuer") | {"settings": {"actions": "all"}}
+    save_checkpoint(tmp_path / "all.safetensors", _net(5), old)
+    with pytest.raises(PolicyError, match="removed option actions = 'all'; retrain"):
+        make_policy({"kind": "rl", "checkpoint": "all.safetensors"}, _ctx("pursuer", tmp_path))

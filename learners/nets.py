@@ -1,0 +1,541 @@
+"""The networks of the learned policies, their checkpoints, and the one greedy network policy.
+
+* :class:`ThesisMLP` is the thesis network (section 4.1): ``in_features -> hidden x depth (ReLU)
+  -> n_actions`` logits. The softmax of the thesis lives in the cross-entropy loss; acting takes
+  the argmax, which is the same with or without it. Defaults give ``4 -> 256 x 4 -> 4 | 5``.
+  The observation is always the thesis input ``[e_y, e_x, p_y, p_x]`` in unit coordinates, float32
+  ``(N, 4)``; an input transform happens inside the module, so a checkpoint acts on raw
+  observations. :meth:`ThesisMLP.architecture` is a JSON-able dict from which :func:`build_model`
+  rebuilds the same module.
+* A **checkpoint** is one ``.safetensors`` file: the module's ``state_dict`` tensors and, in the
+  header metadata under the key ``"pe_game"``, a JSON object with at least
+
+  =================  =======================================================================
+  ``format``         ``"pe-game-policy"``; ``version``: :data:`CHECKPOINT_VERSION`
+  ``map``            map name; ``map_digest``: the map's geometry digest
+  ``res``            resolution; ``rule``: visibility rule; ``pursuer_stay``: solver option
+  ``agent``          ``"evader"`` or ``"pursuer"``
+  ``encoding``       action names by index (thesis encoding, e.g. ``["stay", "right", ...]``)
+  ``architecture``   :meth:`ThesisMLP.architecture` (rebuilds the module)
+  ``sha256``         digest of the tensors (names, dtypes, shapes, bytes), checked on load
+  =================  =======================================================================
+
+  plus whatever the trainer adds. Loading never executes code: the file is parsed as
+  safetensors only, and a file that carries a pickle payload is refused before anything is
+  deserialised. Files are written to a temporary name and renamed.
+* Whether a checkpoint belongs to a game is one check: every field of :func:`game_fields` must
+  equal the checkpoint's (``pursuer_stay`` only where the checkpoint records it).
+* :class:`NetPolicy` plays a network greedily; the policy kinds ``smp``, ``rl`` and ``selfplay``
+  are all built by :func:`network_policy`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import struct
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load as st_load
+from safetensors.torch import save as st_save
+from torch import nn
+
+from pe_game.atomic import write_bytes_atomic
+from pe_game.grid import EvaderAction, PursuerAction
+from pe_game.maps import GameMap, load_map
+from pe_game.policies.base import AGENTS, N_ACTIONS, PolicyContext, PolicyError
+
+#: Action names by index per agent (thesis encoding), stored in every checkpoint.
+ENCODING: dict[str, list[str]] = {
+    "evader": [a.name.lower() for a in EvaderAction],
+    "pursuer": [a.name.lower() for a in PursuerAction],
+}
+#: ``raw``: the thesis input as it is; ``relative``: each coordinate scaled to ``[-1, 1]`` by the
+#: map extent, plus the evader-minus-pursuer offset ``(e - p) / extent`` (6 features).
+INPUT_MODES = ("raw", "relative")
+
+
+class ThesisMLP(nn.Module):
+    """Fully connected ReLU network from observations to action logits.
+
+    Args:
+        n_actions: output width (4 evader, 5 pursuer).
+        hidden: width of every hidden layer, or a sequence of widths (then ``depth`` is ignored).
+        depth: number of hidden layers when ``hidden`` is an int.
+        in_features: observation width (4 for the thesis inputs).
+        inputs: ``"raw"`` (thesis) or ``"relative"`` (:data:`INPUT_MODES`); ``relative`` needs
+            ``in_features == 4``.
+        extent: ``(height, width)`` of the map in unit cells, used by the input transform.
+
+    Attributes:
+        body: the ``nn.Sequential`` of linear and ReLU layers (last layer linear, logits).
+    """
+
+    def __init__(
+        self,
+        n_actions: int,
+        hidden: int | Sequence[int] = 256,
+        depth: int = 4,
+        in_features: int = 4,
+        inputs: str = "raw",
+        extent: Sequence[float] = (1.0, 1.0),
+    ):
+        super().__init__()
+        if inputs not in INPUT_MODES:
+            raise ValueError(f"inputs {inputs!r}: must be one of {', '.join(INPUT_MODES)}")
+        if inputs != "raw" and in_features != 4:
+            raise ValueError(f"inputs {inputs!r} needs in_features = 4, got {in_features}")
+        widths = [int(hidden)] * int(depth) if isinstance(hidden, int) else [int(w) for w in hidden]
+        if not widths or min(widths) < 1 or n_actions < 1:
+            raise ValueError(
+                f"hidden {hidden!r} / depth {depth!r} / n_actions {n_actions!r}: must be positive"
+            )
+        self.n_actions = int(n_actions)
+        self.widths = widths
+        self.in_features = int(in_features)
+        self.inputs = inputs
+        ext = torch.tensor([float(extent[0]), float(extent[1])] * 2, dtype=torch.float32)
+        if (ext <= 0).any():
+            raise ValueError(f"extent {list(extent)!r}: must be positive")
+        self.register_buffer("extent", ext)
+        first = in_features + (2 if inputs == "relative" else 0)
+        layers: list[nn.Module] = []
+        for w in widths:
+            layers += [nn.Linear(first, w), nn.ReLU()]
+            first = w
+        layers.append(nn.Linear(first, self.n_actions))
+        self.body = nn.Sequential(*layers)
+
+    def transform(self, obs: torch.Tensor) -> torch.Tensor:
+        """The first layer's input for observations ``(N, in_features)``."""
+        if self.inputs == "raw":
+            return obs
+        scaled = obs / self.extent
+        return torch.cat([scaled * 2 - 1, scaled[:, 0:2] - scaled[:, 2:4]], dim=1)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Logits ``(N, n_actions)`` for float32 observations ``(N, in_features)``."""
+        return self.body(self.transform(obs))
+
+    @torch.no_grad()
+    def folded(self) -> ThesisMLP:
+        """An equivalent ``inputs="raw"`` network: the input transform (affine in the observation)
+        folded into the first linear layer. Outputs agree up to float rounding; a ``relative``
+        net is thus a thesis-architecture net, reparametrised."""
+        out = ThesisMLP(
+            self.n_actions,
+            tuple(self.widths),
+            in_features=self.in_features,
+            extent=self.extent[:2].tolist(),
+        )
+        state = {k: v for k, v in self.state_dict().items() if k != "extent"}
+        if self.inputs == "raw":
+            out.load_state_dict(state | {"extent": out.extent})
+            return out.eval()
+        rest = {k: v for k, v in state.items() if not k.startswith("body.0.")}
+        missing = out.load_state_dict(rest, strict=False).missing_keys
+        assert sorted(missing) == ["body.0.bias", "body.0.weight", "extent"], missing
+        # transform(x) = A x + c (affine); first layer W (A x + c) + b = (W A) x + (W c + b)
+        zero = torch.zeros(1, self.in_features)
+        c = self.transform(zero)[0].double()
+        A = (self.transform(torch.eye(self.in_features)).double() - c).T  # (features, in_features)
+        w, b = self.body[0].weight.double(), self.body[0].bias.double()
+        out.body[0].weight.copy_((w @ A).float())
+        out.body[0].bias.copy_((w @ c + b).float())
+        return out.eval()
+
+    def architecture(self) -> dict:
+        """JSON-able description; ``build_model(m.architecture())`` rebuilds the same module."""
+        uniform = len(set(self.widths)) == 1
+        arch = {
+            "class": "ThesisMLP",
+            "n_actions": self.n_actions,
+            "hidden": self.widths[0] if uniform else list(self.widths),
+            "depth": len(self.widths),
+            "in_features": self.in_features,
+            "inputs": self.inputs,
+            "extent": [float(v) for v in self.extent[:2].tolist()],
+        }
+        return arch
+
+
+def build_model(arch: Mapping) -> ThesisMLP:
+    """The module an :meth:`ThesisMLP.architecture` dict describes (fresh weights)."""
+    if arch.get("class") != "ThesisMLP":
+        raise ValueError(f"architecture class {arch.get('class')!r}: only 'ThesisMLP' is known")
+    if arch.get("inputs", "raw") not in INPUT_MODES:
+        raise ValueError(
+            f"architecture inputs {arch.get('inputs')!r}: this pe-game knows {', '.join(INPUT_MODES)}; "
+            "retrain the network with this version"
+        )
+    hidden = arch["hidden"]
+    return ThesisMLP(
+        n_actions=int(arch["n_actions"]),
+        hidden=hidden if isinstance(hidden, int) else tuple(hidden),
+        depth=int(arch.get("depth", 4)),
+        in_features=int(arch.get("in_features", 4)),
+        inputs=str(arch.get("inputs", "raw")),
+        extent=tuple(arch.get("extent", (1.0, 1.0))),
+    )
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+# -- checkpoints ---------------------------------------------------------------------------
+
+#: Bump when the checkpoint layout or the meaning of a field changes.
+CHECKPOINT_VERSION = "1"
+FORMAT = "pe-game-policy"
+META_KEY = "pe_game"
+REQUIRED_FIELDS = (
+    "format",
+    "version",
+    "map",
+    "map_digest",
+    "res",
+    "rule",
+    "agent",
+    "encoding",
+    "architecture",
+)
+#: Largest header accepted (bytes); real headers are a few kB.
+_MAX_HEADER = 1 << 24
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is unreadable, unsafe, corrupt or made for another game."""
+
+
+def tensors_digest(tensors: Mapping[str, torch.Tensor]) -> str:
+    """SHA-256 over sorted tensor names, dtypes, shapes and bytes."""
+    h = hashlib.sha256()
+    for name in sorted(tensors):
+        t = tensors[name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def game_fields(
+    game_map: GameMap | str,
+    res: int,
+    rule: str = "thesis",
+    pursuer_stay: bool = True,
+    agent: str | None = None,
+) -> dict:
+    """The fields a checkpoint (or data set) of this game must hold: map digest, res, rule,
+    pursuer_stay, and the agent if given. The map is identified by its geometry digest, not its
+    name, so a renamed copy of a map file still accepts the checkpoint."""
+    out = {
+        "map_digest": load_map(game_map).digest(),
+        "res": int(res),
+        "rule": rule,
+        "pursuer_stay": bool(pursuer_stay),
+    }
+    if agent is not None:
+        out["agent"] = agent
+    return out
+
+
+#: The order in which :func:`check_fields` reports a mismatch.
+CHECKED_FIELDS = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent")
+
+
+def check_fields(meta: Mapping, expect: Mapping | None, source: str, error: type[ValueError]) -> None:
+    """Raise ``error`` naming the first field of ``expect`` (in :data:`CHECKED_FIELDS` order,
+    then the rest) whose value differs from ``meta``."""
+    if not expect:
+        return
+    order = [k for k in CHECKED_FIELDS if k in expect] + [k for k in expect if k not in CHECKED_FIELDS]
+    for key in order:
+        if key not in meta:
+            raise error(f"{source}: metadata has no field {key!r} (expected {expect[key]!r})")
+        if meta[key] != expect[key]:
+            raise error(
+                f"{source}: field {key!r} = {meta[key]!r}, expected {expect[key]!r} (made for another game?)"
+            )
+
+
+def save_checkpoint(path: str | Path, model: ThesisMLP, metadata: Mapping) -> Path:
+    """Write ``model``'s weights and ``metadata`` (JSON-able) atomically; returns the path.
+
+    ``metadata`` must hold ``map``, ``map_digest``, ``res``, ``rule`` and ``agent``; ``format``,
+    ``version``, ``encoding`` (from the agent), ``architecture`` (from the model) and ``sha256``
+    are filled in. Raises :class:`CheckpointError` on missing fields, :class:`OSError` when the
+    folder cannot be written.
+    """
+    path = Path(path)
+    meta = dict(metadata)
+    agent = meta.get("agent")
+    if agent not in AGENTS:
+        raise CheckpointError(
+            f"{path}: metadata field 'agent' = {agent!r}: must be one of {', '.join(AGENTS)}"
+        )
+    if not hasattr(model, "architecture"):
+        raise CheckpointError(
+            f"{path}: model {type(model).__name__} has no architecture(); use learners.nets.ThesisMLP"
+        )
+    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    meta.update(
+        format=FORMAT,
+        version=CHECKPOINT_VERSION,
+        encoding=ENCODING[agent],
+        architecture=model.architecture(),
+        sha256=tensors_digest(tensors),
+    )
+    missing = [k for k in REQUIRED_FIELDS if k not in meta]
+    if missing:
+        raise CheckpointError(f"{path}: metadata lacks field {missing[0]!r}")
+    if model.architecture()["n_actions"] != len(ENCODING[agent]):
+        raise CheckpointError(
+            f"{path}: model has {model.architecture()['n_actions']} outputs, the {agent} has {len(ENCODING[agent])} actions"
+        )
+    blob = st_save(tensors, metadata={META_KEY: json.dumps(meta, sort_keys=True)})
+    return write_bytes_atomic(path, blob)
+
+
+def _read_bytes(path: Path) -> bytes:
+    if not path.exists():
+        raise CheckpointError(f"{path}: checkpoint file not found")
+    if path.is_dir():
+        raise CheckpointError(f"{path}: is a folder, not a checkpoint file")
+    return path.read_bytes()
+
+
+def _parse_header(path: Path, blob: bytes) -> dict:
+    """The safetensors JSON header; pickle payloads and malformed files are refused.
+
+    The bytes are only ever parsed as safetensors (an 8-byte little-endian header length, then a
+    JSON header); when that fails, the message says whether the file looks like a pickle.
+    """
+    header = None
+    if len(blob) >= 8:
+        (size,) = struct.unpack("<Q", blob[:8])
+        if size <= _MAX_HEADER and 8 + size <= len(blob):
+            try:
+                header = json.loads(blob[8 : 8 + size].decode("utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError):
+                header = None
+    if isinstance(header, dict):
+        return header
+    if blob[:4] == b"PK\x03\x04":
+        raise CheckpointError(
+            f"{path}: a zip archive (torch.save format, which carries a pickle payload); refused: "
+            "only safetensors checkpoints are loaded"
+        )
+    if blob[:1] == b"\x80" or blob.rstrip()[-1:] == b".":
+        raise CheckpointError(
+            f"{path}: carries a pickle payload; refused: only safetensors checkpoints are loaded"
+        )
+    raise CheckpointError(
+        f"{path}: not a safetensors checkpoint (corrupted or truncated, {len(blob)} bytes)"
+    )
+
+
+def _metadata_from_header(path: Path, header: dict) -> dict:
+    raw = (header.get("__metadata__") or {}).get(META_KEY)
+    if raw is None:
+        raise CheckpointError(
+            f"{path}: safetensors file without pe-game metadata (key {META_KEY!r}); not a pe-game checkpoint"
+        )
+    try:
+        meta = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"{path}: metadata is not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{path}: metadata is not a JSON object")
+    if meta.get("format") != FORMAT:
+        raise CheckpointError(
+            f"{path}: field 'format' = {meta.get('format')!r}, expected {FORMAT!r}"
+        )
+    if meta.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"{path}: field 'version' = {meta.get('version')!r}, this pe-game reads version {CHECKPOINT_VERSION!r}; retrain it"
+        )
+    missing = [k for k in REQUIRED_FIELDS if k not in meta]
+    if missing:
+        raise CheckpointError(f"{path}: metadata lacks field {missing[0]!r}")
+    return meta
+
+
+def read_metadata(path: str | Path) -> dict:
+    """The metadata of a checkpoint (header only; no tensors are read into modules)."""
+    path = Path(path)
+    return _metadata_from_header(path, _parse_header(path, _read_bytes(path)))
+
+
+def load_checkpoint(path: str | Path, expect: Mapping | None = None) -> tuple[ThesisMLP, dict]:
+    """Load a checkpoint as ``(model, metadata)``: the model is a :class:`ThesisMLP` rebuilt
+    from ``metadata["architecture"]`` with the saved weights, in eval mode (call ``.train()`` to
+    fine-tune it; ``model.state_dict()`` gives the raw tensors).
+
+    Every key of ``expect`` (e.g. :func:`game_fields`) must equal the metadata's value;
+    otherwise, and for unsafe (pickle), corrupt, truncated or foreign files, raises
+    :class:`CheckpointError` with a one-line message naming the file and the field.
+    """
+    path = Path(path)
+    blob = _read_bytes(path)
+    meta = _metadata_from_header(path, _parse_header(path, blob))
+    check_fields(meta, expect, str(path), CheckpointError)
+    try:
+        tensors = st_load(blob)
+    except Exception as exc:  # safetensors raises its own error type on malformed data
+        raise CheckpointError(f"{path}: corrupted safetensors data ({exc})") from None
+    if tensors_digest(tensors) != meta.get("sha256"):
+        raise CheckpointError(f"{path}: checksum mismatch (weights corrupted or edited)")
+    try:
+        model = build_model(meta["architecture"])
+        model.load_state_dict(tensors, strict=True)
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(
+            f"{path}: weights do not fit field 'architecture' = {meta['architecture']!r} ({first})"
+        ) from None
+    if meta["architecture"].get("n_actions") != len(ENCODING.get(meta["agent"], ())):
+        raise CheckpointError(
+            f"{path}: field 'agent' = {meta['agent']!r} does not match the network's outputs"
+        )
+    model.eval()
+    return model, meta
+
+
+# -- the greedy network policy and the learned policy kinds -------------------------------------
+
+
+def greedy_actions(
+    net: nn.Module, obs: np.ndarray, mask: np.ndarray, masked: bool = True, batch: int = 1 << 16
+) -> np.ndarray:
+    """Greedy actions ``(N,)`` int64: the argmax of ``net``'s logits, lowest index on ties.
+
+    ``masked``: over the legal actions (``mask`` nonzero; a row with none takes the argmax of all
+    logits). ``masked=False``: over all outputs, as the thesis' SMPs act (an illegal choice then
+    leaves the agent in place).
+    """
+    out = np.empty(len(obs), dtype=np.int64)
+    with torch.no_grad():
+        for s in range(0, len(obs), batch):
+            logits = net(torch.as_tensor(np.asarray(obs[s : s + batch], dtype=np.float32)))
+            if masked:
+                legal = torch.as_tensor(np.asarray(mask[s : s + batch]) != 0)
+                legal = torch.where(legal.any(dim=1, keepdim=True), legal, torch.ones_like(legal))
+                logits = logits.masked_fill(~legal, -torch.inf)
+            out[s : s + batch] = logits.argmax(dim=1).numpy()
+    return out
+
+
+class NetPolicy:
+    """A network as a :class:`~pe_game.policies.Policy`: :func:`greedy_actions` on the thesis
+    input of its agent. Memoryless and deterministic, so exact analyses read it as a table."""
+
+    def __init__(self, net: nn.Module, agent: str, name: str | None = None, masked: bool = True):
+        if agent not in AGENTS:
+            raise PolicyError(f"agent {agent!r}: must be one of {', '.join(AGENTS)}")
+        n_out = getattr(net, "n_actions", None)
+        if n_out is not None and n_out != N_ACTIONS[agent]:
+            raise PolicyError(
+                f"a network with {n_out} outputs cannot play the {agent} ({N_ACTIONS[agent]} actions)"
+            )
+        self.net = net.eval()
+        self.agent = agent
+        self.name = name or f"net-{agent}"
+        self.masked = bool(masked)
+
+    def reset(self, n_games: int, seed: int | None = None) -> None:
+        pass
+
+    def act(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        return greedy_actions(self.net, obs, mask, self.masked)
+
+
+#: What distinguishes the learned kinds: who they play, whether they take the argmax over the
+#: legal moves by default (the thesis' SMPs take it over all outputs), and how to make one.
+KINDS = {
+    "smp": {
+        "agents": AGENTS,
+        "masked": False,
+        "train": "pe-game train smp {map} --agent {agent} --res {res}",
+    },
+    "rl": {
+        "agents": ("pursuer",),
+        "masked": True,
+        "train": "pe-game train rl {map} --algo rmp",
+    },
+    "selfplay": {
+        "agents": AGENTS,
+        "masked": True,
+        "train": "pe-game train selfplay {map}",
+    },
+}
+PARAMS = ("checkpoint", "mask_illegal", "name")
+
+
+def _default_name(kind: str, agent: str, meta: Mapping, masked: bool) -> str:
+    if kind == "rl":
+        return f"{str(meta.get('algo', 'rl')).upper()}-pursuer"
+    if kind == "selfplay" and meta.get("iteration") is not None:
+        return f"SP{meta['iteration']}-{agent}"
+    return f"SMP-{agent}" + ("-masked" if masked else "") if kind == "smp" else f"{kind}-{agent}"
+
+
+def network_policy(kind: str, params: Mapping, ctx: PolicyContext) -> NetPolicy:
+    """The policy kind ``kind`` (:data:`KINDS`) from a spec's ``params``.
+
+    ``checkpoint``: a ``.safetensors`` file, or a folder holding ``AGENT.safetensors`` (e.g. a
+    self-play run's ``best/``); ``mask_illegal``: argmax over the legal moves only (default: true
+    for ``rl`` and ``selfplay``, false for ``smp``, as the thesis plays its SMPs); ``name``.
+    The checkpoint must belong to the context's game (:func:`game_fields`).
+    """
+    spec = KINDS[kind]
+    extra = sorted(set(params) - set(PARAMS))
+    if extra:
+        raise PolicyError(
+            f"{ctx.source}: policy kind {kind!r} has no parameter {extra[0]!r} (allowed: {', '.join(PARAMS)})"
+        )
+    if ctx.agent not in spec["agents"]:
+        raise PolicyError(f"{ctx.source}: policy kind {kind!r} plays the {' or '.join(spec['agents'])} only, not the {ctx.agent}")
+    given = params.get("checkpoint")
+    if not isinstance(given, str | Path):
+        raise PolicyError(f"{ctx.source}: policy kind {kind!r} needs checkpoint = PATH (a .safetensors file or a folder)")
+    masked = params.get("mask_illegal", spec["masked"])
+    if not isinstance(masked, bool):
+        raise PolicyError(f"{ctx.source}: field 'mask_illegal' = {masked!r}: must be true or false")
+    path = ctx.resolve(given)
+    if path.is_dir():
+        path = path / f"{ctx.agent}.safetensors"
+    if not path.exists():
+        how = spec["train"].format(map=ctx.game_map.name, agent=ctx.agent, res=ctx.res)
+        raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: {path} not found; train it with '{how}'")
+    try:
+        expect = game_fields(ctx.game_map, ctx.res, ctx.rule, ctx.pursuer_stay, ctx.agent)
+        if "pursuer_stay" not in read_metadata(path):
+            del expect["pursuer_stay"]
+        net, meta = load_checkpoint(path, expect=expect)
+    except ValueError as exc:
+        raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: {exc}") from None
+    if meta.get("settings", {}).get("actions", "legal") != "legal":
+        raise PolicyError(
+            f"{ctx.source}: {path} was trained with the removed option actions = "
+            f"{meta['settings']['actions']!r}; retrain it with 'pe-game train rl'"
+        )
+    return NetPolicy(net, ctx.agent, params.get("name") or _default_name(kind, ctx.agent, meta, masked), masked)
+
+
+def make_smp_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
+    """A supervised motion policy (``checkpoint``, ``mask_illegal`` = false, ``name``)."""
+    return network_policy("smp", params, ctx)
+
+
+def make_rl_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
+    """A pursuer trained by deep RL (``checkpoint``, ``mask_illegal`` = true, ``name``)."""
+    return network_policy("rl", params, ctx)
+
+
+def make_selfplay_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
+    """A self-play player: a file or a run's ``best/`` folder (``checkpoint``, ``name``)."""
+    return network_policy("selfplay", params, ctx)
