@@ -1,4 +1,6 @@
-"""PNG plots for reports (matplotlib, Agg backend, imported lazily)."""
+"""Every figure of the project, and the one matplotlib set-up: :func:`pyplot` (the Agg backend,
+imported lazily so the core runs without a display) and :func:`save_figure` (a PNG written
+atomically, the figure closed)."""
 
 from __future__ import annotations
 
@@ -7,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 
-def _plt():
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (headless)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -16,18 +19,19 @@ def _plt():
     return plt
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path, dpi: int = 110) -> Path:
+    """Write ``fig`` as a PNG atomically (temporary file, then rename) and close it."""
     from pe_game.atomic import save_figure_atomic
 
     path = Path(path)
-    save_figure_atomic(fig, path, dpi=110, bbox_inches="tight", metadata={"Software": None})
-    _plt().close(fig)
+    save_figure_atomic(fig, path, dpi=dpi, bbox_inches="tight", metadata={"Software": None})
+    pyplot().close(fig)
     return path
 
 
 def confusion_plot(path: Path, confusion: dict, title: str, thesis: list | None = None) -> Path:
     """Heat map(s) of the Table 4.6 confusion matrix: rows = DMPs, columns = evaluated policies."""
-    plt = _plt()
+    plt = pyplot()
     panels = [("ours", [confusion["X"], confusion["Y"], confusion["Z"], confusion["W"]])]
     if thesis:
         panels.append(("thesis", list(thesis)))
@@ -44,12 +48,12 @@ def confusion_plot(path: Path, confusion: dict, title: str, thesis: list | None 
         ax.set_ylabel("DMPs (ground truth E)")
         ax.set_title(label)
     fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def difference_histogram(path: Path, diffs: np.ndarray, games: int, title: str) -> Path:
     """Thesis Fig. 4.8: share of games per escape-length difference (ours minus E), X games."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.2))
     if len(diffs):
         lo, hi = int(diffs.min()), int(diffs.max())
@@ -58,12 +62,12 @@ def difference_histogram(path: Path, diffs: np.ndarray, games: int, title: str) 
     ax.set_xlabel("escape length difference (policies - DMPs), games where both escape")
     ax.set_ylabel("% of all games")
     ax.set_title(title, fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def escape_histograms(path: Path, series: dict[str, np.ndarray], horizon: int, title: str) -> Path:
     """Escape-length histograms side by side (no escape counted at the horizon) plus box plots."""
-    plt = _plt()
+    plt = pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.4), gridspec_kw={"width_ratios": [2, 1]})
     top = max(int(max(v.max() for v in series.values() if len(v))), 1)
     bins = np.arange(0, top + 2) - 0.5
@@ -74,23 +78,28 @@ def escape_histograms(path: Path, series: dict[str, np.ndarray], horizon: int, t
     ax2.boxplot(list(series.values()), tick_labels=list(series))
     ax2.set_ylabel("escape length")
     fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def bar_means(path: Path, means: dict[str, float], title: str, reference: dict[str, float] | None = None) -> Path:
-    """Mean values per policy as bars, with an optional reference (e.g. thesis) beside each."""
-    plt = _plt()
-    names = list(means)
-    x = np.arange(len(names))
-    fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(names)), 3.2))
-    width = 0.4 if reference else 0.6
-    bars = ax.bar(x - (width / 2 if reference else 0), [means[n] for n in names], width, label="ours")
-    ax.bar_label(bars, fmt="%.2f", fontsize=8)
-    if reference:
-        ref = [reference.get(n, np.nan) for n in names]
-        rb = ax.bar(x + width / 2, ref, width, label="thesis", color="#bbbbbb")
-        ax.bar_label(rb, fmt="%.2f", fontsize=8)
-        ax.legend(fontsize=8)
-    ax.set_xticks(x, names, fontsize=8)
-    ax.set_title(title, fontsize=10)
-    return _save(fig, path)
+def curve_plot(
+    path: Path,
+    x: list,
+    series: dict[str, list],
+    xlabel: str,
+    ylabel: str,
+    title: str,
+    styles: dict[str, dict] | None = None,
+) -> Path:
+    """Training curves: one line per entry of ``series`` (label -> values over ``x``);
+    ``styles`` gives matplotlib line options per label (colour, width)."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for label, values in series.items():
+        ax.plot(x, values, label=label, **(styles or {}).get(label, {"lw": 1.0}))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return save_figure(fig, path)

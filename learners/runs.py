@@ -1,0 +1,271 @@
+"""Run folders: one story for every trainer (claim, resume, overwrite, training state, curve).
+
+A run folder holds
+
+==========================  ===================================================================
+``run.json``                what the run is: ``{"format", "version", "kind", "identity"}``
+``state.safetensors``       the training state to resume from: tensors (weights, optimiser
+                            moments) and, in the header, a JSON object (counters, RNG state,
+                            curve, best so far); written atomically, loaded without executing code
+``curve.csv``, ``curve.png`` one row per update or iteration, and its plot
+(the trainer's products)    checkpoints, ``summary.json``, ...
+==========================  ===================================================================
+
+:meth:`RunFolder.claim` decides whether a folder may be used: a different run is refused with
+the fields that differ, the same run needs ``resume`` (continue) or ``overwrite`` (start again).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import signal
+import threading
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load as st_load
+from safetensors.torch import save as st_save
+
+from pe_game.atomic import atomic_file, write_bytes_atomic, write_json_atomic
+
+FORMAT = "pe-game-run"
+#: Bump when the layout of a run folder or of its state changes.
+RUNS_VERSION = "2"
+STATE_FILE = "state.safetensors"
+_STATE_KEY = "pe_game_state"
+#: Files of run folders written by older versions; their runs cannot be resumed.
+OLD_STATE_FILES = ("resume.pt", "latest.json")
+
+
+class RunDirError(ValueError):
+    """A run folder cannot be used (another run, nothing to resume, unreadable state, ...)."""
+
+
+def identity_diff(here: Mapping, there: Mapping, prefix: str = "") -> list[str]:
+    """``key (there value there, here value here)`` for every leaf where two identities differ."""
+    out: list[str] = []
+    for key in sorted(set(here) | set(there)):
+        a, b = here.get(key), there.get(key)
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            out += identity_diff(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append(f"{prefix}{key} ({json.dumps(b, default=str)} there, {json.dumps(a, default=str)} here)")
+    return out
+
+
+class RunFolder:
+    """The folder of one training run of ``kind`` (e.g. ``"pe-game/rl-pursuer"``)."""
+
+    def __init__(self, path: str | Path, kind: str):
+        self.path = Path(path)
+        self.kind = kind
+
+    def file(self, name: str) -> Path:
+        return self.path / name
+
+    # -- claiming ------------------------------------------------------------------------------
+
+    def claim(self, identity: Mapping, *, resume: bool, overwrite: bool) -> bool:
+        """Make the folder this run's; True when ``resume`` finds saved state to continue from.
+
+        Refused (:class:`RunDirError`, one line): a folder that holds another run (unless
+        ``overwrite``), the same run without ``resume`` or ``overwrite``, ``resume`` with nothing
+        saved, a run of an older pe-game, a non-empty folder that is not a run.
+        """
+        run_file = self.file("run.json")
+        if overwrite:
+            self._empty()
+        elif run_file.exists():
+            held = self._held(run_file)
+            diffs = identity_diff(dict(identity), held)
+            if diffs:
+                raise RunDirError(
+                    f"{self.path} already holds a different run (differs in: {'; '.join(diffs[:4])}); "
+                    "choose another --out, or pass --overwrite to replace it"
+                )
+            if not resume:
+                raise RunDirError(
+                    f"{self.path} already holds this run; pass --resume to continue it or --overwrite to restart it"
+                )
+            if not self.file(STATE_FILE).exists():
+                raise RunDirError(
+                    f"{self.path}: no saved training state to resume from; pass --overwrite to start again"
+                )
+            return True
+        elif resume:
+            raise RunDirError(f"{self.path}: nothing to resume (no run.json); run without --resume to start it")
+        elif self.path.exists() and any(self.path.iterdir()):
+            raise RunDirError(
+                f"{self.path} exists and is not a run folder; choose another --out or pass --overwrite"
+            )
+        self.path.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(
+            run_file, {"format": FORMAT, "version": RUNS_VERSION, "kind": self.kind, "identity": dict(identity)}
+        )
+        return False
+
+    def _held(self, run_file: Path) -> dict:
+        """The identity in ``run.json``; older or foreign folders are refused."""
+        try:
+            held = json.loads(run_file.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise RunDirError(f"{run_file}: unreadable ({exc}); choose another --out or pass --overwrite") from None
+        old = [n for n in OLD_STATE_FILES if self.file(n).exists()]
+        if not isinstance(held, dict) or held.get("format") != FORMAT or old:
+            what = f"it holds {old[0]}" if old else "run.json is not a pe-game run"
+            raise RunDirError(
+                f"{self.path}: written by an older pe-game or another program ({what}); "
+                "start again with --overwrite or choose another --out"
+            )
+        if held.get("version") != RUNS_VERSION or held.get("kind") != self.kind:
+            raise RunDirError(
+                f"{run_file}: a {held.get('kind')!r} run of format version {held.get('version')!r}, not a "
+                f"{self.kind!r} run of version {RUNS_VERSION!r}; start again with --overwrite or choose another --out"
+            )
+        return held.get("identity") or {}
+
+    def _empty(self) -> None:
+        if not self.path.exists():
+            return
+        for child in self.path.iterdir():
+            if child.is_dir() and not child.is_symlink():
+                shutil.rmtree(child)
+            else:
+                child.unlink()
+
+    # -- training state ------------------------------------------------------------------------
+
+    def save_state(self, tensors: Mapping[str, torch.Tensor], state: Mapping) -> Path:
+        """Write the training state (tensors + a JSON-able ``state``) atomically."""
+        flat = {k: v.detach().cpu().contiguous() for k, v in tensors.items()}
+        blob = st_save(flat, metadata={_STATE_KEY: json.dumps(state)})
+        return write_bytes_atomic(self.file(STATE_FILE), blob)
+
+    def load_state(self) -> tuple[dict[str, torch.Tensor], dict]:
+        """The saved ``(tensors, state)``; a missing or corrupt file is one :class:`RunDirError`."""
+        path = self.file(STATE_FILE)
+        try:
+            blob = path.read_bytes()
+            tensors = st_load(blob)
+            size = int.from_bytes(blob[:8], "little")
+            header = json.loads(blob[8 : 8 + size])
+            state = json.loads(header["__metadata__"][_STATE_KEY])
+        except FileNotFoundError:
+            raise RunDirError(f"{path}: no saved training state; pass --overwrite to start again") from None
+        except (OSError, SafetensorError, ValueError, KeyError, TypeError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise RunDirError(f"{path}: unreadable training state ({first}); pass --overwrite to start again") from None
+        if not isinstance(state, dict):
+            raise RunDirError(f"{path}: training state is not a JSON object; pass --overwrite to start again")
+        return tensors, state
+
+    # -- curve ---------------------------------------------------------------------------------
+
+    def write_curve(
+        self,
+        rows: Sequence[Mapping],
+        fields: Sequence[str],
+        title: str,
+        series: Mapping[str, str],
+        x: str,
+        ylabel: str,
+        styles: Mapping[str, dict] | None = None,
+    ) -> tuple[Path, Path | None]:
+        """``curve.csv`` (``fields`` of every row) and, when there are rows, ``curve.png``:
+        ``series`` maps a legend label to the field it plots against field ``x``."""
+        from pe_game.analysis.plots import curve_plot
+
+        csv_path = self.file("curve.csv")
+        write_csv(csv_path, rows, fields)
+        if not rows:
+            return csv_path, None
+        xs = [r[x] for r in rows]
+        lines = {label: [r[f] for r in rows] for label, f in series.items()}
+        png = curve_plot(self.file("curve.png"), xs, lines, x, ylabel, title, dict(styles or {}))
+        return csv_path, png
+
+
+def write_csv(path: Path, rows: Sequence[Mapping], fields: Sequence[str]) -> None:
+    """The ``fields`` of ``rows`` as CSV, written atomically."""
+    with atomic_file(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(fields))
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: row[k] for k in fields})
+
+
+# -- pieces of a training state ----------------------------------------------------------------
+
+
+def module_tensors(prefix: str, module: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """A module's ``state_dict`` under ``prefix/``."""
+    return {f"{prefix}/{k}": v for k, v in module.state_dict().items()}
+
+
+def load_module(module: torch.nn.Module, prefix: str, tensors: Mapping[str, torch.Tensor]) -> None:
+    """Inverse of :func:`module_tensors`."""
+    cut = len(prefix) + 1
+    module.load_state_dict({k[cut:]: v for k, v in tensors.items() if k.startswith(prefix + "/")})
+
+
+def optimizer_state(prefix: str, opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], dict]:
+    """An optimiser's per-parameter state as tensors under ``prefix/`` plus its JSON-able param
+    groups; :func:`load_optimizer` restores it."""
+    sd = opt.state_dict()
+    tensors = {}
+    for idx, st in sd["state"].items():
+        for key, val in st.items():
+            t = val if torch.is_tensor(val) else torch.tensor(val)
+            tensors[f"{prefix}/{idx}/{key}"] = t
+    return tensors, {"param_groups": sd["param_groups"]}
+
+
+def load_optimizer(opt: torch.optim.Optimizer, prefix: str, tensors: Mapping[str, torch.Tensor], groups: Mapping) -> None:
+    """Inverse of :func:`optimizer_state`."""
+    state: dict = {}
+    for name, t in tensors.items():
+        if name.startswith(prefix + "/"):
+            _, idx, key = name.rsplit("/", 2)
+            state.setdefault(int(idx), {})[key] = t.clone()
+    opt.load_state_dict({"state": state, "param_groups": groups["param_groups"]})
+
+
+def rng_state(rng: np.random.Generator) -> dict:
+    """A numpy generator's state, JSON-able."""
+    return rng.bit_generator.state
+
+
+def set_rng_state(rng: np.random.Generator, state: Mapping) -> None:
+    rng.bit_generator.state = dict(state)
+
+
+class StopFlag:
+    """Ctrl-C handling for a training loop: the first Ctrl-C sets :attr:`stop` (the loop finishes
+    its current update and saves), a second one aborts at once. Only installed on the main thread."""
+
+    def __init__(self, unit: str = "update"):
+        self.stop = False
+        self.unit = unit
+        self._old = None
+
+    def __enter__(self) -> StopFlag:
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.getsignal(signal.SIGINT)
+            signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        if self.stop:
+            raise KeyboardInterrupt
+        self.stop = True
+        print(f"\ninterrupt: stopping after this {self.unit} (Ctrl-C again to abort; the best checkpoint is kept)", flush=True)
+
+    def __exit__(self, *exc) -> bool:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
