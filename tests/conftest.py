@@ -1,4 +1,5 @@
-"""Shared test set-up: headless pygame, a private table cache, reproducible hypothesis examples."""
+"""Shared test set-up: headless pygame, one torch thread, a private table cache, reproducible
+hypothesis examples."""
 
 from __future__ import annotations
 
@@ -7,9 +8,15 @@ import os
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import pytest  # noqa: E402
+import torch  # noqa: E402
 from hypothesis import settings  # noqa: E402
+
+# The networks and batches of the suite are small: on a busy 2-core machine extra torch threads
+# only contend (an example took 110 s under load with the default threads, 2.5 s with one).
+torch.set_num_threads(1)
 
 # The suite's property tests draw the same examples on every run (CI stays reproducible, as every
 # other seeded part of the project); HYPOTHESIS_PROFILE=explore draws fresh ones to hunt bugs.

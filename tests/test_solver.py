@@ -83,3 +83,28 @@ def test_summary_fields():
     for key in ("map", "res", "rule", "pursuer_stay", "free_cells", "visible_states", "pursuer_states",
                 "infinite_states", "max_finite", "visibility_seconds", "solve_seconds"):
         assert key in s
+
+
+def _pocket_map():
+    """2 x 3 map whose cell (0, 0) is a pocket: its right and lower neighbours are obstacles, so
+    the evader there has no legal move. The pursuer at (1, 1) sees it past the shared corner
+    (1, 1) of the two obstacles; its only move (right, to (1, 2)) loses sight."""
+    from pe_game.maps import parse_map
+
+    return parse_map(
+        {"name": "pocket", "height": 2, "width": 3,
+         "obstacles": [[[0, 1], [0, 2], [1, 2], [1, 1]], [[1, 0], [1, 1], [2, 1], [2, 0]]]},
+        "pocket.toml",
+    )
+
+
+@pytest.mark.parametrize("stay", [True, False])
+def test_an_evader_without_a_legal_move_stays_and_the_solver_counts_its_step(stay):
+    grid = Grid(_pocket_map(), 1)
+    e, p = grid.index_of_cells(np.array([[0, 0], [1, 1]])).tolist()
+    assert (grid.evader_next[e] < 0).all()  # the branch under test: a cell without evader moves
+    fast, slow = _both(grid, stay)
+    assert np.array_equal(fast, slow)
+    # the stuck evader stays; a pursuer that may stay keeps sight forever, one that must move
+    # loses it after one time step
+    assert fast[e, p] == (INF if stay else 1)
