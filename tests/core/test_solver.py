@@ -18,7 +18,7 @@ from pe_game.solver import (
     solve,
 )
 from pe_game.visibility import visibility_table
-from tests.test_visibility import small_maps
+from tests.core.test_visibility import small_maps
 
 
 def _both(grid: Grid, stay: bool, rule: str = "thesis"):
