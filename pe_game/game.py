@@ -223,11 +223,9 @@ class Game:
     # -- ground truth ----------------------------------------------------------------------
 
     def escape_length(self, e: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """``E`` of the cells containing the points (int64, -1 = infinite); see :func:`points_to_cells`."""
-        from pe_game.policies.base import points_to_cells
-
-        ce = points_to_cells(self.grid, e)
-        cp = points_to_cells(self.grid, p)
+        """``E`` of the cells containing the points (int64, -1 = infinite); see :meth:`~pe_game.grid.Grid.points_to_cells`."""
+        ce = self.grid.points_to_cells(e)
+        cp = self.grid.points_to_cells(p)
         out = np.full(len(ce), -1, dtype=np.int64)
         ok = (ce >= 0) & (cp >= 0)
         vals = self.solution.E[ce[ok], cp[ok]]

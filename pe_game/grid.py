@@ -114,6 +114,24 @@ class Grid:
         out[inside] = self.index[rows[inside], cols[inside]]
         return out
 
+    def points_to_cells(self, points: np.ndarray) -> np.ndarray:
+        """Free subcell containing each ``(y, x)`` point (``(N, 2)``), for policies defined on cells.
+
+        The subcell whose square contains the point; a point on a boundary between subcells goes
+        to the lower/right one, or, when that one is blocked or off the map, to a free neighbour
+        above/left (points of the free space on an obstacle edge or the map border). -1 if none
+        is free.
+        """
+        pts = np.asarray(points, dtype=np.float64)
+        cells = self.cell_of_point(pts)
+        tiny = 1e-9
+        for dy, dx in ((-tiny, 0.0), (0.0, -tiny), (-tiny, -tiny)):
+            missing = cells < 0
+            if not missing.any():
+                break
+            cells[missing] = self.cell_of_point(pts[missing] + np.array([dy, dx]))
+        return cells
+
     def index_of_cells(self, cells: np.ndarray) -> np.ndarray:
         """Free-subcell numbers of integer ``(row, col)`` subcells (-1 where not free)."""
         c = np.asarray(cells, dtype=np.int64)

@@ -18,7 +18,6 @@ from collections import OrderedDict
 
 import numpy as np
 
-from pe_game.policies.base import points_to_cells
 from pe_game.solver import INF, Solution, escape_table
 from pe_game.visibility import ContinuousVisibility
 
@@ -52,7 +51,7 @@ class OffsetGames:
     def offsets(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(cells (N,), offsets (N, 2))``: the free subcell holding each point, and point - centre."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        cells = points_to_cells(self.grid, pts)
+        cells = self.grid.points_to_cells(pts)
         if (cells < 0).any():
             bad = pts[cells < 0][0]
             raise ValueError(f"point {bad.tolist()} lies outside the free space")

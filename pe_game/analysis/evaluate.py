@@ -26,7 +26,6 @@ import numpy as np
 from pe_game.analysis.scenario import Scenario, ScenarioError, read_states_file, thesis_sample_size
 from pe_game.game import Game, play
 from pe_game.policies import make_policy
-from pe_game.policies.base import points_to_cells
 from pe_game.solver import INF
 from pe_game.states import cell_state_pool, check_states, default_sd, perturb_states, sample_pool
 
@@ -124,8 +123,8 @@ def initial_states(scn: Scenario, game: Game) -> tuple[np.ndarray, np.ndarray]:
         raise
     except ValueError as exc:
         raise ScenarioError(f"{scn.source}: [initial] {init}: {exc}") from None
-    origin = np.stack([points_to_cells(game.grid, origin_states[:, 0:2]),
-                       points_to_cells(game.grid, origin_states[:, 2:4])], axis=1)
+    origin = np.stack([game.grid.points_to_cells(origin_states[:, 0:2]),
+                       game.grid.points_to_cells(origin_states[:, 2:4])], axis=1)
     return states, origin
 
 

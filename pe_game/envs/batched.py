@@ -44,7 +44,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, _check_int, make_game
+from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, check_int, make_game
 from pe_game.game import Game
 from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS
 from pe_game.maps import GameMap
@@ -80,10 +80,10 @@ class BatchedTrackingEnv(EnvBase):
         pursuer_stay: bool = True,
         device: str | torch.device = "cpu",
     ):
-        n = _check_int(num_envs, "num_envs")
+        n = check_int(num_envs, "num_envs")
         super().__init__(batch_size=torch.Size([n]), device=device)
         self.game = make_game(map, res, rule, pursuer_stay)
-        self.horizon = _check_int(horizon, "horizon")
+        self.horizon = check_int(horizon, "horizon")
         if reset_options is not None and not isinstance(reset_options, Mapping):
             raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
         self.reset_options = dict(reset_options or {})

@@ -38,7 +38,8 @@ class Phase(IntEnum):
     PURSUER = 1
 
 
-def _check_int(value, name: str, low: int = 1) -> int:
+def check_int(value, name: str, low: int = 1) -> int:
+    """``value`` as an int, refused with a one-line error unless it is an integer >= ``low``."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
         raise ValueError(f"{name} {value!r}: must be an integer >= {low}")
     return int(value)
@@ -201,14 +202,14 @@ class TrackingEnv(ParallelEnv):
         render_size: int = 600,
     ):
         self.game = make_game(map, res, rule, pursuer_stay)
-        self.horizon = _check_int(horizon, "horizon")
-        self.max_cycles = None if max_cycles is None else _check_int(max_cycles, "max_cycles")
+        self.horizon = check_int(horizon, "horizon")
+        self.max_cycles = None if max_cycles is None else check_int(max_cycles, "max_cycles")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r}: must be None or one of {self.metadata['render_modes']}"
             )
         self.render_mode = render_mode
-        self.render_size = _check_int(render_size, "render_size", 16)
+        self.render_size = check_int(render_size, "render_size", 16)
         if reset_options is not None and not isinstance(reset_options, Mapping):
             raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
         self.reset_options = dict(reset_options or {})

@@ -6,7 +6,6 @@ from pe_game.policies.base import (
     Policy,
     PolicyContext,
     PolicyError,
-    points_to_cells,
 )
 from pe_game.policies.registry import make_policy, policy_kinds, register_policy_kind
 
@@ -17,7 +16,6 @@ __all__ = [
     "PolicyContext",
     "PolicyError",
     "make_policy",
-    "points_to_cells",
     "policy_kinds",
     "register_policy_kind",
 ]

@@ -75,21 +75,3 @@ class PolicyContext:
         """A path from a spec, relative to the spec's folder."""
         p = Path(path).expanduser()
         return p if p.is_absolute() else (self.base_dir / p)
-
-
-def points_to_cells(grid: Grid, points: np.ndarray) -> np.ndarray:
-    """Free subcell containing each ``(y, x)`` point (``(N, 2)``), for policies defined on cells.
-
-    The subcell whose square contains the point; a point on a boundary between subcells goes to
-    the lower/right one, or, when that one is blocked or off the map, to a free neighbour above/left
-    (points of the free space on an obstacle edge or the map border). -1 if none is free.
-    """
-    pts = np.asarray(points, dtype=np.float64)
-    cells = grid.cell_of_point(pts)
-    tiny = 1e-9
-    for dy, dx in ((-tiny, 0.0), (0.0, -tiny), (-tiny, -tiny)):
-        missing = cells < 0
-        if not missing.any():
-            break
-        cells[missing] = grid.cell_of_point(pts[missing] + np.array([dy, dx]))
-    return cells

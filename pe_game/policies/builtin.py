@@ -11,7 +11,7 @@ import numpy as np
 
 from pe_game.dmp import evader_dmp, pursuer_dmp
 from pe_game.grid import EVADER_DELTAS, Grid
-from pe_game.policies.base import PolicyContext, PolicyError, points_to_cells
+from pe_game.policies.base import PolicyContext, PolicyError
 
 
 def _reject_unknown(params: dict, allowed: set[str], ctx: PolicyContext, kind: str) -> None:
@@ -27,7 +27,7 @@ class DMPPolicy:
     """The deterministic motion policy of the solved table (see :mod:`pe_game.dmp`).
 
     ``offsets="cell"`` (default, the thesis): continuous positions are mapped to the free subcell
-    that contains them (:func:`~pe_game.policies.base.points_to_cells`), so off-centre states play
+    that contains them (:meth:`~pe_game.grid.Grid.points_to_cells`), so off-centre states play
     the DMP of their cell. ``offsets="exact"`` (beyond the thesis): off-centre states play the DMP
     of their own shifted-lattice game (:mod:`pe_game.offset_game`), which is optimal in the
     continuous game; one small solve per offset pair, so meant for resolution-1 maps.
@@ -54,8 +54,8 @@ class DMPPolicy:
         return evader_dmp(sol, e, p) if self.agent == "evader" else pursuer_dmp(sol, e, p)
 
     def act(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        e = points_to_cells(self.grid, obs[:, 0:2])
-        p = points_to_cells(self.grid, obs[:, 2:4])
+        e = self.grid.points_to_cells(obs[:, 0:2])
+        p = self.grid.points_to_cells(obs[:, 2:4])
         if (e < 0).any() or (p < 0).any():
             bad = obs[(e < 0) | (p < 0)][0]
             raise PolicyError(f"{self.name}: observation {bad.tolist()} lies outside the free space")
@@ -174,7 +174,7 @@ class LoopPolicy:
     def act(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
         if len(self.phase) != len(obs):
             self.reset(len(obs))
-        cells = points_to_cells(self.grid, obs[:, 0:2])
+        cells = self.grid.points_to_cells(obs[:, 0:2])
         L = len(self.loop)
         on_phase = (self.phase >= 0) & (self.loop[np.maximum(self.phase, 0)] == cells)
         resync = ~on_phase
