@@ -1,4 +1,4 @@
-"""The escape-length table ``E`` of the discrete game (thesis chapter 3, SPEC section 2).
+"""The escape-length table ``E`` of the discrete game (thesis chapter 3).
 
 ``E[e, p]`` (evader at free cell ``e``, pursuer at ``p``) is ``0`` where ``p`` does not see ``e``,
 otherwise ``1 + min over evader moves e' of max over pursuer replies p' of E[e', p']``, and
@@ -218,7 +218,7 @@ class Solution:
         return int(finite.max()) if finite.size else 0
 
     def exported_E(self) -> np.ndarray:
-        """``E`` with -1 for infinity (the SPEC 6 export convention)."""
+        """``E`` with -1 for infinity (the ``.npz`` export convention)."""
         return np.where(self.E == INF, -1, self.E).astype(np.int32)
 
     def summary(self) -> dict:

@@ -1,4 +1,4 @@
-"""Initial states of the tracking game: validation and the draws of SPEC sections 3 and 4.
+"""Initial states of the tracking game: validation, and the draws of the evaluation scenarios and of RL.
 
 A state is ``[e_y, e_x, p_y, p_x]`` in unit coordinates (float64); a batch is ``(N, 4)``. Every
 draw takes a numpy ``Generator`` (or a seed) and is reproducible bit for bit from it. The draws:

@@ -1,6 +1,6 @@
 """Line of sight between points among rectilinear polygonal obstacles.
 
-Two rules (SPEC section 1), both exact on integer input and both used everywhere:
+Two rules, both exact on integer input and both used everywhere:
 
 ``thesis`` (default)
     The segment ``pe`` is blocked by a polygon when it meets the polygon's boundary in more than

@@ -132,8 +132,8 @@ def prepare(scn: Scenario) -> tuple[Game, object, object, np.ndarray, np.ndarray
     """Build the game, both policies and the initial states; every error surfaces here,
     before any game is played."""
     game = Game(scn.game_map, scn.res, scn.rule, scn.pursuer_stay)
-    evader = make_policy(scn.evader, scn.context("evader"))
-    pursuer = make_policy(scn.pursuer, scn.context("pursuer"))
+    evader = make_policy(scn.evader, scn.context("evader", game))
+    pursuer = make_policy(scn.pursuer, scn.context("pursuer", game))
     states, origin = initial_states(scn, game)
     return game, evader, pursuer, states, origin
 

@@ -102,10 +102,11 @@ class Scenario:
     def source(self) -> str:
         return str(self.path) if self.path else f"<scenario {self.name}>"
 
-    def context(self, agent: str) -> PolicyContext:
-        """The policy context of one side of this scenario."""
+    def context(self, agent: str, game=None) -> PolicyContext:
+        """The policy context of one side of this scenario; ``game`` (a :class:`~pe_game.game.Game`
+        of this scenario) lets the policy share its grid and solved table."""
         return PolicyContext(agent, self.game_map, self.res, self.rule, self.pursuer_stay, self.base_dir,
-                             f"{self.source}: [{agent}]")
+                             f"{self.source}: [{agent}]", game)
 
     def describe(self) -> dict:
         """The scenario as plain data (for reports): everything that determines the games."""

@@ -1,4 +1,4 @@
-"""``pe-game bench env``: throughput of the environments and the renderer (issue 3 targets).
+"""``pe-game bench env``: throughput of the environments and the renderer.
 
 Measured in one run, on env3 at resolution 1, one thread:
 

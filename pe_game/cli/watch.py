@@ -164,7 +164,7 @@ def build_policy(text: str, agent: str, game, option: str):
 
     from pe_game.policies import PolicyContext, make_policy
 
-    ctx = PolicyContext(agent, game.map, game.res, game.rule, game.pursuer_stay, Path.cwd(), option)
+    ctx = PolicyContext(agent, game.map, game.res, game.rule, game.pursuer_stay, Path.cwd(), option, game)
     return make_policy(parse_policy_spec(text, option), ctx)
 
 

@@ -1,4 +1,4 @@
-"""The tracking game as a PettingZoo ``ParallelEnv`` with an ordered step (SPEC section 6).
+"""The tracking game as a PettingZoo ``ParallelEnv`` with an ordered step.
 
 The rules are :class:`pe_game.game.Game` at batch size 1; this module only adapts them to the
 PettingZoo API. Module-level :func:`parallel_env` and :func:`env` (the AEC view) make the module
@@ -91,7 +91,7 @@ class TrackingEnv(ParallelEnv):
     A pursuer (blue diamond) tries to keep an evader (red square) in sight on a map of
     rectilinear obstacles; the evader tries to break the line of sight. Positions are continuous
     ``(y, x)`` points in unit cells (``y`` down, ``x`` right); every move is ``1 / res`` long.
-    Visibility follows ``rule`` (``thesis`` or ``interior``, SPEC section 1).
+    Visibility follows ``rule`` (``thesis`` or ``interior``, see :mod:`pe_game.visibility`).
 
     One **time step** (thesis 3.2) is two env steps: the *evader phase* (the evader moves,
     knowing ``(e_t, p_t)``), then the *pursuer phase* (the pursuer moves, knowing ``(e_{t+1},

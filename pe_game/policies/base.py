@@ -21,12 +21,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS, Grid
 from pe_game.maps import GameMap
+
+if TYPE_CHECKING:
+    from pe_game.game import Game
 
 AGENTS = ("evader", "pursuer")
 N_ACTIONS = {"evader": N_EVADER_ACTIONS, "pursuer": N_PURSUER_ACTIONS}
@@ -59,14 +62,17 @@ class PolicyContext:
     pursuer_stay: bool = True
     base_dir: Path = field(default_factory=Path.cwd)
     source: str = "<policy>"  # where the spec came from, for error messages
+    game: Game | None = None  # the game being played, whose grid and solution the policy shares
 
     @cached_property
     def grid(self) -> Grid:
-        return Grid(self.game_map, self.res)
+        return self.game.grid if self.game is not None else Grid(self.game_map, self.res)
 
     @cached_property
     def solution(self):
         """The solved table of this game (solved on demand, cached on disk)."""
+        if self.game is not None:
+            return self.game.solution
         from pe_game.solver import solve
 
         return solve(self.grid, rule=self.rule, pursuer_stay=self.pursuer_stay, progress=True)

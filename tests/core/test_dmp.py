@@ -22,7 +22,8 @@ def test_theorem_1(name, res, stay):
 
 
 def test_pursuer_dmp_literal_rule():
-    """The data-set rule, checked one state at a time against a literal reading of SPEC 2."""
+    """The data-set rule, checked one state at a time against a literal reading: stay if
+    ``E[e', p] = inf``, else the member of the argmax set closest to ``e'``."""
     sol = solve("env3", 1)
     g = sol.grid
     rng = np.random.default_rng(0)
