@@ -47,6 +47,7 @@ from pe_game.atomic import write_bytes_atomic
 from pe_game.grid import EvaderAction, PursuerAction
 from pe_game.maps import GameMap, load_map
 from pe_game.policies.base import AGENTS, N_ACTIONS, PolicyContext, PolicyError
+from pe_game.spec import GameSpec
 
 #: Action names by index per agent (thesis encoding), stored in every checkpoint.
 ENCODING: dict[str, list[str]] = {
@@ -232,12 +233,8 @@ def game_fields(
     """The fields a checkpoint (or data set) of this game must hold: map digest, res, rule,
     pursuer_stay, and the agent if given. The map is identified by its geometry digest, not its
     name, so a renamed copy of a map file still accepts the checkpoint."""
-    out = {
-        "map_digest": load_map(game_map).digest(),
-        "res": int(res),
-        "rule": rule,
-        "pursuer_stay": bool(pursuer_stay),
-    }
+    out = GameSpec(load_map(game_map), int(res), rule, bool(pursuer_stay)).identity()
+    del out["map"]
     if agent is not None:
         out["agent"] = agent
     return out

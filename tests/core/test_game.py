@@ -132,3 +132,19 @@ def test_play_dmp_matches_E(game):
     np.testing.assert_array_equal(result.escape, E)
     assert (E > 0).any() and (E < 0).any()
     assert (result.illegal == 0).all()
+
+
+def test_game_spec_identity_names_the_map_by_its_geometry():
+    from dataclasses import replace
+
+    from pe_game.spec import GameSpec
+
+    game = Game("env1", 2, "interior", False)
+    spec = game.spec
+    assert spec.identity() == {"map": "env1", "map_digest": game.map.digest(), "res": 2,
+                               "rule": "interior", "pursuer_stay": False}
+    renamed = GameSpec(replace(game.map, name="copy"), 2, "interior", False)
+    assert renamed.digest() == spec.digest() and renamed.identity()["map"] == "copy"
+    assert GameSpec.of("env1", 2, "interior").digest() != spec.digest()  # the stay move differs
+    with pytest.raises(ValueError, match="res 0"):
+        GameSpec.of("env1", 0)
