@@ -107,7 +107,7 @@ class SingleAgentEnv(gymnasium.Env):
         o = obs[self._them]
         action = self.opponent.act(o["observation"][None], o["action_mask"][None])
         a = check_action(
-            self._them, np.asarray(action).reshape(-1)[0], self.env._n_actions[self._them]
+            self._them, np.asarray(action).reshape(-1)[0], self.env.action_space(self._them).n
         )
         obs, rewards, terms, truncs, infos = self.env.step({self._them: a})
         self._opp_illegal = bool(infos[self._them]["illegal"])
@@ -116,7 +116,7 @@ class SingleAgentEnv(gymnasium.Env):
     def step(self, action):
         if self._done:
             raise ValueError("step: the episode is over; call reset() to start a new one")
-        a = check_action(self._me, action, self.env._n_actions[self._me])
+        a = check_action(self._me, action, self.env.action_space(self._me).n)
         obs, rewards, terms, truncs, infos = self.env.step({self._me: a})
         reward = rewards[self._me]
         term, trunc = terms[self._me], truncs[self._me]
