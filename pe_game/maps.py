@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -128,6 +129,30 @@ def read_map_file(path: Path) -> GameMap:
     return parse_map(data, source=str(path), default_name=path.stem)
 
 
+#: A name that may become part of a file name: a letter or digit, then letters, digits, ``.``,
+#: ``_`` or ``-``; at most :data:`MAX_NAME_LENGTH` characters. Map, scenario and task names
+#: are checked by this one rule before anything is written under them.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+MAX_NAME_LENGTH = 64
+
+
+def check_name(value, source: str, field: str = "name") -> str:
+    """``value`` if it is a safe name (:data:`NAME_PATTERN`), else a one-line :class:`MapError`."""
+    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value) or len(value) > MAX_NAME_LENGTH:
+        shown = value if not isinstance(value, str) or len(value) <= 80 else value[:77] + "..."
+        raise MapError(
+            f"{source}: field {field!r} = {shown!r}: a name is 1-{MAX_NAME_LENGTH} letters, digits, "
+            "'.', '_' or '-', starting with a letter or digit (it becomes part of file names)"
+        )
+    return value
+
+
+def name_from_stem(stem: str) -> str:
+    """A safe default name from a file name: other characters become ``-``."""
+    cleaned = re.sub(r"[^A-Za-z0-9._-]", "-", stem).lstrip("._-")[:MAX_NAME_LENGTH]
+    return cleaned or "unnamed"
+
+
 def parse_map(data: dict, source: str = "<map>", default_name: str = "map") -> GameMap:
     """Validate a map given as a dict (the parsed TOML). Errors name source, field and value."""
 
@@ -147,9 +172,7 @@ def parse_map(data: dict, source: str = "<map>", default_name: str = "map") -> G
         if not 1 <= value <= MAX_MAP_SIDE:
             fail(key, value, f"must be between 1 and {MAX_MAP_SIDE}")
     height, width = data["height"], data["width"]
-    name = data.get("name", default_name)
-    if not isinstance(name, str) or not name:
-        fail("name", name, "must be a non-empty string")
+    name = check_name(data["name"], source) if "name" in data else name_from_stem(default_name)
     description = data.get("description", "")
     if not isinstance(description, str):
         fail("description", description, "must be a string")

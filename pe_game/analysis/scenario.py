@@ -54,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pe_game.maps import GameMap, MapError, load_map
+from pe_game.maps import GameMap, MapError, check_name, load_map, name_from_stem
 from pe_game.policies.base import AGENTS, PolicyContext
 
 INITIAL_MODES = ("visible-cells", "perturbed", "distance", "list", "file")
@@ -247,7 +247,7 @@ def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
     conf = thesis.get("confusion")
     if conf is not None and (not isinstance(conf, list) or len(conf) != 4):
         fail("thesis.confusion", conf, "must be [X, Y, Z, W]")
-    name = data.get("name") or (path.stem if path else "scenario")
+    name = check_name(data["name"], src) if "name" in data else name_from_stem(path.stem if path else "scenario")
     return Scenario(name, path, game_map, res, rule, stay, games, horizon, seed, specs["evader"], specs["pursuer"],
                     initial, output, thesis, str(data.get("description", "")), data)
 

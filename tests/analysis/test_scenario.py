@@ -110,3 +110,10 @@ def test_relative_map_path(tmp_path):
     (tmp_path / "m.toml").write_text('height = 3\nwidth = 4\nobstacles = []\n')
     scn = load_scenario(_write(tmp_path, GOOD.replace('"env1"', '"m.toml"')))
     assert scn.game_map.height == 3
+
+
+def test_a_scenario_name_is_checked_like_a_map_name(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text('name = "../../etc/x"\nmap = "env1"\n[evader]\nkind = "dmp"\n[pursuer]\nkind = "dmp"\n')
+    with pytest.raises(ValueError, match=r"s.toml: field 'name' = '../../etc/x': a name is"):
+        load_scenario(path)

@@ -115,3 +115,21 @@ def test_maps_command_lists_all(capsys):
     for name in ("env1", "env2", "env3", "env4"):
         assert f"{name}: " in out
     assert "45 free cells" in out and "#####" in out
+
+
+@pytest.mark.parametrize("name", ["../../../../tmp/x", "/tmp/x", "a\x00b", "x" * 300, 42, "", ".hidden", "a b"])
+def test_names_that_could_leave_the_output_folder_are_refused_in_one_line(name):
+    from pe_game.maps import MapError, parse_map
+
+    with pytest.raises(MapError) as err:
+        parse_map({"name": name, "height": 2, "width": 2}, "m.toml")
+    msg = str(err.value)
+    assert msg.startswith("m.toml: field 'name' = ") and "\n" not in msg and len(msg) < 300
+
+
+def test_a_default_name_from_a_file_stem_is_made_safe(tmp_path):
+    from pe_game.maps import load_map
+
+    path = tmp_path / "my map (v2).toml"
+    path.write_text("height = 2\nwidth = 3\n")
+    assert load_map(path).name == "my-map--v2-"
