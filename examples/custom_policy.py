@@ -9,6 +9,9 @@ file, without registering anything, the same factory is reachable as::
     kind = "python"
     callable = "examples/custom_policy.py:make_chaser"
 
+(a scenario file runs such code only when allowed: ``pe-game evaluate FILE --allow-python`` or
+``PE_GAME_ALLOW_PYTHON=1``).
+
     python examples/custom_policy.py
 """
 

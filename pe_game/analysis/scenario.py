@@ -48,8 +48,9 @@ Every problem is reported as a :class:`ScenarioError` naming the file, the key a
 from __future__ import annotations
 
 import math
+import os
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +94,7 @@ class Scenario:
     thesis: dict = field(default_factory=dict)
     description: str = ""
     raw: dict = field(default_factory=dict)
+    allow_python: bool = True  # may a ``python`` policy kind of this scenario run its code?
 
     @property
     def base_dir(self) -> Path:
@@ -106,7 +108,7 @@ class Scenario:
         """The policy context of one side of this scenario; ``game`` (a :class:`~pe_game.game.Game`
         of this scenario) lets the policy share its grid and solved table."""
         return PolicyContext(agent, self.game_map, self.res, self.rule, self.pursuer_stay, self.base_dir,
-                             f"{self.source}: [{agent}]", game)
+                             f"{self.source}: [{agent}]", game, self.allow_python)
 
     def describe(self) -> dict:
         """The scenario as plain data (for reports): everything that determines the games."""
@@ -127,8 +129,23 @@ class Scenario:
         }
 
 
-def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
-    """Read and validate a scenario file; ``overrides`` maps dotted keys to values."""
+#: Set to 1 to let scenario files run the code of their ``python`` policy kinds.
+ALLOW_PYTHON_ENV = "PE_GAME_ALLOW_PYTHON"
+
+
+def python_allowed(allow_python: bool | None) -> bool:
+    """``allow_python`` if given, else whether :data:`ALLOW_PYTHON_ENV` is set to 1 / true / yes."""
+    if allow_python is not None:
+        return bool(allow_python)
+    return os.environ.get(ALLOW_PYTHON_ENV, "").strip().lower() in ("1", "true", "yes")
+
+
+def load_scenario(path: str | Path, overrides: dict | None = None, allow_python: bool | None = None) -> Scenario:
+    """Read and validate a scenario file; ``overrides`` maps dotted keys to values.
+
+    A scenario file is data: its ``python`` policy kinds (which import and run code) are refused
+    unless ``allow_python`` (or, when it is None, the environment variable
+    :data:`ALLOW_PYTHON_ENV`) allows them."""
     path = Path(path)
     if not path.exists():
         raise ScenarioError(f"{path}: scenario file not found")
@@ -138,10 +155,10 @@ def load_scenario(path: str | Path, overrides: dict | None = None) -> Scenario:
         raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
     for key, value in (overrides or {}).items():
         _set_dotted(data, key, value, path)
-    return parse_scenario(data, path)
+    return replace(parse_scenario(data, path), allow_python=python_allowed(allow_python))
 
 
-def scenario_from_argument(text: str) -> Scenario | None:
+def scenario_from_argument(text: str, allow_python: bool | None = None) -> Scenario | None:
     """The scenario a command-line ``.toml`` argument holds (a file with a ``map`` key), else None
     (a map name or a map file, which the map loader handles and reports)."""
     path = Path(text)
@@ -151,7 +168,7 @@ def scenario_from_argument(text: str) -> Scenario | None:
         data = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError):
         return None
-    return load_scenario(path) if "map" in data else None
+    return load_scenario(path, allow_python=allow_python) if "map" in data else None
 
 
 def parse_overrides(items: list[str]) -> dict:

@@ -59,3 +59,16 @@ def make_lazy(parser: argparse.ArgumentParser, loader) -> argparse.ArgumentParse
     parser.__class__ = LazyArgumentParser
     parser._lazy_loader = loader
     return parser
+
+
+def add_allow_python_argument(parser: argparse.ArgumentParser) -> None:
+    """``--allow-python``: the trust boundary of scenario files. A scenario file is data, but a
+    ``python`` policy kind in it imports and runs code; that runs only with this flag (or
+    ``PE_GAME_ALLOW_PYTHON=1``). Policies built in Python code are not affected."""
+    parser.add_argument(
+        "--allow-python",
+        action="store_true",
+        default=None,
+        help="let the scenario file's 'python' policy kinds import and run their code (scenario files "
+        "are data: without this flag or PE_GAME_ALLOW_PYTHON=1 such a policy is refused)",
+    )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pe_game.cli.base import add_parser
+from pe_game.cli.base import add_allow_python_argument, add_parser
 
 EXAMPLES = """  pe-game evaluate scenarios/env1/res1/dmp.toml
   pe-game evaluate scenarios/env1/res1/{evader,pursuer,simultaneous,generalization}.toml --out runs/env1-res1
@@ -26,6 +26,7 @@ def register(subparsers) -> None:
     p.add_argument("--exact-truth", action="store_true",
                    help="also score against the exact value of the continuous game from each start "
                    "(= --set output.exact_truth=true; beyond the thesis, slow on large maps)")
+    add_allow_python_argument(p)
     p.set_defaults(func=run)
 
 
@@ -38,7 +39,7 @@ def run(args) -> int:
     overrides = parse_overrides(args.overrides)
     if args.exact_truth:
         overrides["output.exact_truth"] = True
-    scenarios = [load_scenario(path, overrides) for path in args.scenarios]
+    scenarios = [load_scenario(path, overrides, args.allow_python) for path in args.scenarios]
     names = [s.name for s in scenarios]
     if len(set(names)) != len(names):
         raise ValueError(f"scenario names repeat ({names}); give each scenario file a distinct 'name'")

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 
 from pe_game.analysis.scenario import scenario_from_argument
-from pe_game.cli.base import add_game_arguments, add_parser
+from pe_game.cli.base import add_allow_python_argument, add_game_arguments, add_parser
 from pe_game.policies.registry import parse_policy_spec
 
 EXAMPLES = """  pe-game watch env1                                   DMP vs DMP from a random visible cell state
@@ -77,6 +77,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--size", type=int, default=600, help="pixels of the longer board side (default 600)"
     )
+    add_allow_python_argument(p)
     p.set_defaults(func=run)
 
 
@@ -93,7 +94,7 @@ def run(args) -> int:
         from pe_game.render import check_save_path
 
         check_save_path(args.save)
-    scenario = scenario_from_argument(args.map)
+    scenario = scenario_from_argument(args.map, args.allow_python)
     if scenario is not None:
         return _replay_scenario(scenario, args)
     if args.game is not None:

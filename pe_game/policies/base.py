@@ -63,6 +63,7 @@ class PolicyContext:
     base_dir: Path = field(default_factory=Path.cwd)
     source: str = "<policy>"  # where the spec came from, for error messages
     game: Game | None = None  # the game being played, whose grid and solution the policy shares
+    allow_code: bool = True  # may the ``python`` kind import and run code? (scenario files: opt-in)
 
     @cached_property
     def grid(self) -> Grid:

@@ -215,6 +215,11 @@ def make_python(params: dict, ctx: PolicyContext):
     target = params.get("callable")
     if not isinstance(target, str) or ":" not in target:
         raise PolicyError(f"{ctx.source}: policy kind 'python' needs callable = 'module:function', got {target!r}")
+    if not ctx.allow_code:
+        raise PolicyError(
+            f"{ctx.source}: policy kind 'python' would import and run {target!r}; a scenario file runs "
+            "code only when allowed: pass --allow-python or set PE_GAME_ALLOW_PYTHON=1"
+        )
     mod_name, _, func_name = target.rpartition(":")
     try:
         if mod_name.endswith(".py"):
@@ -230,7 +235,14 @@ def make_python(params: dict, ctx: PolicyContext):
     except (ImportError, AttributeError) as exc:
         raise PolicyError(f"{ctx.source}: field 'callable' = {target!r}: {exc}") from None
     rest = {k: v for k, v in params.items() if k != "callable"}
-    policy = func(rest, ctx)
+    if not callable(func):
+        raise PolicyError(f"{ctx.source}: field 'callable' = {target!r}: {func_name} is not a function")
+    try:
+        policy = func(rest, ctx)
+    except TypeError as exc:
+        raise PolicyError(
+            f"{ctx.source}: field 'callable' = {target!r}: calling it as factory(params, ctx) failed ({exc})"
+        ) from None
     for attr in ("act", "reset", "agent", "name"):
         if not hasattr(policy, attr):
             raise PolicyError(f"{ctx.source}: {target} returned {policy!r}, which has no {attr!r} (see pe_game.policies.Policy)")

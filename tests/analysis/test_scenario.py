@@ -117,3 +117,44 @@ def test_a_scenario_name_is_checked_like_a_map_name(tmp_path):
     path.write_text('name = "../../etc/x"\nmap = "env1"\n[evader]\nkind = "dmp"\n[pursuer]\nkind = "dmp"\n')
     with pytest.raises(ValueError, match=r"s.toml: field 'name' = '../../etc/x': a name is"):
         load_scenario(path)
+
+
+def _python_scenario(tmp_path, callable_="chaser.py:make"):
+    (tmp_path / "chaser.py").write_text(
+        "import pathlib\n"
+        "def make(params, ctx):\n"
+        "    pathlib.Path(ctx.base_dir, 'ran').write_text('yes')\n"
+        "    from pe_game.policies import make_policy\n"
+        "    return make_policy('dmp', ctx)\n"
+    )
+    path = tmp_path / "s.toml"
+    path.write_text(f'map = "env1"\ngames = 3\n[evader]\nkind = "dmp"\n[pursuer]\nkind = "python"\ncallable = "{callable_}"\n')
+    return path
+
+
+def test_a_scenario_file_runs_python_only_when_allowed(tmp_path, monkeypatch):
+    from pe_game.analysis.evaluate import run_scenario
+    from pe_game.cli import main
+
+    monkeypatch.delenv("PE_GAME_ALLOW_PYTHON", raising=False)
+    path = _python_scenario(tmp_path)
+    with pytest.raises(ValueError, match="pass --allow-python or set PE_GAME_ALLOW_PYTHON=1"):
+        run_scenario(load_scenario(path))
+    assert not (tmp_path / "ran").exists()
+    out = tmp_path / "out"
+    assert main(["evaluate", str(path), "--out", str(out), "--no-plots"]) == 2
+    assert not (tmp_path / "ran").exists()
+    assert main(["evaluate", str(path), "--out", str(out), "--no-plots", "--allow-python"]) == 0
+    assert (tmp_path / "ran").read_text() == "yes"
+    (tmp_path / "ran").unlink()
+    monkeypatch.setenv("PE_GAME_ALLOW_PYTHON", "1")
+    assert run_scenario(load_scenario(path)).games == 3 and (tmp_path / "ran").exists()
+
+
+def test_a_callable_that_is_no_policy_factory_is_one_line(tmp_path):
+    from pe_game.analysis.evaluate import run_scenario
+
+    with pytest.raises(ValueError) as err:
+        run_scenario(load_scenario(_python_scenario(tmp_path, "os:system"), allow_python=True))
+    assert "field 'callable' = 'os:system': calling it as factory(params, ctx) failed" in str(err.value)
+    assert "\n" not in str(err.value)
