@@ -16,6 +16,8 @@ import importlib
 import sys
 from importlib.metadata import entry_points
 
+from pe_game import __version__
+
 COMMAND_MODULES = [
     "pe_game.cli.solve",
     "pe_game.cli.maps",
@@ -53,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+    parser.add_argument("--version", action="version", version=f"pe-game {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
