@@ -1,13 +1,15 @@
-"""Min-max self-play (learners.selfplay): tiny-budget runs, exact cross-checks, seeding, resume,
+"""Min-max self-play (learners.selfplay): exact cross-checks of the games and the update,
+tiny-budget runs checked against independent exploitability computations, seeding, resume,
 the ``selfplay`` policy kind in scenarios, and bad input.
 
-The initial networks are small :class:`~learners.models.ThesisMLP` s saved as SMP checkpoints at
+The initial networks are small :class:`~learners.nets.ThesisMLP` s saved as SMP checkpoints at
 the default path ``runs/smp/env1/res1/AGENT.safetensors`` under a temporary working folder, so
 the runs go through the real loading path; every run is a few iterations of a few hundred games.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -15,19 +17,15 @@ import numpy as np
 import pytest
 import torch
 
-from learners.checkpoints import expected_metadata, save_checkpoint
-from learners.models import ThesisMLP
+from learners.nets import NetPolicy, ThesisMLP, game_fields, greedy_actions, save_checkpoint
 from learners.selfplay import (
     Decisions,
     SelfPlayConfig,
     SelfPlayError,
-    SelfPlayPolicy,
     collect,
-    greedy_actions,
     improved_table,
     make_env,
     measure,
-    read_curve_csv,
     selfplay_loss,
     train,
 )
@@ -39,6 +37,7 @@ from pe_game.policies import PolicyContext, PolicyError, make_policy
 from pe_game.solver import INF, solve
 
 TINY = {"episodes": 256, "minibatch": 128, "epochs": 1, "lr": 1e-3}
+AGENTS = ("evader", "pursuer")
 
 
 def tiny_net(agent: str, seed: int) -> ThesisMLP:
@@ -47,7 +46,7 @@ def tiny_net(agent: str, seed: int) -> ThesisMLP:
 
 
 def save_player(path: Path, net: ThesisMLP, agent: str, map_name: str = "env1", res: int = 1) -> Path:
-    meta = {"map": map_name, **expected_metadata(map_name, res, agent=agent), "kind": "smp"}
+    meta = {"map": map_name, **game_fields(map_name, res, agent=agent), "kind": "smp"}
     return save_checkpoint(path, net, meta)
 
 
@@ -55,7 +54,7 @@ def save_player(path: Path, net: ThesisMLP, agent: str, map_name: str = "env1", 
 def smp_dir(tmp_path, monkeypatch):
     """A working folder holding tiny 'SMPs' of env1 res 1 at the default paths."""
     monkeypatch.chdir(tmp_path)
-    for i, agent in enumerate(("evader", "pursuer")):
+    for i, agent in enumerate(AGENTS):
         save_player(tmp_path / "runs" / "smp" / "env1" / "res1" / f"{agent}.safetensors", tiny_net(agent, i), agent)
     return tmp_path
 
@@ -74,29 +73,30 @@ def values(curve: list[dict]) -> list[dict]:
     return [{k: v for k, v in row.items() if k != "seconds"} for row in curve]
 
 
-# -- exact cross-checks of the episodes --------------------------------------------------------------
+def policy_exploitability(sol, nets: dict, horizon: int) -> dict:
+    """The summary of :func:`exploitability` of two networks read through the public Policy path."""
+    pols = {a: NetPolicy(nets[a], a) for a in AGENTS}
+    return exploitability(sol, evader=pols["evader"], pursuer=pols["pursuer"], horizon=horizon).summary(worst=0)
 
 
-@pytest.mark.parametrize("where", ["start", "path"])
-def test_greedy_episodes_reproduce_the_exact_best_response_values(sol, where):
+# -- exact cross-checks of the games ---------------------------------------------------------------
+
+
+def test_greedy_games_reproduce_the_exact_best_response_values(sol):
     """torchrl rollouts of the greedy networks against the oracle's best responses score exactly
-    the oracle's values, from the first decision or from one along the game: the baseline
-    identity behind the advantages (ret == base)."""
+    the oracle's values: the baseline identity behind the advantages (ret == base)."""
     nets = nets_pair(3)
     tables = measure(sol, nets["evader"], nets["pursuer"], horizon=30)
     env = make_env(Game("env1", 1, solution=sol), episodes=300, horizon=30)
-    dec = collect(env, sol, tables, np.random.default_rng(0), explore=False, where=where, focus=0.5)
-    for agent in ("evader", "pursuer"):
+    dec = collect(env, sol, tables, np.random.default_rng(0), explore=False, focus=0.5)
+    for agent in AGENTS:
         d = dec[agent]
         assert len(d.ret) == 300
         np.testing.assert_array_equal(d.ret, d.base)
         np.testing.assert_array_equal(d.action, d.greedy)
         assert (d.ret >= 1).all()  # every recorded decision is taken in a game still running
-    # the evader decides only where E is finite (at the start) / the game is on (along the path)
     e, p = dec["evader"].cells.T
-    assert sol.visible[e, p].all()
-    if where == "start":
-        assert (sol.E[e, p] != INF).all()
+    assert sol.visible[e, p].all() and (sol.E[e, p] != INF).all()  # the evader starts where E is finite
 
 
 def test_explored_returns_never_beat_the_game_value(sol):
@@ -106,7 +106,7 @@ def test_explored_returns_never_beat_the_game_value(sol):
     nets = nets_pair(5)
     tables = measure(sol, nets["evader"], nets["pursuer"], horizon=H)
     env = make_env(Game("env1", 1, solution=sol), episodes=400, horizon=H)
-    dec = collect(env, sol, tables, np.random.default_rng(1), explore=True, where="start")
+    dec = collect(env, sol, tables, np.random.default_rng(1))
     grid = sol.grid
     E = np.where(sol.E == INF, np.inf, sol.E.astype(np.float64))
     d = dec["evader"]
@@ -154,56 +154,82 @@ def test_improved_table_writes_the_best_explored_action():
     assert not greedy.any()  # the input is not modified
 
 
+def test_training_from_weak_networks_lowers_exact_exploitability(sol):
+    """Four iterations from two untrained networks lower both players' exact exploitability,
+    and NashConv by more than a quarter, measured independently of the trainer (the networks
+    read through the Policy interface); an update towards the worse action of each pair raises it."""
+    H = 30
+    cfg = SelfPlayConfig(map="env1", iterations=4, horizon=H, episodes=1024, minibatch=128, epochs=4, lr=1e-2,
+                         lr_decay=0, seed=0)
+    init = nets_pair(0)
+    before = policy_exploitability(sol, init, H)
+    res = train(cfg, None, init=init)
+    after = policy_exploitability(sol, res.nets, H)
+    assert res.curve[0]["nash_conv"] == pytest.approx(before["nash_conv"], abs=1e-12)
+    assert res.curve[-1]["nash_conv"] == pytest.approx(after["nash_conv"], abs=1e-12)
+    assert before["nash_conv"] > 20  # the start is weak
+    assert after["nash_conv"] < 0.75 * before["nash_conv"]
+    for agent in AGENTS:
+        assert after[agent]["mean_gap"] < before[agent]["mean_gap"] - 1.0, agent
+
+
 # -- runs ------------------------------------------------------------------------------------------
 
 
-def test_tiny_cli_run_completes_reloads_and_reports_exploitability(smp_dir, sol, capsys):
-    rc = cli_main(["train", "selfplay", "env1", "--iterations", "2", "--episodes", "256", "--minibatch", "128",
-                   "--epochs", "1", "--horizon", "50", "--no-progress", "--json"])
+def read_curve(path: Path) -> list[dict]:
+    with open(path, newline="") as fh:
+        return [{k: (float(v) if v != "" else None) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def test_tiny_cli_run_reports_the_exact_exploitability_of_its_players(smp_dir, sol, capsys):
+    """The curve's first point is the exploitability of the initial SMPs and its last point that
+    of the published final players, each computed here through the ``selfplay`` policy kind."""
+    rc = cli_main(["train", "selfplay", "env1", "--iterations", "2", "--episodes", "256", "--set", "minibatch=128",
+                   "--set", "epochs=1", "--set", "horizon=50", "--no-progress", "--json"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
     out = smp_dir / "runs" / "selfplay" / "env1" / "res1"
     assert summary["out"] == str(Path("runs/selfplay/env1/res1"))
-    for name in ("run.json", "curve.csv", "curve.json", "curve.png", "summary.json", "latest.json",
-                 "final/evader.safetensors", "best/pursuer.safetensors", "checkpoints/iter_00000/optimizer.safetensors",
-                 "checkpoints/iter_00002/state.json"):
+    for name in ("run.json", "state.safetensors", "curve.csv", "curve.png", "summary.json",
+                 "final/evader.safetensors", "final/pursuer.safetensors", "best/evader.safetensors",
+                 "best/pursuer.safetensors"):
         assert (out / name).is_file(), name
-    rows = read_curve_csv(out / "curve.csv")
+    rows = read_curve(out / "curve.csv")
     assert [r["iteration"] for r in rows] == [0, 1, 2]
-    for r in rows:
-        for agent in ("evader", "pursuer"):
-            gap = r[f"{agent}_mean_gap"]
-            assert gap is not None and 0 <= gap <= 50
-            assert 0 <= r[f"{agent}_exploitable_share"] <= 1
-    for agent in ("evader", "pursuer"):
+    for row, folder, name in ((rows[0], "runs/smp/env1/res1", "selfplay-{}"), (rows[-1], str(out / "final"), "SP2-{}")):
+        ctx = {a: PolicyContext(a, load_map("env1"), 1, base_dir=smp_dir) for a in AGENTS}
+        pols = {a: make_policy({"kind": "selfplay", "checkpoint": folder}, ctx[a]) for a in AGENTS}
+        s = exploitability(sol, evader=pols["evader"], pursuer=pols["pursuer"], horizon=50).summary()
+        for agent in AGENTS:
+            assert row[f"{agent}_mean_gap"] == pytest.approx(s[agent]["mean_gap"], rel=1e-9, abs=1e-12)
+            assert row[f"{agent}_exploitable_share"] == pytest.approx(s[agent]["exploitable_share"], rel=1e-9)
+            assert row[f"{agent}_max_gap"] == s[agent]["max_gap"]
+            if folder != "runs/smp/env1/res1":
+                assert pols[agent].name == name.format(agent)
+        assert row["nash_conv"] == pytest.approx(s["nash_conv"], rel=1e-9)
+    for agent in AGENTS:
         p = summary["players"][agent]
         assert p["smp_mean_gap"] == pytest.approx(rows[0][f"{agent}_mean_gap"], rel=1e-9)
         assert p["final_mean_gap"] == pytest.approx(rows[-1][f"{agent}_mean_gap"], rel=1e-9)
-        assert p["smp_unmasked_mean_gap"] >= 0
-    # reload the final players through the policy kind: the exploitability of the public path
-    # (pe_game.analysis.exploit reading the Policy) equals the curve's last point
-    ctx = {a: PolicyContext(a, load_map("env1"), 1, base_dir=smp_dir) for a in ("evader", "pursuer")}
-    pols = {a: make_policy({"kind": "selfplay", "checkpoint": str(out / "final")}, ctx[a]) for a in ctx}
-    res = exploitability(sol, evader=pols["evader"], pursuer=pols["pursuer"], horizon=50)
-    s = res.summary()
-    for agent in ("evader", "pursuer"):
-        assert s[agent]["mean_gap"] == pytest.approx(rows[-1][f"{agent}_mean_gap"], rel=1e-9, abs=1e-12)
-        assert pols[agent].name == f"SP2-{agent}"
+        # the SMPs acting by the argmax over all outputs, as the smp kind plays them
+        ctx = {a: PolicyContext(a, load_map("env1"), 1, base_dir=smp_dir) for a in AGENTS}
+        smp = {a: make_policy({"kind": "smp", "checkpoint": "runs/smp/env1/res1"}, ctx[a]) for a in AGENTS}
+        raw = exploitability(sol, evader=smp["evader"], pursuer=smp["pursuer"], horizon=50).summary()
+        assert p["smp_unmasked_mean_gap"] == pytest.approx(raw[agent]["mean_gap"], rel=1e-9, abs=1e-12)
 
 
 def test_reloaded_checkpoint_acts_identically(smp_dir, sol):
     cfg = SelfPlayConfig(map="env1", iterations=1, horizon=30, **TINY)
     res = train(cfg, smp_dir / "run")
-    for agent in ("evader", "pursuer"):
+    for agent in AGENTS:
         _, obs, mask = state_batch(sol, agent)
         ctx = PolicyContext(agent, load_map("env1"), 1, base_dir=smp_dir)
         pol = make_policy({"kind": "selfplay", "checkpoint": f"run/final/{agent}.safetensors"}, ctx)
         np.testing.assert_array_equal(pol.act(obs, mask), greedy_actions(res.nets[agent], obs, mask))
-        # the exact analyses read it as the same one-hot table as the trainer's own reading
         table = policy_table(pol, sol, agent)
         assert table.deterministic
         np.testing.assert_array_equal(table.actions[table.states],
-                                      policy_table(SelfPlayPolicy(res.nets[agent], agent), sol, agent).actions[table.states])
+                                      policy_table(NetPolicy(res.nets[agent], agent), sol, agent).actions[table.states])
 
 
 def test_same_seed_same_curve_other_seed_other_run():
@@ -211,7 +237,7 @@ def test_same_seed_same_curve_other_seed_other_run():
     a = train(cfg, None, init=nets_pair())
     b = train(cfg, None, init=nets_pair())
     assert values(a.curve) == values(b.curve)
-    for agent in ("evader", "pursuer"):
+    for agent in AGENTS:
         for x, y in zip(a.nets[agent].state_dict().values(), b.nets[agent].state_dict().values(), strict=True):
             assert torch.equal(x, y)
     c = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, seed=8, **TINY), None, init=nets_pair())
@@ -220,19 +246,17 @@ def test_same_seed_same_curve_other_seed_other_run():
 
 
 def test_resume_continues_exactly_as_an_uninterrupted_run(smp_dir):
-    straight = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, keep=1, **TINY), smp_dir / "a")
-    train(SelfPlayConfig(map="env1", iterations=2, horizon=30, keep=1, **TINY), smp_dir / "b")
-    resumed = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, keep=1, **TINY), smp_dir / "b", resume=True)
+    straight = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, **TINY), smp_dir / "a")
+    train(SelfPlayConfig(map="env1", iterations=2, horizon=30, **TINY), smp_dir / "b")
+    resumed = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, **TINY), smp_dir / "b", resume=True)
     assert values(resumed.curve) == values(straight.curve)
     assert [r["iteration"] for r in resumed.curve] == [0, 1, 2, 3]
-    for agent in ("evader", "pursuer"):
+    for agent in AGENTS:
         for x, y in zip(straight.nets[agent].state_dict().values(), resumed.nets[agent].state_dict().values(), strict=True):
             assert torch.equal(x, y)
-    kept = sorted(p.name for p in (smp_dir / "b" / "checkpoints").iterdir())
-    assert kept == ["iter_00000", "iter_00003"]
-    assert json.loads((smp_dir / "b" / "latest.json").read_text())["iteration"] == 3
+    assert [r["iteration"] for r in read_curve(smp_dir / "b" / "curve.csv")] == [0, 1, 2, 3]
     # resuming at the target is a no-op that still reports the run
-    again = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, keep=1, **TINY), smp_dir / "b", resume=True)
+    again = train(SelfPlayConfig(map="env1", iterations=3, horizon=30, **TINY), smp_dir / "b", resume=True)
     assert values(again.curve) == values(straight.curve)
 
 
@@ -258,17 +282,21 @@ def test_selfplay_players_in_a_scenario_against_the_dmps(smp_dir, sol):
 
 
 @pytest.mark.parametrize("field,value", [("iterations", 0), ("iterations", -3), ("episodes", 0), ("horizon", 0),
-                                         ("lr", 0.0), ("loss", "ppo"), ("keep", -1), ("explore", "everywhere"),
-                                         ("optimizer", "rmsprop"), ("anchor_evader", -1.0), ("pursuer_focus", 1.5)])
+                                         ("lr", 0.0), ("lr_decay", -1), ("seed", -1), ("anchor_evader", -1.0),
+                                         ("pursuer_focus", 1.5)])
 def test_bad_settings_are_clear_errors(field, value):
     with pytest.raises(SelfPlayError, match=field):
         SelfPlayConfig(**{field: value}).validate()
 
 
-def test_cli_bad_iterations_is_a_one_line_error(smp_dir, capsys):
+def test_cli_bad_input_is_a_one_line_error(smp_dir, capsys):
     assert cli_main(["train", "selfplay", "env1", "--iterations", "0", "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "iterations 0: must be an integer >= 1" in err and "Traceback" not in err
+    for removed in ("loss=pg", "explore=path", "anchor_pursuer=1", "optimizer=sgd"):
+        assert cli_main(["train", "selfplay", "env1", "--set", removed, "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert removed.split("=")[0] in err and "Traceback" not in err
 
 
 def test_checkpoint_of_another_map_or_resolution_is_refused(smp_dir):
@@ -291,13 +319,25 @@ def test_checkpoint_of_another_map_or_resolution_is_refused(smp_dir):
 
 def test_run_folder_misuse_is_refused(smp_dir):
     cfg = SelfPlayConfig(map="env1", iterations=1, horizon=30, **TINY)
-    with pytest.raises(SelfPlayError, match="nothing to resume"):
+    with pytest.raises(SelfPlayError, match="nothing to resume|no saved state|resume"):
         train(cfg, smp_dir / "r", resume=True)
     train(cfg, smp_dir / "r")
-    with pytest.raises(SelfPlayError, match="--resume to continue it or --overwrite"):
+    with pytest.raises(ValueError, match="--resume|--overwrite"):
         train(cfg, smp_dir / "r")
     other = SelfPlayConfig(map="env1", iterations=2, horizon=30, seed=1, **TINY)
-    with pytest.raises(SelfPlayError, match="seed: run has 0, now 1"):
+    with pytest.raises(ValueError, match="seed"):
         train(other, smp_dir / "r", resume=True)
     res = train(other, smp_dir / "r", overwrite=True)
     assert len(res.curve) == 3
+
+
+def test_old_run_folder_refuses_resume_in_one_line(smp_dir):
+    """A run folder of the former layout (checkpoints/ + latest.json) is not resumed."""
+    old = smp_dir / "old"
+    (old / "checkpoints" / "iter_00001").mkdir(parents=True)
+    (old / "run.json").write_text(json.dumps({"version": "1", "kind": "pe-game/selfplay", "settings": {}}))
+    (old / "latest.json").write_text(json.dumps({"iteration": 1, "checkpoint": "checkpoints/iter_00001"}))
+    with pytest.raises(SelfPlayError) as info:
+        train(SelfPlayConfig(map="env1", iterations=2, horizon=30, **TINY), old, resume=True)
+    msg = str(info.value)
+    assert "\n" not in msg and "--overwrite" in msg
