@@ -26,7 +26,7 @@ One iteration ``k`` (both players at once), by module:
    over the greedy one.
 3. :mod:`~learners.selfplay.update`: a regret-weighted classification step (Adam) towards the
    better action of each (greedy, explored) pair, learning rate ``lr / (1 + (k - 1) / lr_decay)``.
-4. :mod:`~learners.selfplay.train`: measure the new networks (step 1 of the next iteration),
+4. :mod:`~learners.selfplay.training`: measure the new networks (step 1 of the next iteration),
    save the training state, publish ``final/`` and each player's least exploitable iteration in
    ``best/`` (the players never meet during training, so the two choices are independent).
 
@@ -40,7 +40,7 @@ from learners.selfplay.config import SelfPlayConfig, SelfPlayError
 from learners.selfplay.episodes import Decisions, collect, make_env
 from learners.selfplay.folder import CHECKPOINT_KIND, default_smp_path, initial_networks
 from learners.selfplay.oracle import Tables, measure, unmasked_exploitability
-from learners.selfplay.train import CURVE_FIELDS, SelfPlayResult, train
+from learners.selfplay.training import CURVE_FIELDS, SelfPlayResult, train
 from learners.selfplay.update import AnchorStates, improved_table, selfplay_loss
 
 __all__ = [
