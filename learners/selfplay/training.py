@@ -18,7 +18,14 @@ import torch
 from torch import nn
 
 from learners.nets import tensors_digest
-from learners.runs import RunFolder, StopFlag, load_optimizer, module_tensors, optimizer_state
+from learners.runs import (
+    RunFolder,
+    StopFlag,
+    load_module,
+    load_optimizer,
+    module_tensors,
+    optimizer_state,
+)
 from learners.selfplay.config import SelfPlayConfig, SelfPlayError
 from learners.selfplay.episodes import collect, make_env
 from learners.selfplay.folder import CHECKPOINT_KIND, initial_networks, publish
@@ -103,7 +110,8 @@ class _Run:
         k = self.curve[-1]["iteration"]
         self.folder.save_state(tensors, {"iteration": k, "seconds": self.seconds, "curve": self.curve,
                                          "best": self.best, "baseline": self.baseline, "optimizers": groups})
-        self.folder.write_curve(self.curve, CURVE_FIELDS, self.title, CURVE_SERIES, "seconds")
+        self.folder.write_curve(self.curve, CURVE_FIELDS, self.title, CURVE_SERIES, "seconds",
+                                "mean gap (time steps)", CURVE_STYLES)
         row = self.curve[-1]
         publish(self.folder.path / "final", self.cfg, self.sol, self.nets, k, row, self.init)
         best = tuple(a for a in AGENTS if self.best[a]["iteration"] == k)
@@ -114,15 +122,16 @@ class _Run:
         """Load the saved training state into the networks and optimisers."""
         tensors, state = self.folder.load_state()
         for a in AGENTS:
-            prefix = f"net/{a}/"
-            self.nets[a].load_state_dict({k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)})
+            load_module(self.nets[a], f"net/{a}", tensors)
             load_optimizer(self.opts[a], f"opt/{a}", tensors, state["optimizers"][a])
         self.curve, self.best, self.baseline = state["curve"], state["best"], state["baseline"]
         self.seconds = state["seconds"]
 
 
-#: The curve plot: both players' mean gap and exploitable share against training time.
-CURVE_SERIES = ("evader_mean_gap", "pursuer_mean_gap", "evader_exploitable_share", "pursuer_exploitable_share")
+#: The curve plot: both players' exploitability (mean gap) and their sum against training time.
+CURVE_SERIES = {"evader": "evader_mean_gap", "pursuer": "pursuer_mean_gap", "NashConv": "nash_conv"}
+CURVE_STYLES = {"evader": {"color": "tab:red", "marker": "."}, "pursuer": {"color": "tab:blue", "marker": "."},
+                "NashConv": {"color": "black", "lw": 0.8, "ls": "--"}}
 
 
 def _networks(cfg: SelfPlayConfig, init: dict[str, nn.Module] | None) -> tuple[dict, dict]:
@@ -149,9 +158,6 @@ def _open(cfg: SelfPlayConfig, out, resume: bool, overwrite: bool, init, progres
     folder = None if out is None else RunFolder(Path(out), CHECKPOINT_KIND)
     run = _Run(cfg, sol, nets, opts, init_info, folder)
     if folder is not None:
-        if resume and (folder.path / "latest.json").exists():
-            raise SelfPlayError(f"{folder.path}: a run folder of an older pe-game (checkpoints/, latest.json) "
-                                "cannot be resumed; start it again with --overwrite")
         identity = {"settings": cfg.identity(), "init": init_info}
         if folder.claim(identity, resume=resume, overwrite=overwrite):
             run.restore()
@@ -210,7 +216,9 @@ def train(
 
     ``out`` None trains in memory (no files, no resume). ``init`` (``agent -> network``) replaces
     the initial checkpoints (the networks are copied, not modified). A first Ctrl-C stops after
-    the current iteration, which is saved, with ``interrupted=True``.
+    the current iteration, which is saved, with ``interrupted=True``. A run folder that cannot be
+    used (another run, nothing to resume, an older layout) raises
+    :class:`~learners.runs.RunDirError`.
     """
     from tqdm.auto import tqdm
 
@@ -226,7 +234,7 @@ def train(
         anchor = AnchorStates.of(run.sol)
         start = run.curve[-1]["iteration"]
         interrupted = False
-        with StopFlag() as flag, tqdm(total=cfg.iterations, initial=min(start, cfg.iterations), desc="self-play",
+        with StopFlag("iteration") as flag, tqdm(total=cfg.iterations, initial=min(start, cfg.iterations), desc="self-play",
                                       unit="it", disable=not progress) as bar:
             for k in range(start + 1, cfg.iterations + 1):
                 row, losses = _iteration(run, env, anchor, k)

@@ -18,6 +18,7 @@ import pytest
 import torch
 
 from learners.nets import NetPolicy, ThesisMLP, game_fields, greedy_actions, save_checkpoint
+from learners.runs import RunDirError
 from learners.selfplay import (
     Decisions,
     SelfPlayConfig,
@@ -319,13 +320,13 @@ def test_checkpoint_of_another_map_or_resolution_is_refused(smp_dir):
 
 def test_run_folder_misuse_is_refused(smp_dir):
     cfg = SelfPlayConfig(map="env1", iterations=1, horizon=30, **TINY)
-    with pytest.raises(SelfPlayError, match="nothing to resume|no saved state|resume"):
+    with pytest.raises(RunDirError, match="nothing to resume"):
         train(cfg, smp_dir / "r", resume=True)
     train(cfg, smp_dir / "r")
-    with pytest.raises(ValueError, match="--resume|--overwrite"):
+    with pytest.raises(RunDirError, match="pass --resume to continue it or --overwrite"):
         train(cfg, smp_dir / "r")
     other = SelfPlayConfig(map="env1", iterations=2, horizon=30, seed=1, **TINY)
-    with pytest.raises(ValueError, match="seed"):
+    with pytest.raises(RunDirError, match=r"settings\.seed \(0 there, 1 here\)"):
         train(other, smp_dir / "r", resume=True)
     res = train(other, smp_dir / "r", overwrite=True)
     assert len(res.curve) == 3
@@ -337,7 +338,7 @@ def test_old_run_folder_refuses_resume_in_one_line(smp_dir):
     (old / "checkpoints" / "iter_00001").mkdir(parents=True)
     (old / "run.json").write_text(json.dumps({"version": "1", "kind": "pe-game/selfplay", "settings": {}}))
     (old / "latest.json").write_text(json.dumps({"iteration": 1, "checkpoint": "checkpoints/iter_00001"}))
-    with pytest.raises(SelfPlayError) as info:
+    with pytest.raises(RunDirError) as info:
         train(SelfPlayConfig(map="env1", iterations=2, horizon=30, **TINY), old, resume=True)
     msg = str(info.value)
     assert "\n" not in msg and "--overwrite" in msg
