@@ -18,8 +18,8 @@ class SelfPlayConfig:
     """Settings of a self-play run (the defaults are the reported ones).
 
     Attributes:
-        map: built-in map name or map TOML path.
-        res: grid resolution (subcells per unit).
+        map: built-in map name or map TOML path (the command's MAP argument).
+        res: grid resolution of the solved game.
         rule: visibility rule of the solved game (thesis or interior).
         pursuer_stay: the solved game lets the pursuer stay in place.
         iterations: total iterations K (>= 1); a resumed run continues up to K.
@@ -33,8 +33,8 @@ class SelfPlayConfig:
         minibatch: decisions per Adam step.
         seed: seed of every random number (iteration k draws from numpy default_rng([seed, k])).
         threads: torch CPU threads during the run (1 is fastest for these small batches).
-        evader_init: initial evader network, a file or a folder holding evader.safetensors (default runs/smp/MAP/resR/evader.safetensors).
-        pursuer_init: initial pursuer network, a file or a folder holding pursuer.safetensors (default runs/smp/MAP/resR/pursuer.safetensors).
+        evader_init: initial evader network, a file or a folder holding evader.safetensors; None = runs/smp/MAP/resR/evader.safetensors.
+        pursuer_init: initial pursuer network, a file or a folder holding pursuer.safetensors; None = runs/smp/MAP/resR/pursuer.safetensors.
     """
 
     map: str = "env1"
