@@ -342,3 +342,21 @@ def test_old_run_folder_refuses_resume_in_one_line(smp_dir):
         train(SelfPlayConfig(map="env1", iterations=2, horizon=30, **TINY), old, resume=True)
     msg = str(info.value)
     assert "\n" not in msg and "--overwrite" in msg
+
+
+def test_presets_flags_and_set_build_the_config():
+    """A preset's values, then explicit flags, then --set: each layer overrides the one before."""
+    import argparse
+
+    from learners import selfplay_cli
+    from learners.config import config_from_args, load_presets
+
+    parser = argparse.ArgumentParser()
+    selfplay_cli.add_arguments(parser)
+    args = parser.parse_args(["env3", "--preset", "env3-report", "--iterations", "7", "--set", "horizon=50",
+                              "--set", "pursuer_stay=false", "--set", "lr=1e-3"])
+    cfg = config_from_args(SelfPlayConfig, args)
+    preset = load_presets(selfplay_cli.PRESETS)["env3-report"]
+    assert cfg.episodes == preset["episodes"] == 16384 and cfg.iterations == 7
+    assert (cfg.horizon, cfg.pursuer_stay, cfg.lr) == (50, False, 1e-3)
+    assert SelfPlayConfig().episodes == 4096 and SelfPlayConfig().horizon == 100  # defaults untouched
