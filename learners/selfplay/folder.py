@@ -1,5 +1,5 @@
-"""The files of a run: the initial networks it reads, the player files it publishes (``final/``,
-``best/``) and its training state (both networks and both Adam states in one file)."""
+"""The player files of a run: the initial networks it reads (the SMPs by default) and the ones
+it publishes in ``final/`` and ``best/`` for the ``selfplay`` policy kind."""
 
 from __future__ import annotations
 

@@ -32,6 +32,7 @@ from learners.selfplay.folder import CHECKPOINT_KIND, initial_networks, publish
 from learners.selfplay.oracle import Tables, measure, unmasked_exploitability
 from learners.selfplay.update import AnchorStates, update
 from pe_game.analysis.exploit import Exploitability
+from pe_game.atomic import write_json_atomic
 from pe_game.game import Game
 from pe_game.maps import load_map
 from pe_game.policies.base import AGENTS, N_ACTIONS
@@ -98,25 +99,26 @@ class _Run:
         return f"min-max self-play, {self.sol.grid.map.name} res {self.cfg.res} (H = {self.cfg.horizon})"
 
     def save(self) -> None:
-        """Training state, curve and the player files: ``final/`` always, ``best/`` per player
-        whose least exploitable iteration is this one."""
+        """The player files (``final/`` always, ``best/`` for each player whose least exploitable
+        iteration is this one), the curve, then the training state: a run resumed after a crash
+        in between repeats this iteration and writes them all again."""
         if self.folder is None:
             return
+        row = self.curve[-1]
+        k = row["iteration"]
+        publish(self.folder.path / "final", self.cfg, self.sol, self.nets, k, row, self.init)
+        best = tuple(a for a in AGENTS if self.best[a]["iteration"] == k)
+        if best:
+            publish(self.folder.path / "best", self.cfg, self.sol, self.nets, k, row, self.init, best)
+        self.folder.write_curve(self.curve, CURVE_FIELDS, self.title, CURVE_SERIES, "seconds",
+                                "mean gap (time steps)", CURVE_STYLES)
         tensors, groups = {}, {}
         for a in AGENTS:
             tensors.update(module_tensors(f"net/{a}", self.nets[a]))
             t, groups[a] = optimizer_state(f"opt/{a}", self.opts[a])
             tensors.update(t)
-        k = self.curve[-1]["iteration"]
         self.folder.save_state(tensors, {"iteration": k, "seconds": self.seconds, "curve": self.curve,
                                          "best": self.best, "baseline": self.baseline, "optimizers": groups})
-        self.folder.write_curve(self.curve, CURVE_FIELDS, self.title, CURVE_SERIES, "seconds",
-                                "mean gap (time steps)", CURVE_STYLES)
-        row = self.curve[-1]
-        publish(self.folder.path / "final", self.cfg, self.sol, self.nets, k, row, self.init)
-        best = tuple(a for a in AGENTS if self.best[a]["iteration"] == k)
-        if best:
-            publish(self.folder.path / "best", self.cfg, self.sol, self.nets, k, row, self.init, best)
 
     def restore(self) -> None:
         """Load the saved training state into the networks and optimisers."""
@@ -249,8 +251,6 @@ def train(
         result = SelfPlayResult(run.curve, run.nets, run.best, run.seconds, out_dir, interrupted, run.baseline)
         result.summary = summarize(cfg, run.sol, result)
         if run.folder is not None:
-            from pe_game.atomic import write_json_atomic
-
             write_json_atomic(run.folder.path / "summary.json", result.summary)
         return result
     finally:
