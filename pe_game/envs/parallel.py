@@ -387,10 +387,10 @@ class TrackingEnv(ParallelEnv):
 
     def _observations(self) -> dict:
         obs = np.concatenate([self._e[0], self._p[0]]).astype(np.float32)
-        if self._phase == Phase.EVADER:
-            mask_e, mask_p = self._mask, self._idle_masks[PURSUER].copy()
+        if self._phase == Phase.EVADER:  # copies: a caller who edits a mask changes no state
+            mask_e, mask_p = self._mask.copy(), self._idle_masks[PURSUER].copy()
         else:
-            mask_e, mask_p = self._idle_masks[EVADER].copy(), self._mask
+            mask_e, mask_p = self._idle_masks[EVADER].copy(), self._mask.copy()
         return {
             EVADER: {"observation": obs, "action_mask": mask_e},
             PURSUER: {"observation": obs.copy(), "action_mask": mask_p},

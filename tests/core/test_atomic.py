@@ -25,3 +25,18 @@ def test_failure_keeps_the_old_file_and_no_temporary(tmp_path):
             raise RuntimeError("half-way")
     assert path.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+
+
+def test_written_files_get_the_mode_the_umask_gives(tmp_path):
+    import os
+
+    from pe_game.atomic import write_text_atomic
+
+    old = os.umask(0o022)
+    try:
+        path = write_text_atomic(tmp_path / "a.txt", "x")
+        assert (path.stat().st_mode & 0o777) == 0o644
+        os.umask(0o077)
+        assert (write_text_atomic(tmp_path / "b.txt", "x").stat().st_mode & 0o777) == 0o600
+    finally:
+        os.umask(old)

@@ -416,3 +416,16 @@ def test_env_benchmark_smoke():
     assert 0 < bat["batched_cpu_share"] <= 1.05
     ren = bench_render(0.2)
     assert ren["render_fps"] > 0 and ren["render_shape"] == [628, 600, 3]
+
+
+def test_editing_a_returned_mask_changes_nothing_in_the_env():
+    env = TrackingEnv(map="env1")
+    obs, _ = env.reset(seed=0, options={"state": [0.5, 0.5, 0.5, 9.5]})
+    before = obs[EVADER]["action_mask"].copy()
+    assert before.tolist() == [1, 0, 0, 1]  # right and down from the corner
+    obs[EVADER]["action_mask"][:] = 0
+    obs[PURSUER]["action_mask"][:] = 0
+    # what the env would hand out next (e.g. to the AEC view) is untouched
+    assert env._observations()[EVADER]["action_mask"].tolist() == before.tolist()
+    obs, _, _, _, infos = env.step({EVADER: 0, PURSUER: 0})  # right: legal whatever we wrote
+    assert not infos[EVADER]["illegal"] and env.positions.tolist()[:2] == [0.5, 1.5]
