@@ -109,6 +109,21 @@ def store(solution) -> Path:  # a pe_game.solver.Solution
     return path
 
 
+def store_or_warn(solution) -> Path | None:
+    """:func:`store`, or a :class:`CacheWarning` naming ``PE_GAME_CACHE`` when the cache folder
+    cannot be written (the table is still returned to the caller, just not kept)."""
+    try:
+        return store(solution)
+    except OSError as exc:
+        warnings.warn(
+            f"cannot write the table cache {cache_dir()} ({exc.strerror or exc}); going on without caching "
+            "(set PE_GAME_CACHE to a writable folder)",
+            CacheWarning,
+            stacklevel=3,
+        )
+        return None
+
+
 def atomic_savez(path: Path, compressed: bool = False, **arrays) -> None:
     """``np.savez`` to ``path`` through a temporary file in the same folder, then rename."""
     with atomic_file(path, "wb") as fh:

@@ -267,5 +267,5 @@ def solve(
     E = escape_table(vt.visible, grid, pursuer_replies(grid, pursuer_stay), progress)
     solution = Solution(grid, rule, pursuer_stay, vt.visible, E, vt.seconds, time.perf_counter() - t0)
     if cache:
-        table_cache.store(solution)
+        table_cache.store_or_warn(solution)
     return solution

@@ -54,3 +54,16 @@ def test_bench_solver_quick(capsys):
     rows = {(r["map"], r["res"]): r for r in result["rows"]}
     assert rows[("env1", 2)]["literal_s"] > rows[("env1", 2)]["solve_s"]
     assert rows[("env1", 1)]["thesis_s"] == 0.17
+
+
+def test_a_closed_pipe_is_not_an_error():
+    """``pe-game maps --json | head -c 1``: the reader leaves early; exit 0, nothing on stderr."""
+    import subprocess
+    import sys
+
+    code = "import sys; from pe_game.cli import main; sys.exit(main(['maps', '--json']))"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.read(1)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0 and "Error" not in err and "error" not in err, err

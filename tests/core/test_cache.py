@@ -65,3 +65,17 @@ def test_tampered_values_are_rebuilt(private_cache):
 def test_no_cache_leaves_no_file(private_cache):
     solve("env2", 1, cache=False)
     assert not list(private_cache.glob("*.npz"))
+
+
+def test_an_unwritable_cache_warns_names_the_variable_and_still_solves(tmp_path, monkeypatch):
+    import os
+
+    from pe_game.cache import CacheWarning
+    from pe_game.solver import solve
+
+    blocked = tmp_path / "ro"
+    blocked.write_text("a file where the cache folder should be")
+    monkeypatch.setenv("PE_GAME_CACHE", str(blocked))
+    with pytest.warns(CacheWarning, match="going on without caching .set PE_GAME_CACHE"):
+        sol = solve("env1", 1)
+    assert sol.grid.n == 45 and not os.path.isdir(blocked)
