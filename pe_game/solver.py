@@ -33,6 +33,7 @@ import numpy as np
 
 from pe_game import cache as table_cache
 from pe_game.grid import Grid
+from pe_game.limits import check_memory
 from pe_game.maps import GameMap
 from pe_game.visibility import check_rule, visibility_table
 
@@ -241,6 +242,14 @@ class Solution:
         }
 
 
+def solve_bytes(grid: Grid) -> int:
+    """Estimated peak bytes of :func:`solve` on ``grid`` from scratch: the level sweeps hold about
+    a dozen boolean and integer arrays of ``n x H x W`` (free cells times the subcell grid) and
+    the visibility table ``n x n``; measured peaks were at most 2/3 of this (env1-env3, res 2-4)."""
+    h, w = grid.shape
+    return 40 * grid.n * h * w + 10 * grid.n * grid.n
+
+
 def solve(
     game_map: GameMap | str | Grid,
     res: int = 1,
@@ -262,6 +271,11 @@ def solve(
             return Solution(
                 grid, rule, pursuer_stay, hit.visible, E, hit.visibility_seconds, hit.solve_seconds, True
             )
+    check_memory(
+        solve_bytes(grid),
+        f"solving {grid.map.name} at res {grid.res} ({grid.n} free subcells)",
+        "use a lower resolution or a smaller map",
+    )
     vt = visibility_table(grid, rule)
     t0 = time.perf_counter()
     E = escape_table(vt.visible, grid, pursuer_replies(grid, pursuer_stay), progress)

@@ -55,12 +55,12 @@ from pathlib import Path
 
 import numpy as np
 
+from pe_game.limits import MAX_GAMES, MAX_HORIZON
 from pe_game.maps import GameMap, MapError, check_name, load_map, name_from_stem
 from pe_game.policies.base import AGENTS, PolicyContext
 
 INITIAL_MODES = ("visible-cells", "perturbed", "distance", "list", "file")
 DEFAULT_HORIZON = 200
-MAX_GAMES = 10_000_000
 
 
 class ScenarioError(ValueError):
@@ -236,8 +236,8 @@ def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
     if games != "thesis" and (not isinstance(games, int) or isinstance(games, bool) or not 1 <= games <= MAX_GAMES):
         fail("games", games, f"must be an integer between 1 and {MAX_GAMES}, or \"thesis\" (eq. 4.1)")
     horizon = data.get("horizon", DEFAULT_HORIZON)
-    if not isinstance(horizon, int) or isinstance(horizon, bool) or horizon <= 0:
-        fail("horizon", horizon, "must be a positive integer (time steps)")
+    if not isinstance(horizon, int) or isinstance(horizon, bool) or not 1 <= horizon <= MAX_HORIZON:
+        fail("horizon", horizon, f"must be an integer between 1 and {MAX_HORIZON} (time steps)")
     seed = data.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         fail("seed", seed, "must be a non-negative integer")

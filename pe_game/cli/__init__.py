@@ -17,7 +17,7 @@ import os
 import sys
 from importlib.metadata import entry_points
 
-from pe_game import __version__
+from pe_game import __version__, limits
 
 COMMAND_MODULES = [
     "pe_game.cli.solve",
@@ -74,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         if not getattr(args, "func", None):
             parser.print_help()
             return 2
+        if getattr(args, "max_memory", None):
+            limits.set_memory_limit(limits.parse_bytes(args.max_memory, "--max-memory"))
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("pe-game: interrupted", file=sys.stderr)
@@ -87,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"pe-game: error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        limits.set_memory_limit(None)
 
 
 if __name__ == "__main__":

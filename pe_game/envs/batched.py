@@ -47,6 +47,7 @@ from torchrl.envs import EnvBase
 from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, check_int, make_game
 from pe_game.game import Game
 from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS
+from pe_game.limits import MAX_HORIZON, check_count
 from pe_game.maps import GameMap
 from pe_game.states import check_states, draw_states
 
@@ -83,7 +84,7 @@ class BatchedTrackingEnv(EnvBase):
         n = check_int(num_envs, "num_envs")
         super().__init__(batch_size=torch.Size([n]), device=device)
         self.game = make_game(map, res, rule, pursuer_stay)
-        self.horizon = check_int(horizon, "horizon")
+        self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
         if reset_options is not None and not isinstance(reset_options, Mapping):
             raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
         self.reset_options = dict(reset_options or {})

@@ -19,6 +19,7 @@ from pettingzoo import ParallelEnv
 
 from pe_game.game import Game
 from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS
+from pe_game.limits import MAX_HORIZON, check_count
 from pe_game.maps import GameMap
 from pe_game.states import draw_states
 
@@ -202,7 +203,7 @@ class TrackingEnv(ParallelEnv):
         render_size: int = 600,
     ):
         self.game = make_game(map, res, rule, pursuer_stay)
-        self.horizon = check_int(horizon, "horizon")
+        self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
         self.max_cycles = None if max_cycles is None else check_int(max_cycles, "max_cycles")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
