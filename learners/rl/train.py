@@ -1,0 +1,461 @@
+"""The training loop of Algorithms 3 (RMP), 4 (IRMP) and 5 (MRMP), thesis 5.1.
+
+Each update draws a batch of start states, plays it with the behaviour rule
+(:class:`~learners.rl.episodes.Behaviour`: with probability ``eps`` a uniformly random legal move
+for 3 and 4, the SMP pursuer's move for 5, else a sample of the training policy ``pi``), and
+takes one Adam step (learning rate ``alpha``; the thesis names no optimiser) on the loss
+``-sum_k log pi(a_k|s_k) G_k`` summed over an episode's steps and averaged over the batch's
+episodes, ``G_k`` the discounted Monte-Carlo return. ``eps = eps_min + (eps_max - eps_min)
+exp(-decay t)`` with ``t`` the 0-based episode index (each episode of a batch has its own
+``t``). Algorithm 4 starts from the SMP pursuer's weights; Algorithm 5's master is the frozen
+SMP pursuer (argmax over its five outputs, as the ``smp`` policy kind plays it; no importance
+correction). After every update the greedy training policy (argmax of the masked logits) plays
+the test states; a strictly better mean time in view copies its weights into the returned
+policy (ties keep the earlier weights).
+
+Decisions where the thesis is silent:
+
+* The best test reward starts at ``-inf`` (the thesis: 0), so the returned weights always carry
+  a measured test reward; this differs from the thesis only if every evaluation scores 0.
+* Batches of the hand-picked and generalized set-ups are random subsets of the training states
+  (thesis 5.2.1: "choosing, randomly again, a subset"), drawn without replacement; a batch
+  larger than the set is an error.
+* Random numbers come from one seeded ``numpy`` generator (sampling, exploration, PPO
+  minibatches) and seeded torch forks (weight init), so a seed fixes the whole curve and a
+  resumed run continues it exactly.
+
+Beyond the thesis (:class:`~learners.rl.config.RLConfig`): the variants ``entropy`` (an entropy
+bonus) and ``ppo`` (:mod:`learners.rl.ppo`), ``select_states`` extra random states that join the
+test states in choosing the best weights (the thesis' 6 or 7 test states are a coarse,
+early-saturating criterion), the input transform ``relative``, and every hyperparameter
+(``eps_max = eps_min = 0`` trains on-policy).
+
+A run folder (:class:`learners.runs.RunFolder`) holds ``run.json`` (identity), ``curve.csv`` and
+``curve.png`` (one row per update; thesis Figs. 5.3-5.13), ``best.safetensors`` (best weights +
+metadata, rewritten whenever the test reward improves), ``state.safetensors`` (the training
+state to resume from) and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from learners.config import config_to_dict
+from learners.nets import NetPolicy, ThesisMLP, game_fields, load_checkpoint, save_checkpoint
+from learners.rl.config import RLConfig, hyperparameters, resolved, task_for, validate_config
+from learners.rl.episodes import (
+    ALGORITHMS,
+    Behaviour,
+    LoopEpisodes,
+    Rollout,
+    collect,
+    discounted_returns,
+    epsilon,
+    evaluate_greedy,
+    make_actor,
+    policy_dist,
+    reinforce_loss,
+)
+from learners.rl.ppo import make_ppo_loss, ppo_update
+from learners.rl.task import Hyperparameters, RLConfigError, RLTask, evaluation_states, load_rl_config
+from learners.runs import (
+    RunDirError,
+    RunFolder,
+    StopFlag,
+    load_optimizer,
+    module_tensors,
+    optimizer_state,
+    rng_state,
+    set_rng_state,
+)
+from pe_game import thesis
+from pe_game.atomic import write_text_atomic
+from pe_game.grid import N_PURSUER_ACTIONS
+
+CHECKPOINT_KIND = "pe-game/rl-pursuer"
+#: Observation encoding and action encoding written into every checkpoint.
+ENCODING = {
+    "observation": "[e'_y, e'_x, p_y, p_x] float32 unit coordinates (evader already moved)",
+    "actions": "pursuer: 0 stay, 1 right, 2 up, 3 left, 4 down",
+    "greedy": "argmax of the logits over the legal moves (lowest index on ties)",
+}
+#: Seed offset of the extra selection states (``RLConfig.select_states``) from the evaluation seed.
+SELECT_SEED_OFFSET = 7919
+CURVE_FIELDS = ["update", "episodes", "epsilon", "batch_reward", "batch_reward_ma10", "test_reward",
+                "best_test_reward", "loss", "other_fraction", "seconds"]
+
+
+@dataclass
+class TrainResult:
+    """Outcome of :func:`train`. ``net`` holds the best weights (the RMP / IRMP / MRMP)."""
+
+    net: torch.nn.Module
+    best_test: float
+    best_update: int
+    curve: list[dict]
+    seconds: float
+    interrupted: bool = False
+    out_dir: Path | None = None
+
+
+@dataclass
+class Learner:
+    """The trained networks (policy, and the critic of the ``ppo`` variant) and their optimiser."""
+
+    net: torch.nn.Module
+    actor: object
+    critic: torch.nn.Module | None
+    ppo_loss: object | None
+    params: list
+    opt: torch.optim.Optimizer
+
+
+# -- set-up -----------------------------------------------------------------------------------------
+
+
+def default_smp_path(task: RLTask) -> Path:
+    """Where ``pe-game train smp`` writes the pursuer SMP of the task's map and resolution."""
+    return Path("runs") / "smp" / task.game.map.name / f"res{task.res}" / "pursuer.safetensors"
+
+
+def pursuer_fields(task: RLTask) -> dict:
+    """Checkpoint fields that must match the game the task's pursuer plays."""
+    return game_fields(task.game.map, task.res, task.game.rule, task.game.pursuer_stay, agent="pursuer")
+
+
+def load_smp(path: str | Path, task: RLTask) -> tuple[torch.nn.Module, dict]:
+    """The SMP pursuer network of ``path``, checked against the task's map and resolution."""
+    p = Path(path)
+    if not p.exists():
+        raise RLConfigError(
+            f"SMP checkpoint {p} not found: train it with 'pe-game train smp {task.game.map.name} --agent pursuer "
+            f"--res {task.res}' or pass --smp PATH"
+        )
+    return load_checkpoint(p, expect=pursuer_fields(task))
+
+
+def _fresh_net(cfg: RLConfig, task: RLTask, n_out: int, seed: int) -> ThesisMLP:
+    extent = (float(task.game.map.height), float(task.game.map.width)) if cfg.inputs != "raw" else (1.0, 1.0)
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        return ThesisMLP(n_out, hidden=cfg.hidden, depth=cfg.depth, inputs=cfg.inputs, extent=extent)
+
+
+def build_learner(cfg: RLConfig, task: RLTask, hp: Hyperparameters, smp_net: torch.nn.Module | None) -> Learner:
+    """The policy network (a copy of the SMP for Algorithm 4, else seeded with ``seed``), the
+    critic of the ``ppo`` variant (seeded with ``seed + 1``) and Adam over both."""
+    if cfg.algo == "irmp":
+        net = copy.deepcopy(smp_net).train()
+    else:
+        net = _fresh_net(cfg, task, N_PURSUER_ACTIONS, cfg.seed)
+    actor = make_actor(net)
+    params = list(net.parameters())
+    critic = ppo_loss = None
+    if "ppo" in cfg.variants:
+        critic = _fresh_net(cfg, task, 1, cfg.seed + 1)
+        ppo_loss = make_ppo_loss(actor, critic, cfg)
+        params += list(critic.parameters())
+    return Learner(net, actor, critic, ppo_loss, params, torch.optim.Adam(params, lr=hp.alpha))
+
+
+def selection_states(cfg: RLConfig, task: RLTask) -> np.ndarray:
+    """The states that select the best weights: the set-up's test states plus ``select_states``."""
+    test_states = task.test_states_for(cfg.states)
+    if not cfg.select_states:
+        return test_states
+    extra = evaluation_states(task, n=cfg.select_states, seed=SELECT_SEED_OFFSET + task.evaluation_seed,
+                              positions=cfg.select_positions)
+    return np.concatenate([test_states, extra])
+
+
+def run_identity(task: RLTask, cfg: RLConfig, smp_meta: dict | None) -> dict:
+    """What makes two runs the same run (compared before writing into a run folder)."""
+    return {
+        "task": {
+            "name": task.name, "map_digest": task.map_digest, "res": task.res, "cap": task.cap,
+            "loop": task.loop, "s0": task.s0.tolist(), "test_states": task.test_states.tolist(),
+            "handpicked_states": task.handpicked_states.tolist(),
+            "generalized": [task.generalized_count, task.generalized_positions, task.generalized_seed],
+        },
+        "settings": config_to_dict(replace(cfg, smp=None)),
+        "smp_sha256": None if smp_meta is None else smp_meta.get("sha256"),
+    }
+
+
+# -- one update ------------------------------------------------------------------------------------
+
+
+def reinforce_update(learner: Learner, roll: Rollout, gamma: float, cfg: RLConfig) -> float:
+    """One Adam step on the thesis loss (plus the entropy bonus of the ``entropy`` variant)."""
+    G = discounted_returns(roll.reward, gamma)
+    v = roll.valid
+    dist = policy_dist(learner.actor, roll.obs[v], roll.mask[v])
+    lp = torch.zeros(v.shape).masked_scatter(v, dist.log_prob(roll.action[v]))
+    loss = reinforce_loss(lp, G, v)
+    if "entropy" in cfg.variants:
+        loss = loss - cfg.entropy_coef * dist.entropy().mean()
+    learner.opt.zero_grad()
+    loss.backward()
+    learner.opt.step()
+    return float(loss.detach())
+
+
+def update(learner: Learner, roll: Rollout, hp: Hyperparameters, cfg: RLConfig, rng: np.random.Generator) -> float:
+    """The batch's update (REINFORCE, or PPO for the ``ppo`` variant); its loss (0 if no step was taken)."""
+    if not roll.valid.any():
+        return 0.0
+    if learner.ppo_loss is not None:
+        return ppo_update(learner.ppo_loss, learner.opt, learner.params, roll, learner.critic, cfg, hp.gamma, rng)
+    return reinforce_update(learner, roll, hp.gamma, cfg)
+
+
+def curve_row(rows: list[dict], u: int, episodes: int, eps: float, roll: Rollout, test: float, best: float,
+              loss: float, elapsed: float) -> dict:
+    """One ``curve.csv`` row (:data:`CURVE_FIELDS`)."""
+    batch_reward = float(roll.in_view.mean())
+    recent = [r["batch_reward"] for r in rows[-9:]] + [batch_reward]
+    other = float(roll.other[roll.valid].float().mean()) if roll.valid.any() else 0.0
+    return {"update": u, "episodes": episodes, "epsilon": round(eps, 6), "batch_reward": batch_reward,
+            "batch_reward_ma10": float(np.mean(recent)), "test_reward": test, "best_test_reward": best,
+            "loss": loss, "other_fraction": other, "seconds": round(elapsed, 3)}
+
+
+# -- the run folder --------------------------------------------------------------------------------
+
+
+@dataclass
+class Progress:
+    """What a run has reached: curve rows, best weights, the next update, the training seconds."""
+
+    rows: list
+    best_state: dict
+    best: float = -math.inf
+    best_update: int = -1
+    start: int = 0
+    elapsed: float = 0.0
+
+
+def _prefixed(tensors: dict, prefix: str) -> dict:
+    return {k[len(prefix) + 1:]: v for k, v in tensors.items() if k.startswith(prefix + ".")}
+
+
+def save_state(folder: RunFolder, learner: Learner, prog: Progress, rng: np.random.Generator, upto: int) -> None:
+    """Write the training state (weights, optimiser, best weights, curve, random state)."""
+    tensors = module_tensors("net", learner.net) | {f"best.{k}": v for k, v in prog.best_state.items()}
+    if learner.critic is not None:
+        tensors |= module_tensors("critic", learner.critic)
+    opt_tensors, opt_json = optimizer_state("opt", learner.opt)
+    state = {"rows": prog.rows, "best": None if prog.best == -math.inf else prog.best,
+             "best_update": prog.best_update, "update": upto, "elapsed": prog.elapsed,
+             "rng": rng_state(rng), "opt": opt_json}
+    folder.save_state(tensors | opt_tensors, state)
+
+
+def load_state(folder: RunFolder, learner: Learner, rng: np.random.Generator) -> Progress:
+    """The inverse of :func:`save_state`: restores the learner and the generator in place."""
+    tensors, state = folder.load_state()
+    learner.net.load_state_dict(_prefixed(tensors, "net"))
+    if learner.critic is not None:
+        learner.critic.load_state_dict(_prefixed(tensors, "critic"))
+    load_optimizer(learner.opt, "opt", tensors, state["opt"])
+    set_rng_state(rng, state["rng"])
+    best = -math.inf if state["best"] is None else float(state["best"])
+    return Progress([dict(r) for r in state["rows"]], _prefixed(tensors, "best"), best, int(state["best_update"]),
+                    int(state["update"]), float(state["elapsed"]))
+
+
+def open_run(out: Path, identity: dict, resume: bool, overwrite: bool) -> tuple[RunFolder, bool]:
+    """Claim the run folder; True when there is a saved state to resume from."""
+    if resume and not overwrite and (out / "resume.pt").exists():
+        raise RunDirError(f"{out}: resume.pt was written by an older pe-game; start again with --overwrite")
+    folder = RunFolder(out, "rl")
+    return folder, folder.claim(identity, resume=resume, overwrite=overwrite)
+
+
+def save_best(folder: RunFolder, task: RLTask, cfg: RLConfig, learner: Learner, prog: Progress, batch: int,
+              smp_meta: dict | None) -> None:
+    """``best.safetensors``: the best weights with the game, encoding and run metadata."""
+    snap = copy.deepcopy(learner.net)
+    snap.load_state_dict(prog.best_state)
+    meta = {
+        "kind": CHECKPOINT_KIND, "map": task.game.map.name, **pursuer_fields(task),
+        "rl_encoding": ENCODING, "architecture": snap.architecture(), "algo": cfg.algo,
+        "settings": config_to_dict(cfg), "task": {"name": task.name, "cap": task.cap, "loop": task.loop},
+        "best_test_reward": prog.best, "best_update": prog.best_update,
+        "episodes_seen": (prog.best_update + 1) * batch, "smp": smp_meta,
+    }
+    save_checkpoint(folder.path / "best.safetensors", snap, meta)
+
+
+def curve_title(task: RLTask, cfg: RLConfig) -> str:
+    """``env1: Algorithm 3 (RMP), generalized states[ + variants]`` for the training plot."""
+    number = {"rmp": 3, "irmp": 4, "mrmp": 5}[cfg.algo]
+    extra = cfg.label.split("+", 1)[1].replace("+", ", ") if "+" in cfg.label else ""
+    return f"{task.name}: Algorithm {number} ({cfg.algo.upper()}), {cfg.states} states" + (f" + {extra}" if extra else "")
+
+
+def finish_run(folder: RunFolder, task: RLTask, cfg: RLConfig, prog: Progress, interrupted: bool) -> None:
+    """``curve.csv`` / ``curve.png`` and, for a finished run, ``summary.json``."""
+    if prog.rows:
+        folder.write_curve(prog.rows, CURVE_FIELDS, curve_title(task, cfg),
+                           {"batch_reward": "batch mean reward", "batch_reward_ma10": "10-update moving average",
+                            "test_reward": "greedy test reward"}, "episodes")
+    if interrupted:
+        return
+    hours = thesis.rl(task.name).get("training_hours", {}).get(cfg.states, {}).get(cfg.algo)
+    summary = {"task": task.name, "label": cfg.label, "algo": cfg.algo, "states": cfg.states,
+               "settings": config_to_dict(cfg), "best_test_reward": prog.best, "best_update": prog.best_update,
+               "updates": len(prog.rows), "episodes": prog.rows[-1]["episodes"] if prog.rows else 0,
+               "training_seconds": round(prog.elapsed, 2), "thesis_training_hours": hours, "torch_threads": 1}
+    write_text_atomic(folder.path / "summary.json", json.dumps(summary, indent=1))
+
+
+def progress_bar(enabled: bool, hp: Hyperparameters, start_episodes: int, desc: str):
+    """A tqdm bar over the training episodes, or None."""
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=hp.episodes, initial=min(start_episodes, hp.episodes), unit="ep", desc=desc, dynamic_ncols=True)
+
+
+# -- the loop --------------------------------------------------------------------------------------
+
+
+def train(
+    task: RLTask,
+    cfg: RLConfig,
+    out_dir: str | Path | None = None,
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool = True,
+    smp_net: torch.nn.Module | None = None,
+    stop_after: int | None = None,
+    save_every_s: float = 30.0,
+) -> TrainResult:
+    """Run Algorithm 3, 4 or 5 (``cfg.algo``) on ``task``; see the module docstring.
+
+    ``out_dir`` None trains in memory only; ``resume`` / ``overwrite`` continue / replace the run
+    it holds. ``smp_net`` is the SMP pursuer (else loaded from ``cfg.smp`` or its default path
+    when needed); ``stop_after`` behaves as if interrupted after this many updates in this call;
+    the training state is saved every ``save_every_s`` seconds, at the end and on Ctrl-C.
+    Returns the best network (by greedy test reward), its reward and update, the curve rows
+    (:data:`CURVE_FIELDS`) and the training seconds (summed over resumed sessions).
+    """
+    # -- configuration, task, SMP, states
+    task = task_for(validate_config(cfg), task)
+    hp = hyperparameters(cfg, task)
+    cfg = resolved(cfg, task)
+    smp_meta = None
+    if cfg.needs_smp and smp_net is None:
+        smp_net, smp_meta = load_smp(cfg.smp or default_smp_path(task), task)
+    master = NetPolicy(smp_net, "pursuer", "SMP-pursuer", masked=False) if cfg.algo == "mrmp" else None
+    train_states = task.training_states(cfg.states)
+    test_states = selection_states(cfg, task)
+    B = hp.batch_size
+    if cfg.states != "fixed" and B > len(train_states):
+        raise RLConfigError(f"batch_size {B} is larger than the {len(train_states)} {cfg.states} training states, "
+                            "and batches are drawn without replacement: lower hyper.batch_size")
+    n_updates = math.ceil(hp.episodes / B)
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        # -- networks, optimiser, random stream; the run folder and its saved state
+        learner = build_learner(cfg, task, hp, smp_net)
+        rng = np.random.default_rng(cfg.seed)
+        env = LoopEpisodes(task)
+        prog = Progress([], copy.deepcopy(learner.net.state_dict()))
+        folder = None
+        if out_dir is not None:
+            folder, has_state = open_run(Path(out_dir), run_identity(task, cfg, smp_meta), resume, overwrite)
+            if has_state:
+                prog = load_state(folder, learner, rng)
+        bar = progress_bar(progress, hp, prog.start * B, f"{task.name} {cfg.label}")
+        interrupted, last_save, u = False, time.perf_counter(), prog.start
+        with StopFlag() as flag:
+            for u in range(prog.start, n_updates):
+                # -- a batch of episodes under the behaviour rule, then the update
+                t_upd = time.perf_counter()
+                t0 = u * B
+                nb = min(B, hp.episodes - t0)
+                idx = np.zeros(nb, np.int64) if cfg.states == "fixed" else rng.choice(len(train_states), nb, replace=False)
+                eps = epsilon(t0 + np.arange(nb), hp)
+                learner.net.train()
+                roll = collect(env, train_states[idx], Behaviour(cfg.algo, learner.actor, eps, rng, master))
+                loss = update(learner, roll, hp, cfg, rng)
+                # -- greedy test; a strictly better reward keeps these weights
+                learner.net.eval()
+                test = float(evaluate_greedy(task, learner.net, test_states).mean())
+                if test > prog.best:
+                    prog.best, prog.best_update = test, u
+                    prog.best_state = copy.deepcopy(learner.net.state_dict())
+                    if folder is not None:
+                        save_best(folder, task, cfg, learner, prog, B, smp_meta)
+                prog.elapsed += time.perf_counter() - t_upd
+                prog.rows.append(curve_row(prog.rows, u, t0 + nb, float(eps[-1]), roll, test, prog.best, loss,
+                                           prog.elapsed))
+                if bar is not None:
+                    bar.update(nb)
+                    bar.set_postfix(eps=f"{eps[-1]:.3f}", test=f"{test:.1f}", best=f"{prog.best:.1f}", refresh=False)
+                # -- stop on Ctrl-C (or stop_after); save the state now and then
+                if flag.stop or (stop_after is not None and u + 1 - prog.start >= stop_after and u + 1 < n_updates):
+                    interrupted = True
+                    break
+                if folder is not None and time.perf_counter() - last_save > save_every_s:
+                    save_state(folder, learner, prog, rng, u + 1)
+                    last_save = time.perf_counter()
+        if bar is not None:
+            bar.close()
+        # -- the state (training weights), then the best weights into the returned net
+        if folder is not None:
+            save_state(folder, learner, prog, rng, u + 1 if prog.rows and prog.rows[-1]["update"] == u else prog.start)
+            finish_run(folder, task, cfg, prog, interrupted)
+        learner.net.load_state_dict(prog.best_state)
+        learner.net.eval()
+        return TrainResult(learner.net, prog.best, prog.best_update, prog.rows, prog.elapsed, interrupted,
+                           None if folder is None else folder.path)
+    finally:
+        torch.set_num_threads(old_threads)
+
+
+def bench(args) -> dict:
+    """``pe-game bench rl``: training time of Algorithms 3, 4, 5 with the task files' hyperparameters.
+
+    Full: env1 and env3, generalized states. Quick (``args.quick``): 120 env1 episodes per
+    algorithm (a smoke test). Algorithms 4 and 5 use a freshly initialised network in place of
+    the SMP when no SMP checkpoint exists (same cost). Times are wall seconds, one torch thread.
+    """
+    quick = bool(getattr(args, "quick", False))
+    out: dict = {"quick": quick, "rows": [], "note": "wall seconds, one torch thread, shared CPU"}
+    for name in ["env1"] if quick else ["env1", "env3"]:
+        task = load_rl_config(name)
+        episodes = 120 if quick else task.hyperparameters.episodes
+        smp_path = default_smp_path(task)
+        if smp_path.exists():
+            smp_net, smp_source = load_smp(smp_path, task)[0], str(smp_path)
+        else:
+            with torch.random.fork_rng():
+                torch.manual_seed(0)
+                smp_net = ThesisMLP(N_PURSUER_ACTIONS)
+            smp_source = "fresh ThesisMLP (no SMP checkpoint found)"
+        for algo in ALGORITHMS:
+            cfg = RLConfig(algo=algo, hyper=replace(RLConfig().hyper, episodes=episodes))
+            res = train(task, cfg, None, progress=False, smp_net=smp_net)
+            hours = thesis.rl(name).get("training_hours", {}).get("generalized", {}).get(algo)
+            out["rows"].append({
+                "task": name, "algo": algo, "episodes": episodes, "batch_size": task.hyperparameters.batch_size,
+                "seconds": round(res.seconds, 2), "episodes_per_s": round(episodes / res.seconds, 1),
+                "best_test_reward": res.best_test, "thesis_hours": hours,
+                "speedup_vs_thesis": None if hours is None or quick else round(hours * 3600 / res.seconds, 1),
+                "smp": smp_source,
+            })
+    return out
