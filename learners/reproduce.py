@@ -54,7 +54,7 @@ class Budget:
     smp_thesis_optimizer: bool = False  # each network's optimiser from thesis Table 4.5 / C.1
     rl_episodes: dict = field(default_factory=dict)  # map -> episodes (None = thesis)
     rl_maps: tuple[str, ...] = RL_MAPS
-    rl_best_variant: bool = False  # also train and evaluate our best variant (learners.reinforce)
+    rl_best_variant: bool = False  # also train and evaluate our best variant (the rl preset 'best')
     #: training seeds of the thesis algorithms (seed 0 is step ``rl/MAP/ALGO``, others ``.../sSEED``);
     #: with more than one, the report adds the mean and range over seeds next to the thesis' single run
     rl_seeds: tuple[int, ...] = (0,)
@@ -229,37 +229,38 @@ def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint
             preset: str = "thesis") -> dict:
     """One pursuer-RL algorithm on the thesis task (generalized states), then the thesis'
     complementary evaluation of SMP / this policy / DMP / the exact ceiling. ``preset="best"``
-    trains our best variant (:data:`learners.reinforce.BEST_VARIANT`) instead."""
-    from dataclasses import replace
-
+    trains our best variant (the ``best`` preset of ``learners/presets/rl.toml``) instead."""
     import torch
 
-    from learners.reinforce import Settings, best_variant_settings, train
-    from learners.rl_config import load_rl_config
-    from learners.rl_eval import evaluate, evaluation_states, pursuer_from_checkpoint
+    from learners.rl.cli import preset_config
+    from learners.rl.config import HyperOverrides, RLConfig
+    from learners.rl.evaluate import evaluate, pursuer_from_checkpoint
+    from learners.rl.task import evaluation_states, load_rl_config
+    from learners.rl.train import train
+    from pe_game import thesis
 
     torch.set_num_threads(1)
     task = load_rl_config(map)
     if preset == "best":
-        settings = best_variant_settings(task, seed)
-        name = "best"
+        cfg, name = preset_config("best", seed=seed), "best"
     else:
-        hyper = task.hyperparameters if episodes is None else replace(task.hyperparameters, episodes=episodes)
-        settings = Settings(algo=algo, states="generalized", hyper=hyper, seed=seed, smp=smp_checkpoint)
+        cfg = RLConfig(algo=algo, states="generalized", seed=seed, smp=smp_checkpoint,
+                       hyper=HyperOverrides(episodes=episodes))
         name = algo.upper()
-    result = train(task, settings, out / "run", overwrite=True, progress=False)
+    result = train(task, cfg, out / "run", overwrite=True, progress=False)
+    hyper = result.config.hyper
     best = out / "run" / "best.safetensors"
     pursuers = {"SMP": pursuer_from_checkpoint(task, smp_checkpoint, "smp"),
                 name: pursuer_from_checkpoint(task, best, "rl", name)}
     states = evaluation_states(task, positions="continuous")
     scores = evaluate(task, pursuers, states)
     means = {k: float(v.mean()) for k, v in scores.items()}
-    hyper = settings.hyper
-    return {"map": map, "algo": algo, "name": name, "seed": seed, "label": settings.label, "episodes": hyper.episodes,
+    numbers = thesis.rl(map)
+    return {"map": map, "algo": algo, "name": name, "seed": seed, "label": cfg.label, "episodes": hyper.episodes,
             "batch_size": hyper.batch_size, "train_seconds": round(result.seconds, 1),
             "best_test_reward": result.best_test, "evaluation_states": len(states), "cap": task.cap,
-            "means": means, "thesis_means": dict(task.thesis.get("mean_escape", {})),
-            "thesis_hours": task.thesis.get("training_hours", {}).get("generalized", {}).get(algo),
+            "means": means, "thesis_means": dict(numbers.get("mean_escape", {})),
+            "thesis_hours": numbers.get("training_hours", {}).get("generalized", {}).get(algo),
             "curve_png": str((out / "run" / "curve.png").resolve())}
 
 

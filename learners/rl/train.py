@@ -49,7 +49,7 @@ import numpy as np
 import torch
 
 from learners.config import config_to_dict
-from learners.nets import NetPolicy, ThesisMLP, game_fields, load_checkpoint, save_checkpoint
+from learners.nets import NetPolicy, ThesisMLP, game_fields, load_checkpoint, read_metadata, save_checkpoint
 from learners.rl.config import RLConfig, hyperparameters, resolved, task_for, validate_config
 from learners.rl.episodes import (
     ALGORITHMS,
@@ -104,6 +104,7 @@ class TrainResult:
     seconds: float
     interrupted: bool = False
     out_dir: Path | None = None
+    config: RLConfig | None = None  # the run's configuration, every hyperparameter filled in
 
 
 @dataclass
@@ -139,7 +140,10 @@ def load_smp(path: str | Path, task: RLTask) -> tuple[torch.nn.Module, dict]:
             f"SMP checkpoint {p} not found: train it with 'pe-game train smp {task.game.map.name} --agent pursuer "
             f"--res {task.res}' or pass --smp PATH"
         )
-    return load_checkpoint(p, expect=pursuer_fields(task))
+    expect = pursuer_fields(task)
+    if "pursuer_stay" not in read_metadata(p):  # written before checkpoints recorded it
+        del expect["pursuer_stay"]
+    return load_checkpoint(p, expect=expect)
 
 
 def _fresh_net(cfg: RLConfig, task: RLTask, n_out: int, seed: int) -> ThesisMLP:
@@ -422,7 +426,7 @@ def train(
         learner.net.load_state_dict(prog.best_state)
         learner.net.eval()
         return TrainResult(learner.net, prog.best, prog.best_update, prog.rows, prog.elapsed, interrupted,
-                           None if folder is None else folder.path)
+                           None if folder is None else folder.path, cfg)
     finally:
         torch.set_num_threads(old_threads)
 
