@@ -32,7 +32,7 @@ import numpy as np
 from learners.rl.ceiling import loop_ceiling
 from learners.rl.task import RLConfigError, RLTask, evaluation_states, load_rl_config
 from pe_game import thesis
-from pe_game.analysis import plots as pe_plots
+from pe_game.analysis.plots import pyplot, save_figure
 from pe_game.atomic import write_text_atomic
 from pe_game.game import play
 from pe_game.policies import PolicyContext, make_policy
@@ -153,12 +153,12 @@ def markdown(rep: dict) -> str:
 
 def _save(fig, path: Path) -> None:
     fig.tight_layout()
-    pe_plots._save(fig, path)
+    save_figure(fig, path)
 
 
 def plots(rep: dict, scores: dict, out: Path, tag: str) -> list[Path]:
     """Bars (with the thesis means), box plots, histograms, and histograms against MRMP."""
-    plt = pe_plots._plt()
+    plt = pyplot()
 
     names = list(scores)
     cap = rep["cap"]

@@ -67,9 +67,9 @@ from learners.rl.episodes import (
 from learners.rl.ppo import make_ppo_loss, ppo_update
 from learners.rl.task import Hyperparameters, RLConfigError, RLTask, evaluation_states, load_rl_config
 from learners.runs import (
-    RunDirError,
     RunFolder,
     StopFlag,
+    load_module,
     load_optimizer,
     module_tensors,
     optimizer_state,
@@ -91,6 +91,12 @@ ENCODING = {
 SELECT_SEED_OFFSET = 7919
 CURVE_FIELDS = ["update", "episodes", "epsilon", "batch_reward", "batch_reward_ma10", "test_reward",
                 "best_test_reward", "loss", "other_fraction", "seconds"]
+#: ``curve.png`` (thesis Figs. 5.3-5.13): legend label -> curve field, and its line style.
+CURVE_SERIES = {"batch mean reward": "batch_reward", "10-update moving average": "batch_reward_ma10",
+                "greedy test reward": "test_reward"}
+CURVE_STYLES = {"batch mean reward": {"color": "tab:blue", "lw": 0.8},
+                "10-update moving average": {"color": "black", "lw": 1.2},
+                "greedy test reward": {"color": "tab:orange", "lw": 1.0}}
 
 
 @dataclass
@@ -247,13 +253,9 @@ class Progress:
     elapsed: float = 0.0
 
 
-def _prefixed(tensors: dict, prefix: str) -> dict:
-    return {k[len(prefix) + 1:]: v for k, v in tensors.items() if k.startswith(prefix + ".")}
-
-
 def save_state(folder: RunFolder, learner: Learner, prog: Progress, rng: np.random.Generator, upto: int) -> None:
     """Write the training state (weights, optimiser, best weights, curve, random state)."""
-    tensors = module_tensors("net", learner.net) | {f"best.{k}": v for k, v in prog.best_state.items()}
+    tensors = module_tensors("net", learner.net) | {f"best/{k}": v for k, v in prog.best_state.items()}
     if learner.critic is not None:
         tensors |= module_tensors("critic", learner.critic)
     opt_tensors, opt_json = optimizer_state("opt", learner.opt)
@@ -266,22 +268,15 @@ def save_state(folder: RunFolder, learner: Learner, prog: Progress, rng: np.rand
 def load_state(folder: RunFolder, learner: Learner, rng: np.random.Generator) -> Progress:
     """The inverse of :func:`save_state`: restores the learner and the generator in place."""
     tensors, state = folder.load_state()
-    learner.net.load_state_dict(_prefixed(tensors, "net"))
+    load_module(learner.net, "net", tensors)
     if learner.critic is not None:
-        learner.critic.load_state_dict(_prefixed(tensors, "critic"))
+        load_module(learner.critic, "critic", tensors)
     load_optimizer(learner.opt, "opt", tensors, state["opt"])
     set_rng_state(rng, state["rng"])
     best = -math.inf if state["best"] is None else float(state["best"])
-    return Progress([dict(r) for r in state["rows"]], _prefixed(tensors, "best"), best, int(state["best_update"]),
+    best_state = {k[len("best/"):]: v for k, v in tensors.items() if k.startswith("best/")}
+    return Progress([dict(r) for r in state["rows"]], best_state, best, int(state["best_update"]),
                     int(state["update"]), float(state["elapsed"]))
-
-
-def open_run(out: Path, identity: dict, resume: bool, overwrite: bool) -> tuple[RunFolder, bool]:
-    """Claim the run folder; True when there is a saved state to resume from."""
-    if resume and not overwrite and (out / "resume.pt").exists():
-        raise RunDirError(f"{out}: resume.pt was written by an older pe-game; start again with --overwrite")
-    folder = RunFolder(out, "rl")
-    return folder, folder.claim(identity, resume=resume, overwrite=overwrite)
 
 
 def save_best(folder: RunFolder, task: RLTask, cfg: RLConfig, learner: Learner, prog: Progress, batch: int,
@@ -308,10 +303,8 @@ def curve_title(task: RLTask, cfg: RLConfig) -> str:
 
 def finish_run(folder: RunFolder, task: RLTask, cfg: RLConfig, prog: Progress, interrupted: bool) -> None:
     """``curve.csv`` / ``curve.png`` and, for a finished run, ``summary.json``."""
-    if prog.rows:
-        folder.write_curve(prog.rows, CURVE_FIELDS, curve_title(task, cfg),
-                           {"batch_reward": "batch mean reward", "batch_reward_ma10": "10-update moving average",
-                            "test_reward": "greedy test reward"}, "episodes")
+    folder.write_curve(prog.rows, CURVE_FIELDS, curve_title(task, cfg), CURVE_SERIES, "episodes",
+                       "reward (time steps in view)", CURVE_STYLES)
     if interrupted:
         return
     hours = thesis.rl(task.name).get("training_hours", {}).get(cfg.states, {}).get(cfg.algo)
@@ -380,8 +373,8 @@ def train(
         prog = Progress([], copy.deepcopy(learner.net.state_dict()))
         folder = None
         if out_dir is not None:
-            folder, has_state = open_run(Path(out_dir), run_identity(task, cfg, smp_meta), resume, overwrite)
-            if has_state:
+            folder = RunFolder(out_dir, CHECKPOINT_KIND)
+            if folder.claim(run_identity(task, cfg, smp_meta), resume=resume, overwrite=overwrite):
                 prog = load_state(folder, learner, rng)
         bar = progress_bar(progress, hp, prog.start * B, f"{task.name} {cfg.label}")
         interrupted, last_save, u = False, time.perf_counter(), prog.start

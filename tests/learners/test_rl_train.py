@@ -199,7 +199,7 @@ def test_a_folder_of_an_older_pe_game_refuses_resume_in_one_line(env1, tmp_path)
     out.mkdir()
     (out / "run.json").write_text(json.dumps({"identity": {"settings": {"algo": "rmp"}}}))
     (out / "resume.pt").write_bytes(b"old torch pickle")
-    with pytest.raises(RunDirError, match="older pe-game; start again with --overwrite") as err:
+    with pytest.raises(RunDirError, match="older pe-game.*start again with --overwrite") as err:
         train(env1, tiny(episodes=12), out, progress=False, resume=True)
     assert "\n" not in str(err.value)
     res = train(env1, tiny(episodes=12), out, progress=False, overwrite=True)
