@@ -12,7 +12,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 
 from learners.rl.episodes import ALGORITHMS
-from learners.rl.task import POSITION_KINDS, STATE_KINDS, Hyperparameters, RLConfigError, RLTask, validate_task
+from learners.rl.task import (
+    POSITION_KINDS,
+    STATE_KINDS,
+    Hyperparameters,
+    RLConfigError,
+    RLTask,
+    validate_task,
+)
 
 #: Variants beyond the thesis, combinable (name -> what it does).
 VARIANTS = {

@@ -49,7 +49,14 @@ import numpy as np
 import torch
 
 from learners.config import config_to_dict
-from learners.nets import NetPolicy, ThesisMLP, game_fields, load_checkpoint, read_metadata, save_checkpoint
+from learners.nets import (
+    NetPolicy,
+    ThesisMLP,
+    game_fields,
+    load_checkpoint,
+    read_metadata,
+    save_checkpoint,
+)
 from learners.rl.config import RLConfig, hyperparameters, resolved, task_for, validate_config
 from learners.rl.episodes import (
     ALGORITHMS,
@@ -65,7 +72,13 @@ from learners.rl.episodes import (
     reinforce_loss,
 )
 from learners.rl.ppo import make_ppo_loss, ppo_update
-from learners.rl.task import Hyperparameters, RLConfigError, RLTask, evaluation_states, load_rl_config
+from learners.rl.task import (
+    Hyperparameters,
+    RLConfigError,
+    RLTask,
+    evaluation_states,
+    load_rl_config,
+)
 from learners.runs import (
     RunFolder,
     StopFlag,

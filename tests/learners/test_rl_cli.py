@@ -45,7 +45,7 @@ def test_cli_train_rl_runs_refuses_and_resumes(tmp_path, capsys):
     assert summary["label"] == "rmp-generalized" and summary["updates"] == 2
     assert {"run.json", "curve.csv", "curve.png", "best.safetensors", "summary.json", "state.safetensors"} <= {
         p.name for p in out.iterdir()}
-    assert main(argv[:4] + ["--set", "hyper.alpha=0.001"] + argv[4:]) == 2
+    assert main(argv + ["--set", "hyper.alpha=0.001"]) == 2
     err = capsys.readouterr().err
     assert "different run" in err and "alpha" in err
     assert main(argv + ["--resume"]) == 0

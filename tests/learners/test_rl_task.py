@@ -8,7 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from learners.rl.task import RLConfigError, evaluation_states, generalized_states, load_rl_config, parse_rl_config, with_loop
+from learners.rl.task import (
+    RLConfigError,
+    evaluation_states,
+    generalized_states,
+    load_rl_config,
+    parse_rl_config,
+    with_loop,
+)
 
 
 @pytest.fixture(scope="module")
