@@ -34,13 +34,13 @@ class HyperOverrides:
     """Training hyperparameters; ``None`` keeps the task file's value (thesis Tables 5.1 / 5.5).
 
     Attributes:
-        episodes: total training episodes T.
-        batch_size: episodes per update.
-        alpha: learning rate of Adam (the thesis names no optimiser).
-        gamma: discount of the Monte-Carlo returns.
-        eps_max: exploration probability at episode 0.
-        eps_min: exploration probability it decays to.
-        decay: exploration decay rate per episode, eps = eps_min + (eps_max - eps_min) exp(-decay t).
+        episodes: total training episodes T (None: the task file's).
+        batch_size: episodes per update (None: the task file's).
+        alpha: learning rate of Adam, the thesis naming no optimiser (None: the task file's).
+        gamma: discount of the Monte-Carlo returns (None: the task file's).
+        eps_max: exploration probability at episode 0 (None: the task file's).
+        eps_min: exploration probability it decays to (None: the task file's).
+        decay: exploration decay rate per episode, eps = eps_min + (eps_max - eps_min) exp(-decay t) (None: the task file's).
     """
 
     episodes: int | None = None

@@ -98,13 +98,14 @@ def test_best_weights_are_the_strict_best_and_ties_keep_the_earlier(env1, tmp_pa
         return np.full(len(states), script[len(seen) - 1])
 
     monkeypatch.setattr(rl_train, "evaluate_greedy", scripted)
-    res = train(env1, tiny(episodes=84, seed=2), tmp_path / "run", progress=False)
+    res = train(env1, tiny(episodes=84, seed=2), None, progress=False)
     assert len(seen) == 7
     assert res.best_test == 7.0 and res.best_update == 4
     assert [r["best_test_reward"] for r in res.curve] == [3.0, 5.0, 5.0, 5.0, 7.0, 7.0, 7.0]
-    for k, v in res.net.state_dict().items():
-        assert torch.equal(v, seen[4][k])
+    assert all(torch.equal(v, seen[4][k]) for k, v in res.net.state_dict().items())
     assert any(not torch.equal(seen[4][k], seen[5][k]) for k in seen[4])  # the weights did move on
+    seen.clear()
+    train(env1, tiny(episodes=84, seed=2), tmp_path / "run", progress=False)
     saved, meta = load_checkpoint(tmp_path / "run" / "best.safetensors")
     assert all(torch.equal(v, seen[4][k]) for k, v in saved.state_dict().items())
     assert meta["best_test_reward"] == 7.0 and meta["best_update"] == 4 and meta["episodes_seen"] == 60
