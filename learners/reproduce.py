@@ -235,12 +235,12 @@ def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint
     from learners.rl.cli import preset_config
     from learners.rl.config import HyperOverrides, RLConfig
     from learners.rl.evaluate import evaluate, pursuer_from_checkpoint
-    from learners.rl.task import evaluation_states, load_rl_config
+    from learners.rl.task import evaluation_states, load_task
     from learners.rl.train import train
     from pe_game import thesis
 
     torch.set_num_threads(1)
-    task = load_rl_config(map)
+    task = load_task(map)
     if preset == "best":
         cfg, name = preset_config("best", seed=seed), "best"
     else:

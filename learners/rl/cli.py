@@ -16,7 +16,7 @@ from pathlib import Path
 
 from learners.config import add_config_arguments, config_from_args
 from learners.rl.config import RLConfig
-from learners.rl.task import load_rl_config
+from learners.rl.task import load_task
 from learners.rl.train import train
 
 PRESETS = Path(__file__).resolve().parent.parent / "presets" / "rl.toml"
@@ -41,7 +41,7 @@ def preset_config(name: str, **fields) -> RLConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    task = load_rl_config(args.task)
+    task = load_task(args.task)
     cfg = config_from_args(RLConfig, args)
     out = args.out or Path("runs") / "rl" / task.name / f"{cfg.label}-s{cfg.seed}"
     res = train(task, cfg, out, resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress)

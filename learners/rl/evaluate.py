@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from learners.rl.ceiling import loop_ceiling
-from learners.rl.task import RLConfigError, RLTask, evaluation_states, load_rl_config
+from learners.rl.task import RLConfigError, RLTask, evaluation_states, load_task
 from pe_game import thesis
 from pe_game.analysis.plots import pyplot, save_figure
 from pe_game.atomic import write_text_atomic
@@ -275,7 +275,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``pe-game rl-eval``: write the reports, print the tables."""
-    task = load_rl_config(args.task)
+    task = load_task(args.task)
     if args.states is not None:
         task = replace(task, evaluation_count=args.states)
     ckpts: dict[str, tuple[str, str]] = {}

@@ -218,7 +218,7 @@ def resolve_task_path(spec: str | Path) -> Path:
     return builtin
 
 
-def load_rl_config(spec: str | Path) -> RLTask:
+def load_task(spec: str | Path) -> RLTask:
     """Load and validate a task file (a built-in name such as ``env1`` or a path)."""
     path = resolve_task_path(spec)
     source = str(path)
@@ -226,10 +226,10 @@ def load_rl_config(spec: str | Path) -> RLTask:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise RLConfigError(f"{source}: malformed TOML: {exc}") from None
-    return parse_rl_config(data, source, default_name=path.stem, base_dir=path.parent)
+    return parse_task(data, source, default_name=path.stem, base_dir=path.parent)
 
 
-def parse_rl_config(
+def parse_task(
     data: dict, source: str = "<task>", default_name: str = "task", base_dir: Path | None = None
 ) -> RLTask:
     """Validate a task given as a dict (the parsed TOML); see the module docstring."""

@@ -77,7 +77,7 @@ from learners.rl.task import (
     RLConfigError,
     RLTask,
     evaluation_states,
-    load_rl_config,
+    load_task,
 )
 from learners.runs import (
     RunFolder,
@@ -447,7 +447,7 @@ def bench(args) -> dict:
     quick = bool(getattr(args, "quick", False))
     out: dict = {"quick": quick, "rows": [], "note": "wall seconds, one torch thread, shared CPU"}
     for name in ["env1"] if quick else ["env1", "env3"]:
-        task = load_rl_config(name)
+        task = load_task(name)
         episodes = 120 if quick else task.hyperparameters.episodes
         smp_path = default_smp_path(task)
         if smp_path.exists():

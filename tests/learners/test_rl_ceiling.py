@@ -7,7 +7,7 @@ import pytest
 from learners.nets import NetPolicy
 from learners.rl.ceiling import CeilingPolicy, loop_ceiling
 from learners.rl.evaluate import play_pursuer
-from learners.rl.task import evaluation_states, load_rl_config
+from learners.rl.task import evaluation_states, load_task
 from pe_game import thesis
 from pe_game.policies import PolicyContext, make_policy
 from tests.learners.rl_helpers import StayPolicy, net
@@ -15,12 +15,12 @@ from tests.learners.rl_helpers import StayPolicy, net
 
 @pytest.fixture(scope="module")
 def env1():
-    return load_rl_config("env1")
+    return load_task("env1")
 
 
 @pytest.fixture(scope="module")
 def env3():
-    return load_rl_config("env3")
+    return load_task("env3")
 
 
 def test_ceiling_on_cells_is_played_exactly_and_bounds_others(env1, env3):

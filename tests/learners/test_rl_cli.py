@@ -11,7 +11,7 @@ import pytest
 from learners.rl.cli import FLAGS, add_arguments, preset_config
 from learners.rl.config import HyperOverrides, RLConfig
 from learners.rl.evaluate import play_pursuer, time_in_view
-from learners.rl.task import evaluation_states, load_rl_config
+from learners.rl.task import evaluation_states, load_task
 from pe_game.cli import main
 from pe_game.policies import PolicyContext, make_policy
 
@@ -57,7 +57,7 @@ def test_cli_train_rl_runs_refuses_and_resumes(tmp_path, capsys):
 
 
 def test_rl_eval_report_and_scenarios(tmp_path, capsys):
-    env1 = load_rl_config("env1")
+    env1 = load_task("env1")
     run = tmp_path / "run"
     assert main(["train", "rl", "env1", "--episodes", "24", "--out", str(run), "--no-progress"]) == 0
     ckpt = run / "best.safetensors"

@@ -21,7 +21,7 @@ from learners.rl.episodes import (
     reinforce_loss,
 )
 from learners.rl.evaluate import play_pursuer, time_in_view
-from learners.rl.task import evaluation_states, load_rl_config
+from learners.rl.task import evaluation_states, load_task
 from pe_game.game import play
 from pe_game.policies import PolicyContext, make_policy
 from tests.learners.rl_helpers import StayPolicy, net, stay
@@ -29,7 +29,7 @@ from tests.learners.rl_helpers import StayPolicy, net, stay
 
 @pytest.fixture(scope="module")
 def env1():
-    return load_rl_config("env1")
+    return load_task("env1")
 
 
 def test_epsilon_schedule_matches_thesis_formula(env1):

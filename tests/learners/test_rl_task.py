@@ -12,15 +12,15 @@ from learners.rl.task import (
     RLConfigError,
     evaluation_states,
     generalized_states,
-    load_rl_config,
-    parse_rl_config,
+    load_task,
+    parse_task,
     with_loop,
 )
 
 
 @pytest.fixture(scope="module")
 def env1():
-    return load_rl_config("env1")
+    return load_task("env1")
 
 
 def test_state_samplers_are_seeded_and_valid(env1):
@@ -44,20 +44,20 @@ def test_bad_loops_and_states(env1):
     data = tomllib.loads(Path(env1.source).read_text())
     bad = dict(data, test_states=[[1.5, 1.5, 2.5, 3.5]])  # pursuer inside the obstacle
     with pytest.raises(RLConfigError, match=r"test_states\[0\].*outside the free space"):
-        parse_rl_config(bad, "bad.toml")
+        parse_task(bad, "bad.toml")
     bad = dict(data, test_states=[[0.5, 0.5, 1.5, 1.5]])  # evader off the loop
     with pytest.raises(RLConfigError, match=r"test_states\[0\].*loop cell"):
-        parse_rl_config(bad, "bad.toml")
+        parse_task(bad, "bad.toml")
     with pytest.raises(RLConfigError, match="unknown"):
-        parse_rl_config(dict(data, hyperparameters=dict(data["hyperparameters"], lr=1.0)), "bad.toml")
+        parse_task(dict(data, hyperparameters=dict(data["hyperparameters"], lr=1.0)), "bad.toml")
     hyper = dict(data["hyperparameters"])
     del hyper["gamma"]
     with pytest.raises(RLConfigError, match="bad.toml: hyperparameters: missing field 'gamma'"):
-        parse_rl_config(dict(data, hyperparameters=hyper), "bad.toml")
+        parse_task(dict(data, hyperparameters=hyper), "bad.toml")
     with pytest.raises(RLConfigError, match="'alpha' = -1.0: must be > 0"):
-        parse_rl_config(dict(data, hyperparameters=dict(data["hyperparameters"], alpha=-1.0)), "bad.toml")
+        parse_task(dict(data, hyperparameters=dict(data["hyperparameters"], alpha=-1.0)), "bad.toml")
 
 
 def test_task_files_hold_no_thesis_numbers():
     for name in ("env1", "env3"):
-        assert "thesis" not in tomllib.loads(Path(load_rl_config(name).source).read_text())
+        assert "thesis" not in tomllib.loads(Path(load_task(name).source).read_text())

@@ -18,7 +18,7 @@ from learners.rl.config import HyperOverrides, RLConfig
 from learners.rl.episodes import LoopEpisodes, Rollout, collect, evaluate_greedy, policy_dist
 from learners.rl.evaluate import play_pursuer
 from learners.rl.ppo import gae_targets, ppo_update
-from learners.rl.task import RLConfigError, evaluation_states, load_rl_config
+from learners.rl.task import RLConfigError, evaluation_states, load_task
 from learners.rl.train import build_learner, reinforce_update, selection_states, train
 from learners.runs import RunDirError
 from pe_game.policies import PolicyContext, PolicyError, make_policy
@@ -27,12 +27,12 @@ from tests.learners.rl_helpers import net, stay, tiny
 
 @pytest.fixture(scope="module")
 def env1():
-    return load_rl_config("env1")
+    return load_task("env1")
 
 
 @pytest.fixture(scope="module")
 def env3():
-    return load_rl_config("env3")
+    return load_task("env3")
 
 
 def _strip(curve):
