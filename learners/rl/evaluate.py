@@ -37,8 +37,6 @@ from pe_game.atomic import write_text_atomic
 from pe_game.game import play
 from pe_game.policies import PolicyContext, make_policy
 
-THESIS_NAMES = ("SMP", "RMP", "IRMP", "MRMP")
-
 
 def time_in_view(escape: np.ndarray, cap: int) -> np.ndarray:
     """Thesis chapter-5 score from :func:`pe_game.game.play` escape lengths (-1 = kept to the cap)."""

@@ -95,9 +95,6 @@ class Hyperparameters:
                 raise RLConfigError(f"{source}: field {name!r} = {getattr(self, name)!r}: {why}")
         return self
 
-    def to_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
 
 @dataclass(frozen=True)
 class RLTask:
