@@ -29,6 +29,7 @@ import numpy as np
 from pe_game.grid import EVADER_DELTAS, PURSUER_DELTAS, Grid
 from pe_game.maps import GameMap
 from pe_game.solver import INF, Solution, solve
+from pe_game.spec import GameSpec
 from pe_game.visibility import ContinuousVisibility, check_rule
 
 #: Distance (unit coordinates) under which a point counts as sitting on a subcell centre.
@@ -60,6 +61,11 @@ class Game:
         self.continuous = ContinuousVisibility(self.map, rule)
         self.bounds = np.array([self.map.height, self.map.width], dtype=np.float64)
         self._blocked_cells = self.map.blocked_cells()
+
+    @property
+    def spec(self) -> GameSpec:
+        """The identity of this game (map, res, rule, pursuer_stay)."""
+        return GameSpec(self.map, self.res, self.rule, self.pursuer_stay)
 
     @cached_property
     def solution(self) -> Solution:
@@ -223,11 +229,9 @@ class Game:
     # -- ground truth ----------------------------------------------------------------------
 
     def escape_length(self, e: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """``E`` of the cells containing the points (int64, -1 = infinite); see :func:`points_to_cells`."""
-        from pe_game.policies.base import points_to_cells
-
-        ce = points_to_cells(self.grid, e)
-        cp = points_to_cells(self.grid, p)
+        """``E`` of the cells containing the points (int64, -1 = infinite); see :meth:`~pe_game.grid.Grid.points_to_cells`."""
+        ce = self.grid.points_to_cells(e)
+        cp = self.grid.points_to_cells(p)
         out = np.full(len(ce), -1, dtype=np.int64)
         ok = (ce >= 0) & (cp >= 0)
         vals = self.solution.E[ce[ok], cp[ok]]
