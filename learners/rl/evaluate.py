@@ -38,6 +38,12 @@ from pe_game.game import play
 from pe_game.policies import PolicyContext, make_policy
 
 
+def policy_context(task: RLTask, agent: str, source: str) -> PolicyContext:
+    """The context of a policy playing ``agent`` in the task's game (sharing its grid and table)."""
+    g = task.game
+    return PolicyContext(agent, g.map, g.res, g.rule, g.pursuer_stay, source=source, game=g)
+
+
 def time_in_view(escape: np.ndarray, cap: int) -> np.ndarray:
     """Thesis chapter-5 score from :func:`pe_game.game.play` escape lengths (-1 = kept to the cap)."""
     esc = np.asarray(escape, dtype=np.int64)
@@ -48,7 +54,7 @@ def loop_evader(task: RLTask):
     """The task's loop evader as a :class:`~pe_game.policies.Policy`."""
     return make_policy(
         {"kind": "loop", "loop": task.loop},
-        PolicyContext("evader", task.game.map, task.res, source=task.source),
+        policy_context(task, "evader", task.source),
     )
 
 
@@ -66,7 +72,7 @@ def pursuer_from_checkpoint(
     spec = {"kind": kind, "checkpoint": str(path)}
     if name is not None and kind == "rl":
         spec["name"] = name
-    return make_policy(spec, PolicyContext("pursuer", task.game.map, task.res, source=str(path)))
+    return make_policy(spec, policy_context(task, "pursuer", str(path)))
 
 
 def stats(values: np.ndarray, cap: int) -> dict:
@@ -100,7 +106,7 @@ def evaluate(
         out[name] = play_pursuer(task, pol, states)
     if with_dmp:
         out["DMP"] = play_pursuer(
-            task, make_policy("dmp", PolicyContext("pursuer", task.game.map, task.res)), states
+            task, make_policy("dmp", policy_context(task, "pursuer", task.source)), states
         )
     if with_ceiling:
         out["ceiling"] = loop_ceiling(task, states)
