@@ -1,26 +1,22 @@
 """Complementary evaluation of the chapter-5 pursuers (thesis Figs. 5.14-5.20 and 5.25-5.30).
 
-Every pursuer (SMP, RMP, IRMP, MRMP, any extra checkpoint, the DMP pursuer and the exact
-ceiling) plays the loop evader from the same random evaluation states (env1: 160 states with
-evader-pursuer distance <= 1; env3: 500 with distance <= 3; see
-:func:`learners.rl_config.evaluation_states`), with the task's cap as horizon, through
-:func:`pe_game.game.play` and :class:`pe_game.policies.builtin.LoopPolicy`. The score of a game is
-its **time in view** (time steps the pursuer keeps sight, capped), the thesis' chapter-5 "escape
-length": an escape at step ``t`` scores ``t - 1``, a game kept in view to the cap scores the cap.
-The ceiling is :func:`learners.reinforce.loop_ceiling` (exact best response to the loop).
+Every pursuer (SMP, RMP, IRMP, MRMP, any other checkpoint, the DMP pursuer and the exact
+ceiling) plays the loop evader from the same random evaluation states (the task's
+``[evaluation]`` table, see :func:`learners.rl.task.evaluation_states`), with the task's cap as
+horizon, through :func:`pe_game.game.play` and :class:`pe_game.policies.builtin.LoopPolicy`. The
+score of a game is its **time in view** (time steps the pursuer keeps sight, capped), the
+thesis' chapter-5 "escape length": an escape at step ``t`` scores ``t - 1``, a game kept in view
+to the cap scores the cap. The ceiling is :func:`learners.rl.ceiling.loop_ceiling`.
 
 Two state sets: ``continuous`` (pursuer uniform in the disc around the evader, the thesis'
 reading) and ``cells`` (pursuer on a free cell centre within the distance, where the DMP is
 exact). Output per set: ``evaluation-SET.json`` (per policy mean, quartiles, histogram, the
-thesis mean), ``evaluation-SET.md``, and PNGs ``bars-SET.png`` (Figs. 5.15 / 5.25),
-``box-SET.png`` (5.16 / 5.26), ``hist-SET.png`` (5.17 / 5.27) and ``hist-vs-mrmp-SET.png``
-(5.18-5.20 / 5.28-5.30).
+thesis mean from :func:`pe_game.thesis.rl`), ``evaluation-SET.md``, and PNGs ``bars-SET.png``
+(Figs. 5.15 / 5.25), ``box-SET.png`` (5.16 / 5.26), ``hist-SET.png`` (5.17 / 5.27) and
+``hist-vs-mrmp-SET.png`` (5.18-5.20 / 5.28-5.30).
 
-Command line::
-
-    python -m learners.rl_eval env1 --smp runs/smp/env1/res1/pursuer.safetensors \\
-        --rmp runs/rl/env1/rmp-generalized-s0/best.safetensors --irmp ... --mrmp ... \\
-        --policy best=runs/rl/env1/rmp-generalized+whiten-s0/best.safetensors --out runs/rl/env1/eval
+``pe-game rl-eval MAP --policy NAME=PATH ...`` runs it: a checkpoint whose metadata says
+``kind = "smp"`` plays as the ``smp`` policy kind, any other as the ``rl`` kind.
 """
 
 from __future__ import annotations
@@ -28,18 +24,24 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from learners.reinforce import loop_ceiling
-from learners.rl_config import RLConfigError, RLTask, evaluation_states, load_rl_config
-from pe_game.atomic import save_figure_atomic, write_text_atomic
+from learners.rl.ceiling import loop_ceiling
+from learners.rl.task import RLConfigError, RLTask, evaluation_states, load_task
+from pe_game import thesis
+from pe_game.analysis.plots import pyplot, save_figure
+from pe_game.atomic import write_text_atomic
 from pe_game.game import play
 from pe_game.policies import PolicyContext, make_policy
 
-THESIS_NAMES = ("SMP", "RMP", "IRMP", "MRMP")
+
+def policy_context(task: RLTask, agent: str, source: str) -> PolicyContext:
+    """The context of a policy playing ``agent`` in the task's game (sharing its grid and table)."""
+    g = task.game
+    return PolicyContext(agent, g.map, g.res, g.rule, g.pursuer_stay, source=source, game=g)
 
 
 def time_in_view(escape: np.ndarray, cap: int) -> np.ndarray:
@@ -52,7 +54,7 @@ def loop_evader(task: RLTask):
     """The task's loop evader as a :class:`~pe_game.policies.Policy`."""
     return make_policy(
         {"kind": "loop", "loop": task.loop},
-        PolicyContext("evader", task.game.map, task.res, source=task.source),
+        policy_context(task, "evader", task.source),
     )
 
 
@@ -70,7 +72,7 @@ def pursuer_from_checkpoint(
     spec = {"kind": kind, "checkpoint": str(path)}
     if name is not None and kind == "rl":
         spec["name"] = name
-    return make_policy(spec, PolicyContext("pursuer", task.game.map, task.res, source=str(path)))
+    return make_policy(spec, policy_context(task, "pursuer", str(path)))
 
 
 def stats(values: np.ndarray, cap: int) -> dict:
@@ -104,7 +106,7 @@ def evaluate(
         out[name] = play_pursuer(task, pol, states)
     if with_dmp:
         out["DMP"] = play_pursuer(
-            task, make_policy("dmp", PolicyContext("pursuer", task.game.map, task.res)), states
+            task, make_policy("dmp", policy_context(task, "pursuer", task.source)), states
         )
     if with_ceiling:
         out["ceiling"] = loop_ceiling(task, states)
@@ -113,7 +115,7 @@ def evaluate(
 
 def report(task: RLTask, scores: dict, states: np.ndarray, positions: str) -> dict:
     """The JSON-able evaluation report of one state set."""
-    thesis = task.thesis.get("mean_escape", {})
+    thesis_means = thesis.rl(task.name).get("mean_escape", {})
     return {
         "task": task.name,
         "map": task.game.map.name,
@@ -126,7 +128,7 @@ def report(task: RLTask, scores: dict, states: np.ndarray, positions: str) -> di
         "seed": task.evaluation_seed,
         "score": "time steps in view, capped (thesis chapter-5 escape length)",
         "policies": {
-            name: stats(v, task.cap) | {"thesis_mean": thesis.get(name)}
+            name: stats(v, task.cap) | {"thesis_mean": thesis_means.get(name)}
             for name, v in scores.items()
         },
     }
@@ -154,19 +156,13 @@ def markdown(rep: dict) -> str:
 
 
 def _save(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
     fig.tight_layout()
-    save_figure_atomic(fig, path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def plots(rep: dict, scores: dict, out: Path, tag: str) -> list[Path]:
     """Bars (with the thesis means), box plots, histograms, and histograms against MRMP."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     names = list(scores)
     cap = rep["cap"]
@@ -248,7 +244,7 @@ def write_scenarios(
         pursuer = f'kind = "{kind}"' + (f'\ncheckpoint = "{rel}"' if path else "")
         text = (
             f"# {task.name}: {name} pursuer vs the loop evader, thesis complementary evaluation ({positions} states).\n"
-            f"# Written by learners.rl_eval --write-scenarios; the states are {csv_path.name}.\n"
+            f"# Written by pe-game rl-eval --write-scenarios; the states are {csv_path.name}.\n"
             f'name = "{task.name}-rl-{name.lower()}-{positions}"\n'
             f'description = "{name} pursuer vs loop evader from {len(states)} states within distance {task.evaluation_distance}"\n'
             f'map = "{task.game.map.name}"\nres = {task.res}\nhorizon = {task.cap}\ngames = {len(states)}\nseed = 0\n\n'
@@ -261,80 +257,51 @@ def write_scenarios(
     return written
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m learners.rl_eval",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("task", help="RL task: env1, env3 or a task .toml path")
-    parser.add_argument("--smp", type=Path, help="SMP pursuer checkpoint (kind smp)")
-    for name in ("rmp", "irmp", "mrmp"):
-        parser.add_argument(f"--{name}", type=Path, help=f"{name.upper()} checkpoint (kind rl)")
-    parser.add_argument(
-        "--policy",
-        action="append",
-        default=[],
-        metavar="NAME=PATH",
-        help="extra RL checkpoint to evaluate (repeatable), e.g. best=runs/rl/env1/.../best.safetensors",
-    )
-    parser.add_argument(
-        "--positions",
-        default="both",
-        choices=("continuous", "cells", "both"),
-        help="evaluation state set (default both)",
-    )
-    parser.add_argument(
-        "--states", type=int, help="number of evaluation states (default: the task's)"
-    )
-    parser.add_argument("--out", type=Path, help="report folder (default runs/rl/TASK/eval)")
-    parser.add_argument(
-        "--write-scenarios",
-        type=Path,
-        metavar="DIR",
-        help="also write scenario files (and the states CSV) for the pe-game scenario runner into DIR",
-    )
-    args = parser.parse_args(argv)
-    try:
-        task = load_rl_config(args.task)
-        if args.states is not None:
-            from dataclasses import replace
+def checkpoint_kind(path: str | Path) -> str:
+    """The policy kind that plays a checkpoint: ``smp`` for an SMP's, else ``rl``."""
+    from learners.nets import read_metadata
 
-            task = replace(task, evaluation_count=args.states)
-        ckpts: dict[str, tuple[str, str]] = {}
-        if args.smp:
-            ckpts["SMP"] = ("smp", str(args.smp))
-        for name in ("rmp", "irmp", "mrmp"):
-            if getattr(args, name):
-                ckpts[name.upper()] = ("rl", str(getattr(args, name)))
-        for item in args.policy:
-            if "=" not in item:
-                raise RLConfigError(f"--policy {item!r}: expected NAME=PATH")
-            n, p = item.split("=", 1)
-            ckpts[n] = ("rl", p)
-        pursuers = {
-            n: pursuer_from_checkpoint(task, p, kind, None if kind == "smp" else n)
-            for n, (kind, p) in ckpts.items()
-        }
-        out = args.out or Path("runs") / "rl" / task.name / "eval"
-        out.mkdir(parents=True, exist_ok=True)
-        sets = ("continuous", "cells") if args.positions == "both" else (args.positions,)
-        for positions in sets:
-            states = evaluation_states(task, positions=positions)
-            scores = evaluate(task, pursuers, states)
-            rep = report(task, scores, states, positions)
-            write_text_atomic(out / f"evaluation-{positions}.json", json.dumps(rep, indent=1))
-            write_text_atomic(out / f"evaluation-{positions}.md", markdown(rep))
-            plots(rep, scores, out, positions)
-            print(markdown(rep))
-            if args.write_scenarios:
-                write_scenarios(task, args.write_scenarios, ckpts, positions)
-        print(f"report in {out}")
-    except (ValueError, OSError) as exc:
-        print(f"rl_eval: error: {exc}", file=sys.stderr)
-        return 2
+    return "smp" if read_metadata(path).get("kind") == "smp" else "rl"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("task", metavar="MAP", help="RL task: env1, env3 (scenarios/rl/*.toml) or a task .toml path")
+    parser.add_argument("--policy", action="append", default=[], metavar="NAME=PATH", required=True,
+                        help="a pursuer checkpoint to evaluate (repeatable), e.g. RMP=runs/rl/env1/rmp-generalized-s0/best.safetensors; "
+                        "the names SMP, RMP, IRMP, MRMP get the thesis' means beside them")
+    parser.add_argument("--positions", choices=("continuous", "cells", "both"), default="both",
+                        help="evaluation state set (default both)")
+    parser.add_argument("--states", type=int, help="number of evaluation states (default: the task's)")
+    parser.add_argument("--out", type=Path, help="report folder (default runs/rl/MAP/eval)")
+    parser.add_argument("--write-scenarios", type=Path, metavar="DIR",
+                        help="also write scenario files (and the states CSV) for the pe-game scenario runner into DIR")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``pe-game rl-eval``: write the reports, print the tables."""
+    task = load_task(args.task)
+    if args.states is not None:
+        task = replace(task, evaluation_count=args.states)
+    ckpts: dict[str, tuple[str, str]] = {}
+    for item in args.policy:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise RLConfigError(f"--policy {item!r}: expected NAME=PATH")
+        if not Path(path).exists():
+            raise RLConfigError(f"--policy {item!r}: file {path} not found")
+        ckpts[name] = (checkpoint_kind(path), path)
+    pursuers = {n: pursuer_from_checkpoint(task, p, kind, None if kind == "smp" else n) for n, (kind, p) in ckpts.items()}
+    out = args.out or Path("runs") / "rl" / task.name / "eval"
+    out.mkdir(parents=True, exist_ok=True)
+    for positions in ("continuous", "cells") if args.positions == "both" else (args.positions,):
+        states = evaluation_states(task, positions=positions)
+        scores = evaluate(task, pursuers, states)
+        rep = report(task, scores, states, positions)
+        write_text_atomic(out / f"evaluation-{positions}.json", json.dumps(rep, indent=1))
+        write_text_atomic(out / f"evaluation-{positions}.md", markdown(rep))
+        plots(rep, scores, out, positions)
+        print(markdown(rep))
+        if args.write_scenarios:
+            write_scenarios(task, args.write_scenarios, ckpts, positions)
+    print(f"report in {out}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -11,14 +11,16 @@ A task file (``scenarios/rl/env1.toml``, ``scenarios/rl/env3.toml``, or any path
 ``handpicked_states``         training states of the hand-picked set-up (may be empty)
 ``[generalized]``             ``states`` (count), ``positions`` (``continuous``/``cells``), ``seed``
 ``[evaluation]``              ``states``, ``max_distance`` (unit lengths), ``seed``
-``[hyperparameters]``         thesis defaults: ``episodes``, ``batch_size``, ``alpha``, ``gamma``,
-                              ``eps_max``, ``eps_min``, ``decay``
-``[thesis]``                  the thesis' reported numbers, only for side-by-side reports
+``[hyperparameters]``         the thesis' values (Tables 5.1 / 5.5), every one required:
+                              ``episodes``, ``batch_size``, ``alpha``, ``gamma``, ``eps_max``,
+                              ``eps_min``, ``decay``
 ============================  =====================================================================
 
 Every state's evader must sit on a loop cell centre (the loop evader is defined there) and its
 pursuer in the free space; the loop must stay in the free space and be 4-connected and closed.
-Violations raise :class:`RLConfigError` naming the file, the field and the value.
+Violations raise :class:`RLConfigError` naming the file, the field and the value. The thesis'
+reported numbers for a task (its mean escape lengths, training hours) are read from
+:func:`pe_game.thesis.rl`, never from the task file.
 
 State samplers (seeded, pure functions of the task and the seed):
 
@@ -35,7 +37,7 @@ State samplers (seeded, pure functions of the task and the seed):
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -49,6 +51,7 @@ from pe_game.resources import scenarios_dir
 
 STATE_KINDS = ("fixed", "handpicked", "generalized")
 POSITION_KINDS = ("continuous", "cells")
+_FLOAT_HYPER = ("alpha", "gamma", "eps_max", "eps_min", "decay")
 
 
 class RLConfigError(ValueError):
@@ -57,7 +60,7 @@ class RLConfigError(ValueError):
 
 @dataclass(frozen=True)
 class Hyperparameters:
-    """Thesis Tables 5.1 / 5.5.
+    """The training hyperparameters of a task (thesis Tables 5.1 / 5.5), read from its file.
 
     Attributes:
         episodes: total training episodes ``T``.
@@ -68,13 +71,13 @@ class Hyperparameters:
             ``t`` = episode index (0-based).
     """
 
-    episodes: int = 12000
-    batch_size: int = 12
-    alpha: float = 0.0005
-    gamma: float = 0.99
-    eps_max: float = 1.0
-    eps_min: float = 0.1
-    decay: float = 0.001
+    episodes: int
+    batch_size: int
+    alpha: float
+    gamma: float
+    eps_max: float
+    eps_min: float
+    decay: float
 
     def validate(self, source: str = "<hyperparameters>") -> Hyperparameters:
         """Raise :class:`RLConfigError` for values outside their domain; returns self."""
@@ -91,9 +94,6 @@ class Hyperparameters:
             if not ok:
                 raise RLConfigError(f"{source}: field {name!r} = {getattr(self, name)!r}: {why}")
         return self
-
-    def to_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,6 @@ class RLTask:
     evaluation_distance: float
     evaluation_seed: int
     hyperparameters: Hyperparameters
-    thesis: dict = field(default_factory=dict)
 
     @cached_property
     def game(self) -> Game:
@@ -216,7 +215,7 @@ def resolve_task_path(spec: str | Path) -> Path:
     return builtin
 
 
-def load_rl_config(spec: str | Path) -> RLTask:
+def load_task(spec: str | Path) -> RLTask:
     """Load and validate a task file (a built-in name such as ``env1`` or a path)."""
     path = resolve_task_path(spec)
     source = str(path)
@@ -224,10 +223,10 @@ def load_rl_config(spec: str | Path) -> RLTask:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise RLConfigError(f"{source}: malformed TOML: {exc}") from None
-    return parse_rl_config(data, source, default_name=path.stem, base_dir=path.parent)
+    return parse_task(data, source, default_name=path.stem, base_dir=path.parent)
 
 
-def parse_rl_config(
+def parse_task(
     data: dict, source: str = "<task>", default_name: str = "task", base_dir: Path | None = None
 ) -> RLTask:
     """Validate a task given as a dict (the parsed TOML); see the module docstring."""
@@ -245,16 +244,15 @@ def parse_rl_config(
     gen = data.get("generalized", {})
     ev = data.get("evaluation", {})
     hp_data = dict(data.get("hyperparameters", {}))
-    known = {f.name for f in fields(Hyperparameters)}
-    extra = sorted(set(hp_data) - known)
+    known = [f.name for f in fields(Hyperparameters)]
+    extra = sorted(set(hp_data) - set(known))
     if extra:
         raise RLConfigError(
             f"{source}: field 'hyperparameters.{extra[0]}': unknown (known: {', '.join(sorted(known))})"
         )
-    try:
-        hp = Hyperparameters(**hp_data).validate(source)
-    except TypeError as exc:
-        raise RLConfigError(f"{source}: hyperparameters: {exc}") from None
+    hp = Hyperparameters(
+        **{k: _get(hp_data, k, float if k in _FLOAT_HYPER else int, f"{source}: hyperparameters") for k in known}
+    ).validate(source)
     positions = _get(gen, "positions", str, source, default="continuous")
     if positions not in POSITION_KINDS:
         raise RLConfigError(
@@ -280,7 +278,6 @@ def parse_rl_config(
         evaluation_distance=_get(ev, "max_distance", float, source, default=1.0),
         evaluation_seed=_get(ev, "seed", int, source, default=0),
         hyperparameters=hp,
-        thesis=dict(data.get("thesis", {})),
     )
     return validate_task(task)
 
@@ -316,10 +313,7 @@ def validate_task(task: RLTask) -> RLTask:
 
 def with_loop(task: RLTask, loop) -> RLTask:
     """The same task with another loop (validated, with the states re-checked)."""
-    import dataclasses
-
-    new = dataclasses.replace(task, loop=loop)
-    return validate_task(new)
+    return validate_task(replace(task, loop=loop))
 
 
 # -- samplers -----------------------------------------------------------------------------------
