@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from pe_game.game import Game
-from pe_game.maps import MapError, load_map
+from pe_game.maps import MapError, check_name, load_map, name_from_stem
 from pe_game.policies.base import PolicyError
 from pe_game.policies.builtin import validate_loop
 from pe_game.resources import scenarios_dir
@@ -260,7 +260,7 @@ def parse_task(
         )
     loop = data.get("loop")
     task = RLTask(
-        name=str(data.get("name", default_name)),
+        name=check_name(data["name"], source) if "name" in data else name_from_stem(default_name),
         source=source,
         map_spec=map_spec,
         res=res,

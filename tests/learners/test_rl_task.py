@@ -61,3 +61,13 @@ def test_bad_loops_and_states(env1):
 def test_task_files_hold_no_thesis_numbers():
     for name in ("env1", "env3"):
         assert "thesis" not in tomllib.loads(Path(load_task(name).source).read_text())
+
+
+def test_a_task_name_is_checked_like_a_map_name(tmp_path):
+    from learners.rl.task import load_task
+
+    text = (Path(__file__).resolve().parents[2] / "scenarios" / "rl" / "env1.toml").read_text()
+    bad = tmp_path / "t.toml"
+    bad.write_text('name = "/tmp/x"\n' + "\n".join(ln for ln in text.splitlines() if not ln.startswith("name")))
+    with pytest.raises(ValueError, match=r"field 'name' = '/tmp/x': a name is"):
+        load_task(bad)
