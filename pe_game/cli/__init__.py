@@ -57,6 +57,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
     parser.add_argument("--version", action="version", version=f"pe-game {__version__}")
+    parser.add_argument(
+        "--max-memory",
+        metavar="SIZE",
+        help="refuse work whose estimated memory is above SIZE, e.g. 8G (default: PE_GAME_MAX_MEMORY, "
+        "else 80%% of the free memory); give it before the command",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)

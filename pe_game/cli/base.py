@@ -32,12 +32,6 @@ def add_game_arguments(parser: argparse.ArgumentParser, stay_help: str) -> None:
     parser.add_argument(
         "--no-pursuer-stay", dest="pursuer_stay", action="store_false", help=stay_help
     )
-    parser.add_argument(
-        "--max-memory",
-        metavar="SIZE",
-        help="refuse to solve a table whose estimated memory is above SIZE (e.g. 8G; default 80%% of "
-        "the free memory, or PE_GAME_MAX_MEMORY)",
-    )
 
 
 class LazyArgumentParser(argparse.ArgumentParser):

@@ -49,7 +49,7 @@ def test_cli_max_memory_flag(capsys, tmp_path, monkeypatch):
     from pe_game.cli import main
 
     monkeypatch.setenv("PE_GAME_CACHE", str(tmp_path))  # nothing cached: the table must be solved
-    assert main(["solve", "env1", "--res", "2", "--max-memory", "10K"]) == 2
+    assert main(["--max-memory", "10K", "solve", "env1", "--res", "2"]) == 2
     assert "limit of 10.0 KiB (--max-memory)" in capsys.readouterr().err
 
 
