@@ -30,7 +30,7 @@ def add_arguments(parser) -> None:
 
 def thesis_sizes_for(game_map) -> dict[int, tuple[int, int]] | None:
     """Thesis sizes by res when ``game_map`` has the geometry of the built-in map of its name."""
-    from learners.datasets import THESIS_SIZES
+    from pe_game import thesis
     from pe_game.maps import builtin_map_names, load_map
 
     if (
@@ -38,7 +38,7 @@ def thesis_sizes_for(game_map) -> dict[int, tuple[int, int]] | None:
         or load_map(game_map.name).digest() != game_map.digest()
     ):
         return None
-    return {r: v for (m, r), v in THESIS_SIZES.items() if m == game_map.name}
+    return {r: v for (m, r), v in thesis.dataset_sizes().items() if m == game_map.name}
 
 
 def run(args) -> int:

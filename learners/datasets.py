@@ -1,4 +1,4 @@
-"""Supervised data sets of the DMPs (thesis section 4.2, SPEC section 3).
+"""Supervised data sets of the DMPs (thesis section 4.2).
 
 Two sets per (map, resolution, rule), both over free-subcell states ``(e, p)`` in the solver's
 row-major cell numbering, enumerated in increasing ``(e, p)`` order:
@@ -47,19 +47,6 @@ N_ACTIONS = {"evader": N_EVADER_ACTIONS, "pursuer": N_PURSUER_ACTIONS}
 ENCODING: dict[str, list[str]] = {
     "evader": [a.name.lower() for a in EvaderAction],
     "pursuer": [a.name.lower() for a in PursuerAction],
-}
-#: Thesis Table 4.4 / C.1 data-set sizes: (map, res) -> (evader, pursuer).
-THESIS_SIZES: dict[tuple[str, int], tuple[int, int]] = {
-    ("env1", 1): (1209, 1425),
-    ("env1", 2): (19232, 21052),
-    ("env1", 3): (97237, 103497),
-    ("env2", 1): (4200, 4744),
-    ("env2", 2): (67480, 72084),
-    ("env2", 3): (342684, 358556),
-    ("env3", 1): (27195, 31027),
-    ("env3", 2): (429806, 464801),
-    ("env4", 1): (3692, 5028),
-    ("env4", 2): (55994, 69620),
 }
 #: Metadata fields that must match when a file is loaded for a given game.
 CHECKED_FIELDS = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent")

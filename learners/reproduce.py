@@ -136,10 +136,11 @@ def step_solve(out: Path, map: str, res: int) -> dict:
 
 def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: int | str | None, batch: int,
              seed: int = 0, max_steps: int | None = None, optimizer: str = "adam", fit: str = "train",
-             variants: tuple[str, ...] = (), offset_games: int = 0) -> dict:
+             lr_schedule: str = "constant", offset_games: int = 0) -> dict:
     """One SMP network; ``max_steps`` caps the epochs so that at most that many gradient steps run
     (deterministic, unlike a wall-clock budget). ``fit="all"`` is the deployment variant (every
-    state, until every DMP decision is reproduced); ``offset_games`` adds that many exactly
+    state, until every DMP decision is reproduced); ``lr_schedule="cosine"`` anneals the learning
+    rate; ``offset_games`` adds that many exactly
     labelled shifted-lattice sets (:func:`learners.datasets.build_offset_dataset`)."""
     import torch
 
@@ -154,7 +155,7 @@ def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: i
         n_train = len(ds.labels) - (0 if fit == "all" else math.ceil(0.2 * len(ds.labels)))
         epochs = max(1, min(epochs, max_steps // math.ceil(n_train / batch)))
     cfg = TrainConfig(epochs=epochs, patience=patience, batch_size=batch, seed=seed, optimizer=optimizer,
-                      fit=fit, variants=tuple(variants))
+                      fit=fit, lr_schedule=lr_schedule)
     result = train_smp(ds, cfg)
     paths = write_outputs(result, out)
     summary = {k: v for k, v in result.summary.items() if k != "thesis"}
@@ -287,9 +288,9 @@ def _free_cells(map: str, res: int) -> int:
 
 def _thesis_optimizer(map: str, res: int, agent: str) -> str:
     """The optimiser of thesis Table 4.5 / C.1 for this network (Adam where the thesis gives none)."""
-    from learners.smp import THESIS_TRAINING
+    from pe_game import thesis
 
-    return THESIS_TRAINING.get((map, res, agent), {}).get("optimizer", "adam")
+    return thesis.smp_training().get((map, res, agent), {}).get("optimizer", "adam")
 
 
 # -- the plan ------------------------------------------------------------------------------
@@ -318,7 +319,7 @@ def plan(budget: Budget, maps: list[str] | None) -> list[Step]:
         for agent in ("evader", "pursuer"):
             kwargs = {"map": m, "res": r, "agent": agent, "epochs": budget.smp_epochs,
                       "patience": budget.smp_patience, "batch": budget.smp_batch, "fit": "all",
-                      "variants": ["cosine"]}
+                      "lr_schedule": "cosine"}
             if budget.smp_max_steps.get(r) is not None:
                 kwargs["max_steps"] = budget.smp_max_steps[r]
             steps.append(Step(f"smp-all/{m}/res{r}/{agent}", "learners.reproduce:step_smp", kwargs,
@@ -326,7 +327,7 @@ def plan(budget: Budget, maps: list[str] | None) -> list[Step]:
         if (m, r) in budget.smp_offset_pursuers:
             games, epochs, optimizer = budget.smp_offset_pursuers[(m, r)]
             kwargs = {"map": m, "res": r, "agent": "pursuer", "epochs": epochs, "patience": None,
-                      "batch": budget.smp_batch, "variants": ["cosine"], "offset_games": games,
+                      "batch": budget.smp_batch, "lr_schedule": "cosine", "offset_games": games,
                       "optimizer": optimizer}
             steps.append(Step(f"smp-offsets/{m}/res{r}/pursuer", "learners.reproduce:step_smp", kwargs,
                               deps=(f"solve/{m}/res{r}",)))

@@ -1,6 +1,6 @@
-"""Supervised motion policies (SMPs, thesis chapter 4): training, the ``smp`` policy kind, benchmark.
+"""Supervised motion policies (SMPs, thesis chapter 4): training and its outputs.
 
-Training (thesis section 4.3, defaults = the thesis): the :class:`~learners.models.ThesisMLP`
+Training (thesis section 4.3, defaults = the thesis): the thesis network
 ``4 -> 256 x 4 (ReLU) -> 4 | 5`` on a DMP data set (:mod:`learners.datasets`), cross-entropy,
 Adam, learning rate ``1e-3``, batch 256 (the last, smaller batch of an epoch included), a seeded
 random 80/20 split (``ceil(0.2 N)`` validation states, which reproduces every train/validation
@@ -10,26 +10,19 @@ Stopping and model selection:
 
 * ``fit="train"`` (default): train on the 80 %, evaluate on the 20 % after every epoch; run
   ``epochs`` epochs at most, stop early after ``patience`` epochs without a better validation
-  accuracy (default ``"auto"``: 100 epochs, or fewer on large sets so that the wait is at most
-  25 000 gradient steps, and at least 10 epochs), and keep the weights of the best epoch (validation accuracy, ties to the lower
-  validation loss). The thesis trained "until the accuracy settles"; this is that rule, explicit.
-* ``fit="all"`` (deployment, after the architecture and options were chosen with ``train``):
-  train on every state, measure the exact accuracy on all of them after every epoch, stop as
-  soon as it reaches ``target_accuracy`` (default 1.0: every DMP decision reproduced) or after
-  ``patience`` epochs without improvement, keep the best epoch's weights.
+  accuracy (default ``"auto"``: :func:`auto_patience`), and keep the weights of the best epoch
+  (validation accuracy, ties to the lower validation loss). The thesis trained "until the
+  accuracy settles"; this is that rule, explicit.
+* ``fit="all"`` (deployment, after the set-up was chosen with ``train``): train on every state,
+  measure the exact accuracy on all of them after every epoch, stop as soon as it reaches
+  ``target_accuracy`` (default 1.0: every DMP decision reproduced) or after ``patience`` epochs
+  without improvement, keep the best epoch's weights (all-state accuracy, ties to the lower loss).
 
 Per epoch the history records the mean training loss and accuracy over the epoch's batches (as
-Keras reports them, the thesis' Figs. 4.6 / 4.7) and the validation loss and accuracy; the
-summary also gives the exact training accuracy of the kept weights.
-
-Variants beyond the thesis (named, never the default; combine several): see :data:`VARIANTS`.
-The ``fast`` preset uses batch 1024 and learning rate 2e-3 (fewer, larger steps; same model).
-
-Policy kind ``smp`` (entry point ``pe_game.policies``): ``{"kind": "smp", "checkpoint": PATH,
-"mask_illegal": false, "name": "..."}``; the argmax of the network over all actions (faithful),
-or over the legal ones with ``mask_illegal = true`` (a variant, to be reported separately). The
-checkpoint must match the game's map digest, resolution, rule, agent (and ``pursuer_stay`` when
-the checkpoint records it).
+Keras reports them, the thesis' Figs. 4.6 / 4.7) and the validation loss and accuracy (``fit_*``:
+the all-state ones for ``fit="all"``); the summary also gives the exact training accuracy of the
+kept weights. Beyond the thesis, ``lr_schedule="cosine"`` anneals the learning rate to 0 over the
+epoch budget (the deployment SMPs use it).
 """
 
 from __future__ import annotations
@@ -39,165 +32,29 @@ import csv
 import io
 import json
 import math
-import os
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
-from learners.checkpoints import load_checkpoint, read_metadata, save_checkpoint
-from learners.datasets import Dataset, check_agent
+from learners.checkpoints import save_checkpoint
+from learners.datasets import Dataset
 from learners.models import ThesisMLP, count_parameters
 from pe_game.atomic import save_figure_atomic, write_text_atomic
 
-#: Optimizers offered (thesis Table 4.5 / C.1 used all three), by CLI name.
+#: Optimizers offered (thesis Table 4.5 / C.1 used all three), by name.
 OPTIMIZERS: dict[str, Callable[..., torch.optim.Optimizer]] = {
     "adam": torch.optim.Adam,
     "adamw": torch.optim.AdamW,
     "adamax": torch.optim.Adamax,
 }
 FITS = ("train", "all")
-#: Named variants: name -> (description, changes to :class:`TrainConfig` / the model).
-VARIANTS: dict[str, tuple[str, dict]] = {
-    "normalized": ("inputs scaled to [-1, 1] by the map extent", {"inputs": "normalized"}),
-    "relative": ("normalized inputs plus the evader-minus-pursuer offset", {"inputs": "relative"}),
-    "lattice": ("normalized inputs plus each player's position inside its subcell (for off-centre play)",
-                {"inputs": "lattice"}),
-    "wide": ("hidden layers of 512 instead of 256", {"hidden": 512}),
-    "deep": ("6 hidden layers instead of 4", {"depth": 6}),
-    "class-weights": ("cross-entropy weighted by inverse label frequency", {"class_weights": True}),
-    "label-smoothing": ("cross-entropy with label smoothing 0.1", {"label_smoothing": 0.1}),
-    "cosine": ("learning rate annealed to 0 along a cosine over the epoch budget", {"lr_schedule": "cosine"}),
-}
-#: Presets of the training loop (not the model): name -> changes to :class:`TrainConfig`.
-PRESETS: dict[str, dict] = {
-    "thesis": {},
-    "fast": {"batch_size": 1024, "lr": 2e-3},
-}
+LR_SCHEDULES = ("constant", "cosine")
 HISTORY_FIELDS = ["epoch", "train_loss", "train_acc", "val_loss", "val_acc", "seconds"]
-
-#: Thesis Table 4.5 / C.1 for the (map, res) whose rows are unambiguous (the appendix table prints
-#: "Env1 res 3" twice and has no Env3 res 2 row; those are left out, as in the reference file):
-#: (map, res, agent) -> epochs, optimizer, training seconds, train and validation accuracy (%).
-THESIS_TRAINING: dict[tuple[str, int, str], dict] = {
-    ("env1", 1, "evader"): {
-        "epochs": 600,
-        "optimizer": "adam",
-        "seconds": 98.7,
-        "train_acc": 96.38,
-        "val_acc": 85.89,
-    },
-    ("env1", 1, "pursuer"): {
-        "epochs": 700,
-        "optimizer": "adam",
-        "seconds": 136.2,
-        "train_acc": 92.11,
-        "val_acc": 86.62,
-    },
-    ("env1", 2, "evader"): {
-        "epochs": 600,
-        "optimizer": "adam",
-        "seconds": 184.1,
-        "train_acc": 96.88,
-        "val_acc": 96.78,
-    },
-    ("env1", 2, "pursuer"): {
-        "epochs": 700,
-        "optimizer": "adam",
-        "seconds": 278.1,
-        "train_acc": 96.16,
-        "val_acc": 94.7,
-    },
-    ("env2", 1, "evader"): {
-        "epochs": 300,
-        "optimizer": "adam",
-        "seconds": 198.2,
-        "train_acc": 91.33,
-        "val_acc": 90.11,
-    },
-    ("env2", 1, "pursuer"): {
-        "epochs": 1000,
-        "optimizer": "adamw",
-        "seconds": 786.1,
-        "train_acc": 97.72,
-        "val_acc": 97.29,
-    },
-    ("env2", 2, "evader"): {
-        "epochs": 100,
-        "optimizer": "adam",
-        "seconds": 268.5,
-        "train_acc": 92.08,
-        "val_acc": 93.04,
-    },
-    ("env2", 2, "pursuer"): {
-        "epochs": 200,
-        "optimizer": "adamw",
-        "seconds": 645.1,
-        "train_acc": 96.35,
-        "val_acc": 96.78,
-    },
-    ("env2", 3, "evader"): {
-        "epochs": 300,
-        "optimizer": "adam",
-        "seconds": 126.6,
-        "train_acc": 92.55,
-        "val_acc": 89.67,
-    },
-    ("env2", 3, "pursuer"): {
-        "epochs": 800,
-        "optimizer": "adamw",
-        "seconds": 367.4,
-        "train_acc": 94.66,
-        "val_acc": 91.51,
-    },
-    ("env3", 1, "evader"): {
-        "epochs": 200,
-        "optimizer": "adamw",
-        "seconds": 926.5,
-        "train_acc": 93.86,
-        "val_acc": 94.41,
-    },
-    ("env3", 1, "pursuer"): {
-        "epochs": 500,
-        "optimizer": "adamw",
-        "seconds": 2399.6,
-        "train_acc": 92.95,
-        "val_acc": 92.86,
-    },
-    ("env4", 1, "evader"): {
-        "epochs": 2000,
-        "optimizer": "adam",
-        "seconds": 522.9,
-        "train_acc": 90.62,
-        "val_acc": 73.58,
-    },
-    ("env4", 1, "pursuer"): {
-        "epochs": 1000,
-        "optimizer": "adamax",
-        "seconds": 260.4,
-        "train_acc": 83.44,
-        "val_acc": 74.03,
-    },
-    ("env4", 2, "evader"): {
-        "epochs": 100,
-        "optimizer": "adamw",
-        "seconds": 666.3,
-        "train_acc": 93.95,
-        "val_acc": 88.08,
-    },
-    ("env4", 2, "pursuer"): {
-        "epochs": 1000,
-        "optimizer": "adamw",
-        "seconds": 809.6,
-        "train_acc": 92.3,
-        "val_acc": 89.5,
-    },
-}
 
 
 class TrainError(ValueError):
@@ -210,22 +67,20 @@ class TrainConfig:
 
     Attributes:
         epochs: most epochs to run (>= 1).
-        patience: stop after this many epochs without a better selection metric; None = never;
-            ``"auto"`` = :func:`auto_patience` of the steps per epoch.
-        optimizer: ``adam`` | ``adamw`` | ``adamax``.
+        patience: stop after this many epochs without a better selection metric; none = never;
+            "auto" = 100 epochs or 25000 gradient steps, whichever is shorter, at least 10 epochs.
+        optimizer: adam, adamw or adamax.
         lr: learning rate.
         batch_size: states per gradient step.
-        val_fraction: share of states held out for validation (``fit="train"``), ``ceil``-rounded.
-        fit: ``train`` (80/20 split, select on validation) or ``all`` (every state, see module doc).
-        target_accuracy: ``fit="all"`` stops when the accuracy on all states reaches it.
+        val_fraction: share of states held out for validation (fit train), ceil-rounded.
+        fit: train (80/20 split, keep the best validation epoch) or all (every state, until every
+            DMP decision is reproduced: deployment).
+        target_accuracy: fit all stops when the accuracy on all states reaches it.
         seed: seeds the split, the initial weights and the shuffling.
-        variants: names of :data:`VARIANTS` applied on top of the thesis set-up.
-        hidden, depth, inputs: the network (set by variants; defaults = thesis).
-        class_weights, label_smoothing: the loss (set by variants; defaults = plain cross-entropy).
-        lr_schedule: ``constant`` (thesis) or ``cosine`` (annealed to 0 over ``epochs``, per step).
+        lr_schedule: constant (thesis) or cosine (annealed to 0 over the epoch budget, per step).
         max_seconds: wall-clock budget; training stops after the epoch at which the next epoch
-            would be expected to overrun it (None = no budget; results then depend on the machine).
-        eval_batch: rows per forward pass when evaluating (memory bound only).
+            would be expected to overrun it (none = no budget; results then depend on the machine).
+        eval_batch: rows per forward pass when evaluating (a memory bound only).
     """
 
     epochs: int = 1000
@@ -237,74 +92,44 @@ class TrainConfig:
     fit: str = "train"
     target_accuracy: float = 1.0
     seed: int = 0
-    variants: tuple[str, ...] = ()
-    hidden: int | tuple[int, ...] = 256
-    depth: int = 4
-    inputs: str = "raw"
-    class_weights: bool = False
-    label_smoothing: float = 0.0
     lr_schedule: str = "constant"
     max_seconds: float | None = None
     eval_batch: int = 1 << 16
 
     def validated(self) -> TrainConfig:
-        """The config with variants applied, after checking every option (raises TrainError)."""
-        if isinstance(self.epochs, bool) or not isinstance(self.epochs, int) or self.epochs < 1:
-            raise TrainError(f"epochs {self.epochs!r}: must be an integer >= 1")
+        """The config itself, after checking every option (raises :class:`TrainError`)."""
+        for name, least in (("epochs", 1), ("batch_size", 1), ("eval_batch", 1), ("seed", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise TrainError(f"{name} {value!r}: must be an integer >= {least}")
         if self.patience not in (None, "auto") and (
-            isinstance(self.patience, bool)
-            or not isinstance(self.patience, int)
-            or self.patience < 1
+            isinstance(self.patience, bool) or not isinstance(self.patience, int) or self.patience < 1
         ):
             raise TrainError(f"patience {self.patience!r}: must be an integer >= 1, 'auto' or none")
-        if self.optimizer not in OPTIMIZERS:
-            raise TrainError(
-                f"optimizer {self.optimizer!r}: must be one of {', '.join(OPTIMIZERS)}"
-            )
-        if not (isinstance(self.lr, int | float) and math.isfinite(self.lr) and self.lr > 0):
+        for name, allowed in (("optimizer", OPTIMIZERS), ("fit", FITS), ("lr_schedule", LR_SCHEDULES)):
+            if getattr(self, name) not in allowed:
+                raise TrainError(f"{name} {getattr(self, name)!r}: must be one of {', '.join(allowed)}")
+        if not (_is_number(self.lr) and math.isfinite(self.lr) and self.lr > 0):
             raise TrainError(f"lr {self.lr!r}: must be a positive number")
-        if (
-            isinstance(self.batch_size, bool)
-            or not isinstance(self.batch_size, int)
-            or self.batch_size < 1
-        ):
-            raise TrainError(f"batch_size {self.batch_size!r}: must be an integer >= 1")
-        if not 0 < self.val_fraction < 1:
+        if not (_is_number(self.val_fraction) and 0 < self.val_fraction < 1):
             raise TrainError(f"val_fraction {self.val_fraction!r}: must be in (0, 1)")
-        if self.fit not in FITS:
-            raise TrainError(f"fit {self.fit!r}: must be one of {', '.join(FITS)}")
-        if self.max_seconds is not None and not (
-            isinstance(self.max_seconds, int | float) and self.max_seconds > 0
-        ):
-            raise TrainError(
-                f"max_seconds {self.max_seconds!r}: must be a positive number (or none)"
-            )
-        if self.lr_schedule not in ("constant", "cosine"):
-            raise TrainError(f"lr_schedule {self.lr_schedule!r}: must be 'constant' or 'cosine'")
-        if not 0 < self.target_accuracy <= 1:
+        if not (_is_number(self.target_accuracy) and 0 < self.target_accuracy <= 1):
             raise TrainError(f"target_accuracy {self.target_accuracy!r}: must be in (0, 1]")
-        changes: dict = {}
-        for name in self.variants:
-            if name not in VARIANTS:
-                raise TrainError(f"variant {name!r}: known variants are {', '.join(VARIANTS)}")
-            for key, value in VARIANTS[name][1].items():
-                if key in changes and changes[key] != value:
-                    raise TrainError(
-                        f"variants {list(self.variants)}: {name!r} conflicts with another on {key!r}"
-                    )
-                changes[key] = value
-        return replace(self, **changes, variants=tuple(dict.fromkeys(self.variants)))
+        if self.max_seconds is not None and not (_is_number(self.max_seconds) and self.max_seconds > 0):
+            raise TrainError(f"max_seconds {self.max_seconds!r}: must be a positive number (or none)")
+        return self
 
     @property
     def label(self) -> str:
-        """``thesis`` or the sorted variant names joined by ``+``."""
-        return "+".join(sorted(self.variants)) or "thesis"
+        """``thesis``, or ``cosine`` for the annealed learning rate."""
+        return "cosine" if self.lr_schedule == "cosine" else "thesis"
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        d["variants"] = list(self.variants)
-        d["hidden"] = self.hidden if isinstance(self.hidden, int) else list(self.hidden)
-        return d
+        return asdict(self)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 #: ``patience="auto"``: at most this many epochs, at most this many gradient steps, at least
@@ -318,31 +143,20 @@ def auto_patience(steps_per_epoch: int) -> int:
     return max(least, min(most, math.ceil(steps / max(1, steps_per_epoch))))
 
 
-def split_indices(
-    n: int, val_fraction: float = 0.2, seed: int = 0
-) -> tuple[np.ndarray, np.ndarray]:
+def split_indices(n: int, val_fraction: float = 0.2, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Seeded random split of ``range(n)``: ``(train, val)`` index arrays, ``ceil(f n)`` in val."""
     n_val = math.ceil(val_fraction * n)
     perm = np.random.default_rng(seed).permutation(n)
     return np.sort(perm[n_val:]), np.sort(perm[:n_val])
 
 
-def build_network(ds: Dataset, cfg: TrainConfig) -> ThesisMLP:
-    """The (fresh) network a config describes, for a data set's agent and map extent."""
-    return ThesisMLP(
-        ds.n_actions,
-        hidden=cfg.hidden,
-        depth=cfg.depth,
-        inputs=cfg.inputs,
-        extent=ds.meta["extent"],
-        res=int(ds.meta["res"]),
-    )
+def build_network(ds: Dataset) -> ThesisMLP:
+    """A fresh thesis network for a data set's agent and map extent (torch's global RNG)."""
+    return ThesisMLP(ds.n_actions, extent=ds.meta["extent"])
 
 
 @torch.no_grad()
-def evaluate(
-    model: nn.Module, x: torch.Tensor, y: torch.Tensor, batch: int = 1 << 16
-) -> tuple[float, float]:
+def evaluate(model: nn.Module, x: torch.Tensor, y: torch.Tensor, batch: int = 1 << 16) -> tuple[float, float]:
     """Mean cross-entropy and accuracy of ``model`` (eval mode) on ``(x, y)``; NaN when empty."""
     if len(y) == 0:
         return float("nan"), float("nan")
@@ -357,15 +171,6 @@ def evaluate(
     return loss_sum / len(y), correct / len(y)
 
 
-@torch.no_grad()
-def predict(model: nn.Module, features: np.ndarray, batch: int = 1 << 16) -> np.ndarray:
-    """Argmax actions ``(N,)`` int64 of ``model`` for float32 observations ``(N, 4)``."""
-    model.eval()
-    x = torch.as_tensor(np.asarray(features, dtype=np.float32))
-    out = [model(x[s : s + batch]).argmax(1) for s in range(0, len(x), batch)]
-    return (torch.cat(out) if out else torch.zeros(0, dtype=torch.int64)).numpy().astype(np.int64)
-
-
 @dataclass
 class TrainResult:
     """Outcome of :func:`train_smp`: the kept model (eval mode), per-epoch history, summary."""
@@ -376,12 +181,104 @@ class TrainResult:
     config: TrainConfig = field(repr=False, default_factory=TrainConfig)
 
 
+@dataclass
+class _Split:
+    """The training and validation states of a run (validation empty for ``fit="all"``)."""
+
+    train: np.ndarray
+    val: np.ndarray
+    x_train: torch.Tensor
+    y_train: torch.Tensor
+    x_val: torch.Tensor
+    y_val: torch.Tensor
+
+
+def split_dataset(ds: Dataset, cfg: TrainConfig) -> _Split:
+    """The seeded 80/20 split (``fit="train"``) or every state for training (``fit="all"``)."""
+    x_all = torch.from_numpy(np.ascontiguousarray(ds.features, dtype=np.float32))
+    y_all = torch.from_numpy(np.ascontiguousarray(ds.labels, dtype=np.int64))
+    if cfg.fit == "train":
+        tr, va = split_indices(len(y_all), cfg.val_fraction, cfg.seed)
+    else:
+        tr, va = np.arange(len(y_all)), np.zeros(0, dtype=np.int64)
+    if len(tr) == 0:
+        raise TrainError(f"data set of {len(y_all)} states leaves no training state")
+    return _Split(tr, va, x_all[tr], y_all[tr], x_all[va], y_all[va])
+
+
+def train_epoch(model, opt, schedule, x: torch.Tensor, y: torch.Tensor, batch_size: int, gen) -> dict:
+    """One epoch over the reshuffled training states; the batches' mean loss and accuracy."""
+    model.train()
+    n = len(y)
+    perm = torch.randperm(n, generator=gen)
+    xs, ys = x[perm], y[perm]
+    loss_sum = torch.zeros((), dtype=torch.float64)
+    correct = torch.zeros((), dtype=torch.int64)
+    for s in range(0, n, batch_size):
+        xb, yb = xs[s : s + batch_size], ys[s : s + batch_size]
+        logits = model(xb)
+        loss = nn.functional.cross_entropy(logits, yb)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        if schedule is not None:
+            schedule.step()
+        loss_sum += loss.detach().double() * len(yb)
+        correct += (logits.detach().argmax(1) == yb).sum()
+    return {"train_loss": float(loss_sum) / n, "train_acc": int(correct) / n}
+
+
+def score_epoch(model, data: _Split, cfg: TrainConfig, row: dict) -> tuple[float, float]:
+    """Add the epoch's validation (or all-state) metrics to ``row``; the selection key
+    ``(accuracy, -loss)``: validation for ``fit="train"``, every state for ``fit="all"``."""
+    if cfg.fit == "train":
+        row["val_loss"], row["val_acc"] = evaluate(model, data.x_val, data.y_val, cfg.eval_batch)
+        return row["val_acc"], -row["val_loss"]
+    row["val_loss"], row["val_acc"] = float("nan"), float("nan")
+    row["fit_loss"], row["fit_acc"] = evaluate(model, data.x_train, data.y_train, cfg.eval_batch)
+    return row["fit_acc"], -row["fit_loss"]
+
+
+@dataclass
+class _Best:
+    """The best epoch so far: its selection key, weights and number; epochs since it."""
+
+    key: tuple[float, float] | None = None
+    state: dict | None = None
+    epoch: int = 0
+    since: int = 0
+
+    def update(self, key: tuple[float, float], epoch: int, model: nn.Module) -> None:
+        if self.key is None or key > self.key:
+            self.key, self.epoch, self.since = key, epoch, 0
+            self.state = copy.deepcopy(model.state_dict())
+        else:
+            self.since += 1
+
+
+def stop_reason(cfg: TrainConfig, best: _Best, key: tuple, patience: int | None, row: dict) -> str | None:
+    """Why training stops after this epoch (``target_accuracy``, ``patience``, ``max_seconds``),
+    or None to go on."""
+    if cfg.fit == "all" and key[0] >= cfg.target_accuracy:
+        return "target_accuracy"
+    if patience is not None and best.since >= patience:
+        return "patience"
+    if cfg.max_seconds is not None and row["seconds"] * (row["epoch"] + 1) / row["epoch"] > cfg.max_seconds:
+        return "max_seconds"
+    return None
+
+
 def _progress(enabled: bool, total: int, desc: str):
     from tqdm.auto import tqdm
 
-    return tqdm(
-        total=total, desc=desc, disable=not enabled, unit="epoch", leave=False, dynamic_ncols=True
-    )
+    return tqdm(total=total, desc=desc, disable=not enabled, unit="epoch", leave=False, dynamic_ncols=True)
+
+
+def _show(bar, row: dict, fit: str) -> None:
+    shown = {"loss": f"{row['train_loss']:.4f}", "acc": f"{row['train_acc']:.4f}"}
+    shown |= {"val_acc": f"{row['val_acc']:.4f}"} if fit == "train" else {"all_acc": f"{row['fit_acc']:.4f}"}
+    bar.set_postfix(shown, refresh=False)
+    bar.update(1)
 
 
 def train_smp(
@@ -397,123 +294,62 @@ def train_smp(
     Raises :class:`TrainError` on invalid options. Uses torch's current thread setting.
     """
     cfg = (cfg or TrainConfig()).validated()
-    x_all = torch.from_numpy(np.ascontiguousarray(ds.features, dtype=np.float32))
-    y_all = torch.from_numpy(np.ascontiguousarray(ds.labels, dtype=np.int64))
-    if cfg.fit == "train":
-        tr, va = split_indices(len(y_all), cfg.val_fraction, cfg.seed)
-    else:
-        tr, va = np.arange(len(y_all)), np.zeros(0, dtype=np.int64)
-    if len(tr) == 0:
-        raise TrainError(f"data set of {len(y_all)} states leaves no training state")
-    x_tr, y_tr = x_all[tr], y_all[tr]
-    x_va, y_va = x_all[va], y_all[va]
-
+    data = split_dataset(ds, cfg)
     with torch.random.fork_rng():
         torch.manual_seed(cfg.seed)
-        model = build_network(ds, cfg)
-    weight = None
-    if cfg.class_weights:
-        counts = torch.bincount(y_tr, minlength=ds.n_actions).double()
-        weight = torch.where(
-            counts > 0, counts.sum() / (ds.n_actions * counts.clamp(min=1)), 0.0
-        ).float()
-    loss_fn = nn.CrossEntropyLoss(weight=weight, label_smoothing=cfg.label_smoothing)
+        model = build_network(ds)
     opt = OPTIMIZERS[cfg.optimizer](model.parameters(), lr=cfg.lr)
+    steps_per_epoch = math.ceil(len(data.train) / cfg.batch_size)
     schedule = None
     if cfg.lr_schedule == "cosine":
-        total_steps = cfg.epochs * math.ceil(len(tr) / cfg.batch_size)
-        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=total_steps)
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs * steps_per_epoch)
     gen = torch.Generator().manual_seed(cfg.seed)
+    patience = auto_patience(steps_per_epoch) if cfg.patience == "auto" else cfg.patience
 
     history: list[dict] = []
-    best_key, best_state, best_epoch, since_best = None, None, 0, 0
-    stop_reason = "epochs"
-    n_tr, bs = len(y_tr), cfg.batch_size
-    patience = auto_patience(math.ceil(n_tr / bs)) if cfg.patience == "auto" else cfg.patience
+    best = _Best()
+    reason = "epochs"
     bar = _progress(progress, cfg.epochs, f"{ds.meta['map']} res{ds.meta['res']} {ds.agent}")
     t0 = time.perf_counter()
     try:
         for epoch in range(1, cfg.epochs + 1):
-            # -- one epoch over reshuffled training states ---------------------------------------
-            model.train()
-            perm = torch.randperm(n_tr, generator=gen)
-            xs, ys = x_tr[perm], y_tr[perm]
-            loss_sum = torch.zeros((), dtype=torch.float64)
-            correct = torch.zeros((), dtype=torch.int64)
-            for s in range(0, n_tr, bs):
-                xb, yb = xs[s : s + bs], ys[s : s + bs]
-                logits = model(xb)
-                loss = loss_fn(logits, yb)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                if schedule is not None:
-                    schedule.step()
-                loss_sum += loss.detach().double() * len(yb)
-                correct += (logits.detach().argmax(1) == yb).sum()
-            row = {
-                "epoch": epoch,
-                "train_loss": float(loss_sum) / n_tr,
-                "train_acc": int(correct) / n_tr,
-            }
-
-            # -- selection metric -----------------------------------------------------------------
-            if cfg.fit == "train":
-                row["val_loss"], row["val_acc"] = evaluate(model, x_va, y_va, cfg.eval_batch)
-                key = (row["val_acc"], -row["val_loss"])
-            else:
-                row["val_loss"], row["val_acc"] = float("nan"), float("nan")
-                full_loss, full_acc = evaluate(model, x_tr, y_tr, cfg.eval_batch)
-                row["fit_loss"], row["fit_acc"] = full_loss, full_acc
-                key = (full_acc, -full_loss)
+            row = {"epoch": epoch} | train_epoch(
+                model, opt, schedule, data.x_train, data.y_train, cfg.batch_size, gen
+            )
+            key = score_epoch(model, data, cfg, row)
             row["seconds"] = time.perf_counter() - t0
             history.append(row)
-            if best_key is None or key > best_key:
-                best_key, best_epoch, since_best = key, epoch, 0
-                best_state = copy.deepcopy(model.state_dict())
-            else:
-                since_best += 1
-            shown = {"loss": f"{row['train_loss']:.4f}", "acc": f"{row['train_acc']:.4f}"}
-            shown |= (
-                {"val_acc": f"{row['val_acc']:.4f}"}
-                if cfg.fit == "train"
-                else {"all_acc": f"{row['fit_acc']:.4f}"}
-            )
-            bar.set_postfix(shown, refresh=False)
-            bar.update(1)
+            best.update(key, epoch, model)
+            _show(bar, row, cfg.fit)
             if on_epoch is not None:
                 on_epoch(row)
-            if cfg.fit == "all" and key[0] >= cfg.target_accuracy:
-                stop_reason = "target_accuracy"
-                break
-            if patience is not None and since_best >= patience:
-                stop_reason = "patience"
-                break
-            if (
-                cfg.max_seconds is not None
-                and row["seconds"] * (epoch + 1) / epoch > cfg.max_seconds
-            ):
-                stop_reason = "max_seconds"
+            stop = stop_reason(cfg, best, key, patience, row)
+            if stop is not None:
+                reason = stop
                 break
     except KeyboardInterrupt:
-        if best_state is None:
+        if best.state is None:
             raise
-        stop_reason = "interrupted"
+        reason = "interrupted"
     bar.close()
     seconds = time.perf_counter() - t0
 
-    model.load_state_dict(best_state)
+    model.load_state_dict(best.state)
     model.eval()
-    train_loss, train_acc = evaluate(model, x_tr, y_tr, cfg.eval_batch)
-    val_loss, val_acc = evaluate(model, x_va, y_va, cfg.eval_batch)
+    run = {"patience": patience, "best_epoch": best.epoch, "stop_reason": reason, "seconds": seconds}
+    return TrainResult(model, history, summarize(ds, cfg, data, model, history, run), cfg)
+
+
+def summarize(ds: Dataset, cfg: TrainConfig, data: _Split, model: nn.Module, history: list[dict], run: dict) -> dict:
+    """The summary of a finished run: the game, the options, how it stopped, the kept weights'
+    accuracies and the thesis' row (Table 4.5 / C.1) for a thesis game."""
+    train_loss, train_acc = evaluate(model, data.x_train, data.y_train, cfg.eval_batch)
+    val_loss, val_acc = evaluate(model, data.x_val, data.y_val, cfg.eval_batch)
     meta = ds.meta
     thesis = thesis_training(meta, ds.agent)
-    summary = {
-        "map": meta["map"],
-        "map_digest": meta["map_digest"],
-        "res": meta["res"],
-        "rule": meta["rule"],
-        "pursuer_stay": meta["pursuer_stay"],
+    seconds = run["seconds"]
+    return {
+        **{k: meta[k] for k in ("map", "map_digest", "res", "rule", "pursuer_stay")},
         "agent": ds.agent,
         "fit": cfg.fit,
         "variant": cfg.label,
@@ -521,15 +357,15 @@ def train_smp(
         "lr": cfg.lr,
         "batch_size": cfg.batch_size,
         "seed": cfg.seed,
-        "states": len(y_all),
+        "states": len(ds.labels),
         "offset_games": int(meta.get("offset_games", 0)),
-        "train_states": int(len(tr)),
-        "val_states": int(len(va)),
+        "train_states": int(len(data.train)),
+        "val_states": int(len(data.val)),
         "parameters": count_parameters(model),
-        "patience": patience,
+        "patience": run["patience"],
         "epochs_run": len(history),
-        "best_epoch": best_epoch,
-        "stop_reason": stop_reason,
+        "best_epoch": run["best_epoch"],
+        "stop_reason": run["stop_reason"],
         "seconds": round(seconds, 3),
         "seconds_per_epoch": round(seconds / max(len(history), 1), 5),
         "threads": torch.get_num_threads(),
@@ -543,18 +379,18 @@ def train_smp(
         if thesis is None or cfg.fit != "train"
         else round(100 * val_acc - thesis["val_acc"], 3),
     }
-    return TrainResult(model, history, summary, cfg)
 
 
 def thesis_training(meta: Mapping, agent: str) -> dict | None:
     """Thesis Table 4.5 / C.1 row for a data set's game, if it is a thesis game (built-in map
     geometry, ``thesis`` visibility), else None."""
+    from pe_game import thesis
     from pe_game.maps import builtin_map_names, load_map
 
-    row = THESIS_TRAINING.get((meta.get("map"), meta.get("res"), agent))
+    row = thesis.smp_training().get((meta.get("map"), meta.get("res"), agent))
     if row is None or meta.get("rule") != "thesis" or meta["map"] not in builtin_map_names():
         return None
-    return row if load_map(meta["map"]).digest() == meta.get("map_digest") else None
+    return dict(row) if load_map(meta["map"]).digest() == meta.get("map_digest") else None
 
 
 def _first_beating(history: Sequence[Mapping], thesis: Mapping | None) -> float | None:
@@ -582,9 +418,7 @@ def checkpoint_path(out_root: str | Path, map_name: str, res: int, agent: str) -
 
 def history_csv(history: Sequence[Mapping]) -> str:
     """The per-epoch history as CSV text (columns :data:`HISTORY_FIELDS`, plus fit_* for fit=all)."""
-    fields = list(HISTORY_FIELDS) + [
-        k for k in ("fit_loss", "fit_acc") if history and k in history[0]
-    ]
+    fields = list(HISTORY_FIELDS) + [k for k in ("fit_loss", "fit_acc") if history and k in history[0]]
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
@@ -625,11 +459,7 @@ def checkpoint_metadata(result: TrainResult) -> dict:
     s = result.summary
     keys = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent")
     training = {k: v for k, v in s.items() if k not in keys and k != "thesis"}
-    return {k: s[k] for k in keys} | {
-        "kind": "smp",
-        "training": training,
-        "config": result.config.to_dict(),
-    }
+    return {k: s[k] for k in keys} | {"kind": "smp", "training": training, "config": result.config.to_dict()}
 
 
 def write_outputs(result: TrainResult, out_root: str | Path) -> dict[str, Path]:
@@ -653,170 +483,6 @@ def write_outputs(result: TrainResult, out_root: str | Path) -> dict[str, Path]:
     write_text_atomic(paths["csv"], history_csv(result.history))
     title = f"SMP {s['agent']}: {s['map']} res {s['res']} ({s['variant']}, {s['optimizer']}, fit {s['fit']})"
     plot_curves(result.history, paths["png"], title)
-    summary = s | {
-        "config": result.config.to_dict(),
-        "files": {k: str(v) for k, v in paths.items()},
-    }
+    summary = s | {"config": result.config.to_dict(), "files": {k: str(v) for k, v in paths.items()}}
     write_text_atomic(paths["summary"], json.dumps(summary, indent=2, default=float) + "\n")
     return paths
-
-
-# -- the ``smp`` policy kind -----------------------------------------------------------------
-
-
-class SMPPolicy:
-    """A trained SMP network as a :class:`pe_game.policies.Policy`: greedy (argmax) actions.
-
-    With ``mask_illegal`` the argmax is taken over the legal actions only (when a row has none,
-    over all); without it (default, thesis) an illegal argmax is submitted and the game leaves
-    the agent in place.
-    """
-
-    def __init__(
-        self, model: nn.Module, agent: str, mask_illegal: bool = False, name: str | None = None
-    ):
-        self.model = model.eval()
-        self.agent = agent
-        self.mask_illegal = bool(mask_illegal)
-        self.name = name or f"SMP-{agent}" + ("-masked" if mask_illegal else "")
-
-    def reset(self, n_games: int, seed: int | None = None) -> None:
-        pass
-
-    @torch.no_grad()
-    def act(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        logits = self.model(torch.as_tensor(np.asarray(obs, dtype=np.float32)))
-        if self.mask_illegal:
-            legal = torch.as_tensor(np.asarray(mask) > 0)
-            legal = torch.where(legal.any(dim=1, keepdim=True), legal, True)
-            logits = logits.masked_fill(~legal, -torch.inf)
-        return logits.argmax(dim=1).numpy().astype(np.int64)
-
-
-def make_smp_policy(params: dict, ctx):
-    """Supervised motion policy from a checkpoint: ``checkpoint`` (path), ``mask_illegal`` (bool)."""
-    from pe_game.policies import PolicyError
-
-    allowed = {"checkpoint", "mask_illegal", "name"}
-    extra = sorted(set(params) - allowed)
-    if extra:
-        raise PolicyError(
-            f"{ctx.source}: policy kind 'smp' has no parameter {extra[0]!r} (allowed: {', '.join(sorted(allowed))})"
-        )
-    if "checkpoint" not in params or not isinstance(params["checkpoint"], str | os.PathLike):
-        raise PolicyError(
-            f"{ctx.source}: policy kind 'smp' needs checkpoint = PATH (a .safetensors file)"
-        )
-    mask = params.get("mask_illegal", False)
-    if not isinstance(mask, bool):
-        raise PolicyError(f"{ctx.source}: field 'mask_illegal' = {mask!r}: must be true or false")
-    path = ctx.resolve(params["checkpoint"])
-    expect = {
-        "map_digest": ctx.game_map.digest(),
-        "res": int(ctx.res),
-        "rule": ctx.rule,
-        "agent": ctx.agent,
-    }
-    try:
-        if not path.exists():
-            raise PolicyError(
-                f"{ctx.source}: field 'checkpoint' = {params['checkpoint']!r}: {path} not found; train it with "
-                f"'pe-game train smp {ctx.game_map.name} --agent {ctx.agent} --res {ctx.res}'"
-            )
-        if "pursuer_stay" in read_metadata(path):
-            expect["pursuer_stay"] = bool(ctx.pursuer_stay)
-        model, _ = load_checkpoint(path, expect=expect)
-    except PolicyError:
-        raise
-    except ValueError as exc:
-        raise PolicyError(f"{ctx.source}: {exc}") from None
-    return SMPPolicy(model, ctx.agent, mask, params.get("name"))
-
-
-# -- benchmark -------------------------------------------------------------------------------
-
-#: (map, res) of thesis Table 4.5 / C.1 with validation accuracies (the accuracy targets).
-BENCH_SETS = [
-    ("env1", 1),
-    ("env1", 2),
-    ("env2", 1),
-    ("env2", 2),
-    ("env2", 3),
-    ("env3", 1),
-    ("env4", 1),
-    ("env4", 2),
-]
-#: The largest data sets (time target: under 10 minutes per network).
-BENCH_LARGEST = [("env3", 2)]
-#: Time budget per network in the benchmark (issue 5 targets): 2 minutes at res 1, else 10.
-BENCH_BUDGET_S = {1: 120.0, 2: 600.0, 3: 600.0}
-
-
-def bench_one(map_name: str, res: int, agent: str, cfg: TrainConfig) -> dict:
-    """Train one network with ``cfg`` and return a benchmark row."""
-    from learners.datasets import build_dataset
-    from pe_game.solver import solve
-
-    check_agent(agent)
-    result = train_smp(build_dataset(solve(map_name, res), agent), cfg)
-    s = result.summary
-    thesis = s["thesis"] or {}
-    return {
-        "map": map_name,
-        "res": res,
-        "agent": agent,
-        "variant": s["variant"],
-        "optimizer": s["optimizer"],
-        "batch": s["batch_size"],
-        "train_states": s["train_states"],
-        "epochs": s["epochs_run"],
-        "best_epoch": s["best_epoch"],
-        "stop": s["stop_reason"],
-        "seconds": s["seconds"],
-        "seconds_to_beat_thesis": s["seconds_to_beat_thesis"],
-        "train_acc": round(100 * s["train_acc"], 2),
-        "val_acc": round(100 * s["val_acc"], 2),
-        "thesis_epochs": thesis.get("epochs"),
-        "thesis_seconds": thesis.get("seconds"),
-        "thesis_val_acc": thesis.get("val_acc"),
-        "val_minus_thesis": s["val_acc_minus_thesis_points"],
-    }
-
-
-def bench(args) -> dict:
-    """``pe-game bench smp``: the thesis set-up (Adam, lr 1e-3, batch 256, early stopping with
-    patience "auto", at most 1000 epochs) on every (map, res) of thesis Table 4.5 / C.1 and on the
-    largest set, each network within the issue's time budget (:data:`BENCH_BUDGET_S`); rows of
-    epochs, seconds, seconds until the thesis' validation accuracy was beaten, accuracies beside
-    the thesis'. ``--quick``: env1 res 1, 20 epochs (a smoke test, not a result). Uses torch's
-    thread setting (set ``OMP_NUM_THREADS`` / ``torch.set_num_threads`` before)."""
-    import platform
-
-    quick = bool(getattr(args, "quick", False))
-    sets = [("env1", 1)] if quick else BENCH_SETS + BENCH_LARGEST
-    rows = []
-    for m, r in sets:
-        cfg = (
-            TrainConfig(epochs=20, patience=None)
-            if quick
-            else TrainConfig(max_seconds=BENCH_BUDGET_S[r])
-        )
-        for agent in ("evader", "pursuer"):
-            row = bench_one(m, r, agent, cfg)
-            rows.append(row)
-            print(
-                f"bench smp: {m} res {r} {agent}: val {row['val_acc']:.2f}% (thesis {row['thesis_val_acc']}), "
-                f"{row['epochs']} epochs, {row['seconds']:.1f} s",
-                file=sys.stderr,
-                flush=True,
-            )
-    return {
-        "benchmark": "smp",
-        "quick": quick,
-        "config": TrainConfig().to_dict(),
-        "budget_seconds": {f"res{k}": v for k, v in BENCH_BUDGET_S.items()},
-        "torch_threads": torch.get_num_threads(),
-        "cpu": platform.processor() or platform.machine(),
-        "cpus": os.cpu_count(),
-        "rows": rows,
-    }
