@@ -46,7 +46,7 @@ def test_sizes_equal_thesis(name, res):
 
 
 def _literal_labels(sol, agent: str, e_cells, p_cells) -> list[int]:
-    """DMP actions of SPEC 2 / thesis eqs. 3.3-3.5, from E and cell coordinates only."""
+    """DMP actions of thesis eqs. 3.3-3.5, from E and cell coordinates only."""
     cells = [tuple(c) for c in sol.grid.cells.tolist()]
     index = {c: i for i, c in enumerate(cells)}
 

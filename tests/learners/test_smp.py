@@ -20,12 +20,12 @@ from learners.smp import (
     TrainConfig,
     TrainError,
     auto_patience,
-    bench,
     predict,
     split_indices,
     train_smp,
     write_outputs,
 )
+from learners.smp_bench import bench, bench_sets
 from pe_game import thesis
 from pe_game.cli import main
 from pe_game.game import Game, play
@@ -131,7 +131,7 @@ def test_auto_patience_scales_with_steps_per_epoch():
 
 
 def test_fit_all_reproduces_every_dmp_decision(env1, fitted):
-    """Issue 5: with --fit all on env1 res 1 the SMPs equal the DMPs on every training state."""
+    """With --fit all on env1 res 1 the SMPs equal the DMPs on every training state."""
     out, results = fitted
     for agent, ds in env1[1].items():
         s = results[agent].summary
@@ -236,8 +236,11 @@ def test_policy_kind_refuses_the_other_agent(fitted):
         (TrainConfig(epochs=0), "epochs 0"),
         (TrainConfig(epochs=-3), "epochs -3"),
         (TrainConfig(optimizer="sgd"), "optimizer 'sgd'"),
-        (TrainConfig(variants=("bogus",)), "variant 'bogus'"),
-        (TrainConfig(variants=("normalized", "relative")), "conflicts"),
+        (TrainConfig(lr_schedule="linear"), "lr_schedule 'linear'"),
+        (TrainConfig(seed=-1), "seed -1"),
+        (TrainConfig(val_fraction=1.0), "val_fraction 1.0"),
+        (TrainConfig(target_accuracy=0.0), "target_accuracy 0.0"),
+        (TrainConfig(max_seconds=0), "max_seconds 0"),
         (TrainConfig(batch_size=0), "batch_size 0"),
         (TrainConfig(lr=0.0), "lr 0.0"),
         (TrainConfig(fit="some"), "fit 'some'"),
@@ -250,25 +253,8 @@ def test_config_validation(cfg, message):
         cfg.validated()
 
 
-@pytest.mark.parametrize(
-    ("variants", "check"),
-    [
-        (("normalized",), lambda m: m.inputs == "normalized" and m.body[0].in_features == 4),
-        (("relative",), lambda m: m.inputs == "relative" and m.body[0].in_features == 6),
-        (("wide",), lambda m: m.widths == [512] * 4),
-        (("deep",), lambda m: m.widths == [256] * 6),
-        (("class-weights", "label-smoothing"), lambda m: m.widths == [256] * 4),
-        (("relative", "wide"), lambda m: m.inputs == "relative" and m.widths == [512] * 4),
-    ],
-)
-def test_variants_train(env1, variants, check):
-    result = train_smp(env1[1]["pursuer"], TrainConfig(epochs=2, patience=None, variants=variants))
-    assert check(result.model) and result.summary["variant"] == "+".join(sorted(variants))
-    assert result.history[-1]["train_loss"] < result.history[0]["train_loss"] * 1.5
-
-
-def test_cosine_variant_anneals_the_learning_rate(env1, monkeypatch):
-    """Variant ``cosine``: the rate falls along a cosine to 0 at the last step of the budget."""
+def test_cosine_schedule_anneals_the_learning_rate(env1, monkeypatch):
+    """``lr_schedule="cosine"``: the rate falls along a cosine to 0 at the last step of the budget."""
     seen = []
     real_step = torch.optim.Adam.step
 
@@ -278,7 +264,7 @@ def test_cosine_variant_anneals_the_learning_rate(env1, monkeypatch):
 
     monkeypatch.setattr(torch.optim.Adam, "step", step)
     ds = env1[1]["pursuer"]
-    result = train_smp(ds, TrainConfig(epochs=3, patience=None, variants=("cosine",)))
+    result = train_smp(ds, TrainConfig(epochs=3, patience=None, lr_schedule="cosine"))
     steps = 3 * math.ceil((len(ds.labels) - math.ceil(0.2 * len(ds.labels))) / 256)
     assert len(seen) == steps and seen[0] == pytest.approx(1e-3)
     expected = [0.5e-3 * (1 + math.cos(math.pi * k / steps)) for k in range(steps)]
@@ -435,3 +421,8 @@ def test_bench_quick():
             r["epochs"] == 20 and r["thesis_val_acc"] in (85.89, 86.62) and 0 < r["val_acc"] <= 100
         )
         assert r["val_minus_thesis"] == pytest.approx(r["val_acc"] - r["thesis_val_acc"], abs=0.01)
+
+
+def test_bench_sets_are_the_thesis_rows_and_the_largest_set():
+    rows = list(dict.fromkeys((m, r) for m, r, _ in thesis.smp_training()))
+    assert bench_sets() == rows + [("env3", 2)]
