@@ -41,9 +41,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from learners.checkpoints import save_checkpoint
 from learners.datasets import Dataset
-from learners.models import ThesisMLP, count_parameters
+from learners.nets import ThesisMLP, count_parameters, save_checkpoint
 from pe_game.atomic import save_figure_atomic, write_text_atomic
 
 #: Optimizers offered (thesis Table 4.5 / C.1 used all three), by name.
