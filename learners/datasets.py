@@ -33,23 +33,14 @@ from pathlib import Path
 
 import numpy as np
 
-from pe_game.atomic import save_figure_atomic
+from learners.nets import ENCODING, check_fields
 from pe_game.cache import atomic_savez
 from pe_game.dmp import evader_dmp, pursuer_dmp
-from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS, EvaderAction, PursuerAction
+from pe_game.policies.base import AGENTS, N_ACTIONS
 from pe_game.solver import Solution
 
 #: Bump when what a data set contains changes (features, labels, order).
 DATASET_VERSION = "1"
-AGENTS = ("evader", "pursuer")
-N_ACTIONS = {"evader": N_EVADER_ACTIONS, "pursuer": N_PURSUER_ACTIONS}
-#: Label encoding per agent (thesis section 4.1), stored in every file and checkpoint.
-ENCODING: dict[str, list[str]] = {
-    "evader": [a.name.lower() for a in EvaderAction],
-    "pursuer": [a.name.lower() for a in PursuerAction],
-}
-#: Metadata fields that must match when a file is loaded for a given game.
-CHECKED_FIELDS = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent")
 
 
 class DatasetError(ValueError):
@@ -207,23 +198,6 @@ def save_dataset(path: str | Path, ds: Dataset) -> Path:
     return path
 
 
-def check_meta(meta: Mapping, expect: Mapping | None, source: str, error: type[ValueError]) -> None:
-    """Raise ``error`` naming the first field of ``expect`` (in :data:`CHECKED_FIELDS` order,
-    then the rest) whose value differs from ``meta``."""
-    if not expect:
-        return
-    order = [k for k in CHECKED_FIELDS if k in expect] + [
-        k for k in expect if k not in CHECKED_FIELDS
-    ]
-    for key in order:
-        if key not in meta:
-            raise error(f"{source}: metadata has no field {key!r} (expected {expect[key]!r})")
-        if meta[key] != expect[key]:
-            raise error(
-                f"{source}: field {key!r} = {meta[key]!r}, expected {expect[key]!r} (made for another game?)"
-            )
-
-
 def load_dataset(path: str | Path, expect: Mapping | None = None) -> Dataset:
     """Read a data set written by :func:`save_dataset`; checksum, shapes and labels are checked,
     and every field of ``expect`` (e.g. ``game_meta(sol) | {"agent": "evader"}``) must match.
@@ -251,7 +225,7 @@ def load_dataset(path: str | Path, expect: Mapping | None = None) -> Dataset:
         raise DatasetError(
             f"{path}: field 'version' = {meta.get('version')!r}, expected {DATASET_VERSION!r}; rebuild it"
         )
-    check_meta(meta, expect, str(path), DatasetError)
+    check_fields(meta, expect, str(path), DatasetError)
     n = len(arrays["labels"])
     agent = meta.get("agent")
     if agent not in AGENTS:
@@ -288,12 +262,9 @@ def distribution_table(datasets: Mapping[str, Dataset]) -> str:
 def plot_distribution(datasets: Mapping[str, Dataset], path: str | Path, title: str = "") -> Path:
     """Bar charts of the percentage of states per action label, one panel per agent (Fig. 4.5);
     PNG written atomically."""
-    import matplotlib
+    from pe_game.analysis.plots import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(datasets), figsize=(4.5 * len(datasets), 3.6), squeeze=False)
+    fig, axes = pyplot().subplots(1, len(datasets), figsize=(4.5 * len(datasets), 3.6), squeeze=False)
     for ax, (agent, ds) in zip(axes[0], datasets.items(), strict=True):
         counts = ds.label_counts()
         pct = 100 * counts / max(int(counts.sum()), 1)
@@ -308,6 +279,4 @@ def plot_distribution(datasets: Mapping[str, Dataset], path: str | Path, title: 
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    path = save_figure_atomic(fig, path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)

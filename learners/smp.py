@@ -28,8 +28,6 @@ epoch budget (the deployment SMPs use it).
 from __future__ import annotations
 
 import copy
-import csv
-import io
 import json
 import math
 import time
@@ -43,7 +41,8 @@ from torch import nn
 
 from learners.datasets import Dataset
 from learners.nets import ThesisMLP, count_parameters, save_checkpoint
-from pe_game.atomic import save_figure_atomic, write_text_atomic
+from learners.runs import StopFlag, write_csv
+from pe_game.atomic import write_text_atomic
 
 #: Optimizers offered (thesis Table 4.5 / C.1 used all three), by name.
 OPTIMIZERS: dict[str, Callable[..., torch.optim.Optimizer]] = {
@@ -288,8 +287,9 @@ def train_smp(
 ) -> TrainResult:
     """Train one SMP network on a data set (see the module docstring for the rules).
 
-    ``on_epoch(row)`` is called with each epoch's history row. Ctrl-C stops training after the
-    current batch and returns the best weights so far (``stop_reason = "interrupted"``).
+    ``on_epoch(row)`` is called with each epoch's history row. A first Ctrl-C stops training after
+    the current epoch and returns the best weights so far (``stop_reason = "interrupted"``); a
+    second one aborts.
     Raises :class:`TrainError` on invalid options. Uses torch's current thread setting.
     """
     cfg = (cfg or TrainConfig()).validated()
@@ -310,7 +310,7 @@ def train_smp(
     reason = "epochs"
     bar = _progress(progress, cfg.epochs, f"{ds.meta['map']} res{ds.meta['res']} {ds.agent}")
     t0 = time.perf_counter()
-    try:
+    with StopFlag("epoch") as interrupt:
         for epoch in range(1, cfg.epochs + 1):
             row = {"epoch": epoch} | train_epoch(
                 model, opt, schedule, data.x_train, data.y_train, cfg.batch_size, gen
@@ -322,14 +322,10 @@ def train_smp(
             _show(bar, row, cfg.fit)
             if on_epoch is not None:
                 on_epoch(row)
-            stop = stop_reason(cfg, best, key, patience, row)
+            stop = "interrupted" if interrupt.stop else stop_reason(cfg, best, key, patience, row)
             if stop is not None:
                 reason = stop
                 break
-    except KeyboardInterrupt:
-        if best.state is None:
-            raise
-        reason = "interrupted"
     bar.close()
     seconds = time.perf_counter() - t0
 
@@ -415,26 +411,20 @@ def checkpoint_path(out_root: str | Path, map_name: str, res: int, agent: str) -
     return run_dir(out_root, map_name, res) / f"{agent}.safetensors"
 
 
-def history_csv(history: Sequence[Mapping]) -> str:
-    """The per-epoch history as CSV text (columns :data:`HISTORY_FIELDS`, plus fit_* for fit=all)."""
+def write_history(history: Sequence[Mapping], path: Path) -> Path:
+    """The per-epoch history as CSV (columns :data:`HISTORY_FIELDS`, plus fit_* for fit=all;
+    floats to 6 significant digits), written atomically."""
     fields = list(HISTORY_FIELDS) + [k for k in ("fit_loss", "fit_acc") if history and k in history[0]]
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore", lineterminator="\n")
-    writer.writeheader()
-    for row in history:
-        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-    return buf.getvalue()
+    write_csv(path, [{k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()} for r in history], fields)
+    return path
 
 
 def plot_curves(history: Sequence[Mapping], path: Path, title: str) -> Path:
     """Loss (thesis Fig. 4.6) and accuracy (Fig. 4.7) per epoch, training and validation, as PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from pe_game.analysis.plots import pyplot, save_figure
 
     epochs = [r["epoch"] for r in history]
-    fig, (ax_l, ax_a) = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, (ax_l, ax_a) = pyplot().subplots(1, 2, figsize=(10, 3.8))
     for ax, key, name in ((ax_l, "loss", "loss (cross-entropy)"), (ax_a, "acc", "accuracy")):
         ax.plot(epochs, [r[f"train_{key}"] for r in history], label="train")
         val = [r[f"val_{key}"] for r in history]
@@ -448,9 +438,7 @@ def plot_curves(history: Sequence[Mapping], path: Path, title: str) -> Path:
         ax.legend()
     fig.suptitle(title)
     fig.tight_layout()
-    save_figure_atomic(fig, path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def checkpoint_metadata(result: TrainResult) -> dict:
@@ -479,7 +467,7 @@ def write_outputs(result: TrainResult, out_root: str | Path) -> dict[str, Path]:
     }
     folder.mkdir(parents=True, exist_ok=True)
     save_checkpoint(paths["checkpoint"], result.model, checkpoint_metadata(result))
-    write_text_atomic(paths["csv"], history_csv(result.history))
+    write_history(result.history, paths["csv"])
     title = f"SMP {s['agent']}: {s['map']} res {s['res']} ({s['variant']}, {s['optimizer']}, fit {s['fit']})"
     plot_curves(result.history, paths["png"], title)
     summary = s | {"config": result.config.to_dict(), "files": {k: str(v) for k, v in paths.items()}}

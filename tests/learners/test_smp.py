@@ -15,12 +15,11 @@ import pytest
 import torch
 
 from learners.datasets import build_dataset, dataset_path, save_dataset
-from learners.nets import game_fields, load_checkpoint
+from learners.nets import game_fields, greedy_actions, load_checkpoint
 from learners.smp import (
     TrainConfig,
     TrainError,
     auto_patience,
-    predict,
     split_indices,
     train_smp,
     write_outputs,
@@ -104,7 +103,7 @@ def test_small_training_lowers_loss_and_reloads_identically(env1, tmp_path):
     model, meta = load_checkpoint(
         paths["checkpoint"], expect=game_fields("env1", 1, agent="evader")
     )
-    assert np.array_equal(predict(model, ds.features), predict(result.model, ds.features))
+    assert np.array_equal(greedy_actions(model, ds.features, None, masked=False), greedy_actions(result.model, ds.features, None, masked=False))
     assert meta["kind"] == "smp" and meta["training"]["best_epoch"] == s["best_epoch"]
     rows = paths["csv"].read_text().splitlines()
     assert rows[0] == "epoch,train_loss,train_acc,val_loss,val_acc,seconds" and len(rows) == 13
@@ -139,7 +138,7 @@ def test_fit_all_reproduces_every_dmp_decision(env1, fitted):
             s["train_acc"] == 1.0 and s["stop_reason"] == "target_accuracy" and s["val_states"] == 0
         )
         model, _ = load_checkpoint(out / "env1" / "res1" / f"{agent}.safetensors")
-        assert np.array_equal(predict(model, ds.features), ds.labels)
+        assert np.array_equal(greedy_actions(model, ds.features, None, masked=False), ds.labels)
 
 
 def test_fit_all_scenarios_have_no_off_diagonal(env1, fitted):
