@@ -1,27 +1,35 @@
 """``pe-game train smp MAP --agent evader|pursuer|both --res R``: train supervised motion policies.
 
 Defaults are the thesis set-up (section 4.3; see :mod:`learners.smp`): Adam, lr 1e-3, batch 256,
-seeded 80/20 split, early stopping on validation accuracy. Writes, under ``OUT/{map}/res{r}/``
-(default ``OUT = runs/smp``, where the built-in scenarios look), ``{agent}.safetensors`` and the
-per-epoch metrics ``{agent}.{fit}.csv`` / ``.png`` (thesis Figs. 4.6, 4.7) / ``.json`` (summary).
+seeded 80/20 split, early stopping on validation accuracy. The options of the training loop are
+the fields of :class:`learners.smp.TrainConfig`: ``--epochs``, ``--fit`` and ``--seed`` as flags,
+every other one through ``--set KEY=VALUE``, and named sets of them through ``--preset``
+(``learners/presets/smp.toml``). Writes, under ``OUT/{map}/res{r}/`` (default ``OUT =
+runs/smp``, where the built-in scenarios look), ``{agent}.safetensors`` and the per-epoch metrics
+``{agent}.{fit}.csv`` / ``.png`` (thesis Figs. 4.6, 4.7) / ``.json`` (summary).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 
 from pe_game.cli.base import add_game_arguments
 
 DEFAULT_OUT = Path("runs") / "smp"
+PRESETS = Path(__file__).parent / "presets" / "smp.toml"
+#: The training options that get a flag of their own; the others are set with ``--set``.
+FLAGS = ("epochs", "fit", "seed")
+AGENT_CHOICES = ("evader", "pursuer", "both")
 
 
 def add_arguments(parser) -> None:
-    from learners.smp import FITS, OPTIMIZERS, PRESETS, VARIANTS, TrainConfig
+    from learners.config import add_config_arguments
+    from learners.smp import TrainConfig
 
-    d = TrainConfig()
     parser.add_argument(
         "map", metavar="MAP", help="built-in map name (see 'pe-game maps') or path to a map .toml"
     )
@@ -32,65 +40,12 @@ def add_arguments(parser) -> None:
         parser, "DMPs of the table without the pursuer's stay move (the released program)"
     )
     parser.add_argument(
-        "--epochs", type=int, default=d.epochs, help=f"most epochs (default {d.epochs})"
-    )
-    parser.add_argument(
-        "--patience",
-        default=d.patience,
-        help="stop after this many epochs without improvement; 0 = never; auto (default) = 100 epochs "
-        "or 25000 gradient steps, whichever is shorter, at least 10 epochs",
-    )
-    parser.add_argument(
         "--offset-games",
         type=int,
         default=0,
         metavar="N",
         help="beyond the thesis: add N shifted-lattice data sets (random offsets, exact labels of the "
         "continuous game) to the cell set, for play off the cell centres (default 0 = thesis set)",
-    )
-    parser.add_argument(
-        "--fit",
-        choices=FITS,
-        default=d.fit,
-        help="train: 80/20 split, keep the best validation epoch (default); all: every state, until "
-        "every DMP decision is reproduced (deployment)",
-    )
-    parser.add_argument(
-        "--optimizer", choices=list(OPTIMIZERS), default=d.optimizer, help="default adam"
-    )
-    parser.add_argument(
-        "--lr", type=float, default=None, help=f"learning rate (default {d.lr}; preset fast: 2e-3)"
-    )
-    parser.add_argument(
-        "--batch-size",
-        type=int,
-        default=None,
-        help=f"batch size (default {d.batch_size}; preset fast: 1024)",
-    )
-    parser.add_argument(
-        "--preset",
-        choices=list(PRESETS),
-        default="thesis",
-        help="training-loop preset: thesis (default) or fast",
-    )
-    parser.add_argument(
-        "--variant",
-        action="append",
-        default=[],
-        metavar="NAME",
-        help="beyond-thesis option, repeatable or comma-separated: "
-        + "; ".join(f"{k} = {v[0]}" for k, v in VARIANTS.items()),
-    )
-    parser.add_argument(
-        "--max-minutes",
-        type=float,
-        help="wall-clock budget: stop (keeping the best epoch) before the next epoch would overrun it",
-    )
-    parser.add_argument(
-        "--seed",
-        type=int,
-        default=d.seed,
-        help=f"split, init and shuffling seed (default {d.seed})",
     )
     parser.add_argument(
         "--data",
@@ -105,10 +60,12 @@ def add_arguments(parser) -> None:
         type=int,
         help="torch CPU threads (default: torch's choice; 1 is fastest on a busy machine)",
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument(
-        "--json", action="store_true", help="print the summaries as one JSON object"
+        "--json",
+        action="store_true",
+        help="print the summaries as one JSON object (no progress bar; the bar shows on a terminal)",
     )
+    add_config_arguments(parser, TrainConfig, flags=FLAGS, presets=PRESETS)
 
 
 class CLIError(ValueError):
@@ -126,35 +83,6 @@ def check_writable(folder: Path, option: str) -> None:
         raise CLIError(f"{option} {folder}: cannot write there ({exc.strerror or exc})") from None
 
 
-def config_from_args(args):
-    """The :class:`~learners.smp.TrainConfig` of the command line (validated)."""
-    from learners.smp import PRESETS, TrainConfig
-
-    preset = PRESETS[args.preset]
-    variants = tuple(v.strip() for item in args.variant for v in item.split(",") if v.strip())
-    patience = args.patience
-    if patience != "auto":
-        try:
-            patience = int(patience)
-        except (TypeError, ValueError):
-            raise CLIError(f"--patience {args.patience!r}: an integer >= 0 or 'auto'") from None
-        patience = None if patience == 0 else patience
-    cfg = TrainConfig(
-        epochs=args.epochs,
-        patience=patience,
-        optimizer=args.optimizer,
-        lr=args.lr if args.lr is not None else preset.get("lr", TrainConfig.lr),
-        batch_size=args.batch_size
-        if args.batch_size is not None
-        else preset.get("batch_size", TrainConfig.batch_size),
-        fit=args.fit,
-        seed=args.seed,
-        variants=variants,
-        max_seconds=None if args.max_minutes is None else 60 * args.max_minutes,
-    )
-    return cfg.validated()
-
-
 def format_summary(s: dict) -> str:
     """One line per trained network."""
     line = (
@@ -169,43 +97,50 @@ def format_summary(s: dict) -> str:
     return line
 
 
+def _check_options(args) -> tuple[str, ...]:
+    """The agents to train, after the checks that need no file (one-line :class:`CLIError`)."""
+    from pe_game.grid import check_resolution
+
+    if args.agent not in AGENT_CHOICES:
+        raise CLIError(f"--agent {args.agent!r}: must be evader, pursuer or both")
+    agents = ("evader", "pursuer") if args.agent == "both" else (args.agent,)
+    check_resolution(args.res)
+    if args.threads is not None and args.threads < 1:
+        raise CLIError(f"--threads {args.threads}: must be >= 1")
+    if args.data is not None and len(agents) > 1:
+        raise CLIError("--data holds one agent's set: give --agent evader or --agent pursuer")
+    if args.data is not None and args.offset_games:
+        raise CLIError("--offset-games builds the set from the game: it does not apply to --data")
+    return agents
+
+
 def run(args) -> int:
     import torch
 
+    from learners.config import config_from_args
     from learners.datasets import load_dataset, training_dataset
     from learners.nets import game_fields
-    from learners.smp import train_smp, write_outputs
-    from pe_game.grid import Grid, check_resolution
+    from learners.smp import TrainConfig, train_smp, write_outputs
+    from pe_game.grid import Grid
     from pe_game.solver import solve
 
-    if args.agent not in ("evader", "pursuer", "both"):
-        raise CLIError(f"--agent {args.agent!r}: must be evader, pursuer or both")
-    agents = ("evader", "pursuer") if args.agent == "both" else (args.agent,)
-    cfg = config_from_args(args)
-    check_resolution(args.res)
+    agents = _check_options(args)
+    cfg = config_from_args(TrainConfig, args).validated()
     if args.threads is not None:
-        if args.threads < 1:
-            raise CLIError(f"--threads {args.threads}: must be >= 1")
         torch.set_num_threads(args.threads)
-    if args.data is not None and len(agents) > 1:
-        raise CLIError("--data holds one agent's set: give --agent evader or --agent pursuer")
+    progress = not args.json and sys.stderr.isatty()
     grid = Grid(args.map, args.res)
-    datasets = {}
-    for (
-        agent
-    ) in agents:  # load or build every set first: bad input fails before anything is written
-        if args.data is not None:
-            expect = game_fields(grid.map, grid.res, args.rule, args.pursuer_stay, agent)
-            datasets[agent] = load_dataset(args.data, expect=expect)
-        else:
-            sol = solve(
-                grid, rule=args.rule, pursuer_stay=args.pursuer_stay, progress=not args.quiet
-            )
-            datasets[agent] = training_dataset(sol, agent, args.offset_games)
+    # every set is loaded or built first: bad input fails before anything is written
+    if args.data is not None:
+        expect = game_fields(grid.map, grid.res, args.rule, args.pursuer_stay, agents[0])
+        datasets = [load_dataset(args.data, expect=expect)]
+    else:
+        sol = solve(grid, rule=args.rule, pursuer_stay=args.pursuer_stay, progress=progress)
+        datasets = [training_dataset(sol, agent, args.offset_games) for agent in agents]
     check_writable(args.out / grid.map.name / f"res{grid.res}", "--out")
     summaries = []
-    for ds in datasets.values():
-        result = train_smp(ds, cfg, progress=not args.quiet)
+    for ds in datasets:
+        result = train_smp(ds, cfg, progress=progress)
         paths = write_outputs(result, args.out)
         summaries.append(result.summary | {"files": {k: str(v) for k, v in paths.items()}})
         if not args.json:

@@ -281,75 +281,49 @@ def test_other_optimizers(env1, optimizer):
 
 
 def test_cli_train(tmp_path, capsys):
-    argv = [
-        "train",
-        "smp",
-        "env1",
-        "--agent",
-        "both",
-        "--epochs",
-        "3",
-        "--out",
-        str(tmp_path),
-        "--quiet",
-        "--json",
-        "--threads",
-        "1",
-    ]
+    argv = ["train", "smp", "env1", "--agent", "both", "--epochs", "3", "--out", str(tmp_path),
+            "--json", "--threads", "1"]
     assert main(argv) == 0
     runs = json.loads(capsys.readouterr().out)["runs"]
-    assert [r["agent"] for r in runs] == ["evader", "pursuer"] and all(
-        r["epochs_run"] == 3 for r in runs
-    )
+    assert [r["agent"] for r in runs] == ["evader", "pursuer"] and all(r["epochs_run"] == 3 for r in runs)
     folder = tmp_path / "env1" / "res1"
     names = {p.name for p in folder.iterdir()}
-    assert {
-        "evader.safetensors",
-        "pursuer.safetensors",
-        "evader.train.csv",
-        "pursuer.train.png",
-        "pursuer.train.json",
-    } <= names
+    assert {"evader.safetensors", "pursuer.safetensors", "evader.train.csv", "pursuer.train.png",
+            "pursuer.train.json"} <= names
     assert not [n for n in names if n.endswith(".tmp")]
-    assert (
-        main(
-            [
-                "train",
-                "smp",
-                "env1",
-                "--agent",
-                "pursuer",
-                "--epochs",
-                "2",
-                "--out",
-                str(tmp_path),
-                "--quiet",
-            ]
-        )
-        == 0
-    )
-    assert (
-        "env1 res 1 pursuer [thesis, adam, batch 256, fit train]: 2 epochs"
-        in capsys.readouterr().out
-    )
+    argv = ["train", "smp", "env1", "--agent", "pursuer", "--epochs", "2", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    assert "env1 res 1 pursuer [thesis, adam, batch 256, fit train]: 2 epochs" in capsys.readouterr().out
+
+
+def test_cli_settings_preset_flags_and_set(tmp_path, capsys):
+    """Defaults, then the preset, then the flags, then ``--set``: the summary and the
+    checkpoint's config record the result."""
+    argv = ["train", "smp", "env1", "--agent", "evader", "--out", str(tmp_path), "--json",
+            "--preset", "deployment", "--epochs", "4", "--set", "epochs=2", "--set", "patience=none",
+            "--set", "optimizer=adamw", "--set", "batch_size=512"]
+    assert main(argv) == 0
+    (run,) = json.loads(capsys.readouterr().out)["runs"]
+    assert (run["fit"], run["variant"], run["optimizer"], run["batch_size"], run["epochs_run"]) == (
+        "all", "cosine", "adamw", 512, 2)
+    _, meta = load_checkpoint(tmp_path / "env1" / "res1" / "evader.safetensors")
+    assert meta["config"] == TrainConfig(epochs=2, patience=None, optimizer="adamw", batch_size=512,
+                                         fit="all", lr_schedule="cosine").to_dict()
+
+
+def test_cli_help_lists_every_setting(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "smp", "--help"])
+    out = capsys.readouterr().out
+    for key in TrainConfig.__dataclass_fields__:
+        assert f"  {key} = " in out
+    assert "--preset {deployment,thesis}" in out
 
 
 def test_cli_train_from_dataset_file(tmp_path, capsys, env1):
     path = save_dataset(dataset_path(tmp_path, "env1", 1, "evader"), env1[1]["evader"])
-    argv = [
-        "train",
-        "smp",
-        "env1",
-        "--agent",
-        "evader",
-        "--epochs",
-        "2",
-        "--out",
-        str(tmp_path / "o"),
-        "--quiet",
-        "--data",
-        str(path),
-    ]
+    argv = ["train", "smp", "env1", "--agent", "evader", "--epochs", "2", "--out", str(tmp_path / "o"),
+            "--data", str(path)]
     assert main(argv) == 0
     capsys.readouterr()
     argv[argv.index("env1")] = "env2"
@@ -362,16 +336,22 @@ def test_cli_train_from_dataset_file(tmp_path, capsys, env1):
     [
         (["--agent", "hunter"], "--agent 'hunter': must be evader, pursuer or both"),
         (["--agent", "evader", "--epochs", "0"], "epochs 0: must be an integer >= 1"),
-        (["--agent", "evader", "--variant", "huge"], "variant 'huge'"),
+        (["--agent", "evader", "--set", "variant=huge"], "no setting 'variant'"),
+        (["--agent", "evader", "--set", "epochs=many"], "epochs = 'many': expected an integer"),
+        (["--agent", "evader", "--set", "epochs"], "expected KEY=VALUE"),
         (["--agent", "evader", "--res", "0"], "resolution 0"),
         (["--agent", "evader", "--threads", "0"], "--threads 0"),
-        (["--agent", "evader", "--batch-size", "-1"], "batch_size -1"),
-        (["--agent", "evader", "--patience", "soon"], "--patience 'soon'"),
-        (["--agent", "evader", "--max-minutes", "-2"], "max_seconds -120"),
+        (["--agent", "evader", "--set", "batch_size=-1"], "batch_size -1"),
+        (["--agent", "evader", "--set", "patience=soon"], "patience 'soon'"),
+        (["--agent", "evader", "--set", "patience=0"], "patience 0"),
+        (["--agent", "evader", "--set", "max_seconds=-120"], "max_seconds -120"),
+        (["--agent", "evader", "--set", "lr_schedule=linear"], "lr_schedule 'linear'"),
+        (["--agent", "both", "--data", "x.npz"], "--data holds one agent's set"),
+        (["--agent", "evader", "--data", "x.npz", "--offset-games", "2"], "does not apply to --data"),
     ],
 )
 def test_cli_train_bad_input(tmp_path, capsys, extra, message):
-    assert main(["train", "smp", "env1", "--out", str(tmp_path), "--quiet"] + extra) == 2
+    assert main(["train", "smp", "env1", "--out", str(tmp_path)] + extra) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
     assert not any(tmp_path.rglob("*.safetensors"))
@@ -380,24 +360,10 @@ def test_cli_train_bad_input(tmp_path, capsys, extra, message):
 def test_cli_train_unwritable_out_and_foreign_data(tmp_path, capsys, env1):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    assert (
-        main(["train", "smp", "env1", "--agent", "evader", "--out", str(blocker / "o"), "--quiet"])
-        == 2
-    )
+    assert main(["train", "smp", "env1", "--agent", "evader", "--out", str(blocker / "o")]) == 2
     assert "--out" in capsys.readouterr().err
     other = save_dataset(tmp_path / "res1.npz", env1[1]["evader"])
-    base = [
-        "train",
-        "smp",
-        "env1",
-        "--agent",
-        "evader",
-        "--epochs",
-        "1",
-        "--out",
-        str(tmp_path / "o"),
-        "--quiet",
-    ]
+    base = ["train", "smp", "env1", "--agent", "evader", "--epochs", "1", "--out", str(tmp_path / "o")]
     assert main(base + ["--res", "2", "--data", str(other)]) == 2
     assert "field 'res' = 1, expected 2" in capsys.readouterr().err
     assert main(base + ["--agent", "pursuer", "--data", str(other)]) == 2
