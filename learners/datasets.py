@@ -211,14 +211,8 @@ def load_dataset(path: str | Path, expect: Mapping | None = None) -> Dataset:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in ("features", "labels", "e_cells", "p_cells")}
             meta = json.loads(str(data["meta"]))
-    except (OSError, ValueError, KeyError, EOFError) as exc:
-        raise DatasetError(
-            f"{path}: not a readable data-set file ({type(exc).__name__}: {exc})"
-        ) from None
-    except Exception as exc:  # zipfile.BadZipFile and friends on corrupted files
-        raise DatasetError(
-            f"{path}: not a readable data-set file ({type(exc).__name__}: {exc})"
-        ) from None
+    except Exception as exc:  # OSError, ValueError, KeyError, zipfile.BadZipFile on corrupted files
+        raise DatasetError(f"{path}: not a readable data-set file ({type(exc).__name__}: {exc})") from None
     if meta.get("sha256") != _digest(arrays):
         raise DatasetError(f"{path}: checksum mismatch (file corrupted or edited)")
     if meta.get("version") != DATASET_VERSION:

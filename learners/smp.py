@@ -401,14 +401,10 @@ def _first_beating(history: Sequence[Mapping], thesis: Mapping | None) -> float 
 # -- outputs ---------------------------------------------------------------------------------
 
 
-def run_dir(out_root: str | Path, map_name: str, res: int) -> Path:
-    """``OUT/{map}/res{r}``; the default ``OUT`` is ``runs/smp`` (relative to the working folder)."""
-    return Path(out_root) / map_name / f"res{res}"
-
-
 def checkpoint_path(out_root: str | Path, map_name: str, res: int, agent: str) -> Path:
-    """``OUT/{map}/res{r}/{agent}.safetensors``: where the built-in scenarios look for SMPs."""
-    return run_dir(out_root, map_name, res) / f"{agent}.safetensors"
+    """``OUT/{map}/res{r}/{agent}.safetensors``: where the built-in scenarios look for SMPs (with
+    the default ``OUT = runs/smp``, relative to the working folder)."""
+    return Path(out_root) / map_name / f"res{res}" / f"{agent}.safetensors"
 
 
 def write_history(history: Sequence[Mapping], path: Path) -> Path:
@@ -450,17 +446,17 @@ def checkpoint_metadata(result: TrainResult) -> dict:
 
 
 def write_outputs(result: TrainResult, out_root: str | Path) -> dict[str, Path]:
-    """Checkpoint, history CSV, curves PNG and summary JSON under :func:`run_dir`.
+    """Checkpoint, history CSV, curves PNG and summary JSON in the folder of :func:`checkpoint_path`.
 
     Names: ``{agent}.safetensors`` (the policy the scenarios use: the latest run of either fit),
     ``{agent}.{fit}.csv``, ``{agent}.{fit}.png``, ``{agent}.{fit}.json`` (so a model-selection run
     and the deployment run keep separate metrics). Every file is written atomically.
     """
     s = result.summary
-    folder = run_dir(out_root, s["map"], s["res"])
-    stem = f"{s['agent']}.{s['fit']}"
+    checkpoint = checkpoint_path(out_root, s["map"], s["res"], s["agent"])
+    folder, stem = checkpoint.parent, f"{s['agent']}.{s['fit']}"
     paths = {
-        "checkpoint": checkpoint_path(out_root, s["map"], s["res"], s["agent"]),
+        "checkpoint": checkpoint,
         "csv": folder / f"{stem}.csv",
         "png": folder / f"{stem}.png",
         "summary": folder / f"{stem}.json",
