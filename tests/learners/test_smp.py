@@ -391,3 +391,13 @@ def test_bench_quick():
 def test_bench_sets_are_the_thesis_rows_and_the_largest_set():
     rows = list(dict.fromkeys((m, r) for m, r, _ in thesis.smp_training()))
     assert bench_sets() == rows + [("env3", 2)]
+
+
+def test_presets_are_settings_of_the_config():
+    from learners.config import load_presets, with_settings
+    from learners.smp_cli import PRESETS
+
+    presets = load_presets(PRESETS)
+    assert with_settings(TrainConfig(), presets["thesis"]) == TrainConfig()
+    deployment = with_settings(TrainConfig(), presets["deployment"])
+    assert deployment == TrainConfig(fit="all", lr_schedule="cosine")

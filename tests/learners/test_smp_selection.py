@@ -109,3 +109,20 @@ def test_fit_all_stops_at_the_target_accuracy():
     assert s["stop_reason"] == "target_accuracy" and len(h) < 500
     assert h[-1]["fit_acc"] >= 0.9 > max(r["fit_acc"] for r in h[:-1])
     assert s["best_epoch"] == len(h)
+
+
+def test_first_ctrl_c_stops_after_the_epoch_and_keeps_the_best_weights():
+    import signal
+
+    x = random_features(100, seed=6)
+    ds = synthetic(x, np.random.default_rng(8).integers(0, 5, 100))
+
+    def interrupt_at_epoch_2(row):
+        if row["epoch"] == 2:
+            signal.raise_signal(signal.SIGINT)
+
+    result = train_smp(ds, TrainConfig(epochs=50, patience=None), on_epoch=interrupt_at_epoch_2)
+    h, s = result.history, result.summary
+    assert s["stop_reason"] == "interrupted" and len(h) == 2
+    assert s["val_acc"] == max(r["val_acc"] for r in h)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
