@@ -180,7 +180,7 @@ class TrainResult:
 
 
 @dataclass
-class _Split:
+class TrainSplit:
     """The training and validation states of a run (validation empty for ``fit="all"``)."""
 
     train: np.ndarray
@@ -191,7 +191,7 @@ class _Split:
     y_val: torch.Tensor
 
 
-def split_dataset(ds: Dataset, cfg: TrainConfig) -> _Split:
+def split_dataset(ds: Dataset, cfg: TrainConfig) -> TrainSplit:
     """The seeded 80/20 split (``fit="train"``) or every state for training (``fit="all"``)."""
     x_all = torch.from_numpy(np.ascontiguousarray(ds.features, dtype=np.float32))
     y_all = torch.from_numpy(np.ascontiguousarray(ds.labels, dtype=np.int64))
@@ -201,7 +201,7 @@ def split_dataset(ds: Dataset, cfg: TrainConfig) -> _Split:
         tr, va = np.arange(len(y_all)), np.zeros(0, dtype=np.int64)
     if len(tr) == 0:
         raise TrainError(f"data set of {len(y_all)} states leaves no training state")
-    return _Split(tr, va, x_all[tr], y_all[tr], x_all[va], y_all[va])
+    return TrainSplit(tr, va, x_all[tr], y_all[tr], x_all[va], y_all[va])
 
 
 def train_epoch(model, opt, schedule, x: torch.Tensor, y: torch.Tensor, batch_size: int, gen) -> dict:
@@ -226,7 +226,7 @@ def train_epoch(model, opt, schedule, x: torch.Tensor, y: torch.Tensor, batch_si
     return {"train_loss": float(loss_sum) / n, "train_acc": int(correct) / n}
 
 
-def score_epoch(model, data: _Split, cfg: TrainConfig, row: dict) -> tuple[float, float]:
+def score_epoch(model, data: TrainSplit, cfg: TrainConfig, row: dict) -> tuple[float, float]:
     """Add the epoch's validation (or all-state) metrics to ``row``; the selection key
     ``(accuracy, -loss)``: validation for ``fit="train"``, every state for ``fit="all"``."""
     if cfg.fit == "train":
@@ -335,7 +335,7 @@ def train_smp(
     return TrainResult(model, history, summarize(ds, cfg, data, model, history, run), cfg)
 
 
-def summarize(ds: Dataset, cfg: TrainConfig, data: _Split, model: nn.Module, history: list[dict], run: dict) -> dict:
+def summarize(ds: Dataset, cfg: TrainConfig, data: TrainSplit, model: nn.Module, history: list[dict], run: dict) -> dict:
     """The summary of a finished run: the game, the options, how it stopped, the kept weights'
     accuracies and the thesis' row (Table 4.5 / C.1) for a thesis game."""
     train_loss, train_acc = evaluate(model, data.x_train, data.y_train, cfg.eval_batch)
