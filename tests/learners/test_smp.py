@@ -15,17 +15,16 @@ import pytest
 import torch
 
 from learners.datasets import build_dataset, dataset_path, save_dataset
-from learners.nets import game_fields, load_checkpoint
+from learners.nets import game_fields, greedy_actions, load_checkpoint
 from learners.smp import (
     TrainConfig,
     TrainError,
     auto_patience,
-    bench,
-    predict,
     split_indices,
     train_smp,
     write_outputs,
 )
+from learners.smp_bench import bench, bench_sets
 from pe_game import thesis
 from pe_game.cli import main
 from pe_game.game import Game, play
@@ -104,7 +103,7 @@ def test_small_training_lowers_loss_and_reloads_identically(env1, tmp_path):
     model, meta = load_checkpoint(
         paths["checkpoint"], expect=game_fields("env1", 1, agent="evader")
     )
-    assert np.array_equal(predict(model, ds.features), predict(result.model, ds.features))
+    assert np.array_equal(greedy_actions(model, ds.features, None, masked=False), greedy_actions(result.model, ds.features, None, masked=False))
     assert meta["kind"] == "smp" and meta["training"]["best_epoch"] == s["best_epoch"]
     rows = paths["csv"].read_text().splitlines()
     assert rows[0] == "epoch,train_loss,train_acc,val_loss,val_acc,seconds" and len(rows) == 13
@@ -131,7 +130,7 @@ def test_auto_patience_scales_with_steps_per_epoch():
 
 
 def test_fit_all_reproduces_every_dmp_decision(env1, fitted):
-    """Issue 5: with --fit all on env1 res 1 the SMPs equal the DMPs on every training state."""
+    """With --fit all on env1 res 1 the SMPs equal the DMPs on every training state."""
     out, results = fitted
     for agent, ds in env1[1].items():
         s = results[agent].summary
@@ -139,7 +138,7 @@ def test_fit_all_reproduces_every_dmp_decision(env1, fitted):
             s["train_acc"] == 1.0 and s["stop_reason"] == "target_accuracy" and s["val_states"] == 0
         )
         model, _ = load_checkpoint(out / "env1" / "res1" / f"{agent}.safetensors")
-        assert np.array_equal(predict(model, ds.features), ds.labels)
+        assert np.array_equal(greedy_actions(model, ds.features, None, masked=False), ds.labels)
 
 
 def test_fit_all_scenarios_have_no_off_diagonal(env1, fitted):
@@ -236,8 +235,11 @@ def test_policy_kind_refuses_the_other_agent(fitted):
         (TrainConfig(epochs=0), "epochs 0"),
         (TrainConfig(epochs=-3), "epochs -3"),
         (TrainConfig(optimizer="sgd"), "optimizer 'sgd'"),
-        (TrainConfig(variants=("bogus",)), "variant 'bogus'"),
-        (TrainConfig(variants=("normalized", "relative")), "conflicts"),
+        (TrainConfig(lr_schedule="linear"), "lr_schedule 'linear'"),
+        (TrainConfig(seed=-1), "seed -1"),
+        (TrainConfig(val_fraction=1.0), "val_fraction 1.0"),
+        (TrainConfig(target_accuracy=0.0), "target_accuracy 0.0"),
+        (TrainConfig(max_seconds=0), "max_seconds 0"),
         (TrainConfig(batch_size=0), "batch_size 0"),
         (TrainConfig(lr=0.0), "lr 0.0"),
         (TrainConfig(fit="some"), "fit 'some'"),
@@ -250,25 +252,8 @@ def test_config_validation(cfg, message):
         cfg.validated()
 
 
-@pytest.mark.parametrize(
-    ("variants", "check"),
-    [
-        (("normalized",), lambda m: m.inputs == "normalized" and m.body[0].in_features == 4),
-        (("relative",), lambda m: m.inputs == "relative" and m.body[0].in_features == 6),
-        (("wide",), lambda m: m.widths == [512] * 4),
-        (("deep",), lambda m: m.widths == [256] * 6),
-        (("class-weights", "label-smoothing"), lambda m: m.widths == [256] * 4),
-        (("relative", "wide"), lambda m: m.inputs == "relative" and m.widths == [512] * 4),
-    ],
-)
-def test_variants_train(env1, variants, check):
-    result = train_smp(env1[1]["pursuer"], TrainConfig(epochs=2, patience=None, variants=variants))
-    assert check(result.model) and result.summary["variant"] == "+".join(sorted(variants))
-    assert result.history[-1]["train_loss"] < result.history[0]["train_loss"] * 1.5
-
-
-def test_cosine_variant_anneals_the_learning_rate(env1, monkeypatch):
-    """Variant ``cosine``: the rate falls along a cosine to 0 at the last step of the budget."""
+def test_cosine_schedule_anneals_the_learning_rate(env1, monkeypatch):
+    """``lr_schedule="cosine"``: the rate falls along a cosine to 0 at the last step of the budget."""
     seen = []
     real_step = torch.optim.Adam.step
 
@@ -278,7 +263,7 @@ def test_cosine_variant_anneals_the_learning_rate(env1, monkeypatch):
 
     monkeypatch.setattr(torch.optim.Adam, "step", step)
     ds = env1[1]["pursuer"]
-    result = train_smp(ds, TrainConfig(epochs=3, patience=None, variants=("cosine",)))
+    result = train_smp(ds, TrainConfig(epochs=3, patience=None, lr_schedule="cosine"))
     steps = 3 * math.ceil((len(ds.labels) - math.ceil(0.2 * len(ds.labels))) / 256)
     assert len(seen) == steps and seen[0] == pytest.approx(1e-3)
     expected = [0.5e-3 * (1 + math.cos(math.pi * k / steps)) for k in range(steps)]
@@ -296,75 +281,49 @@ def test_other_optimizers(env1, optimizer):
 
 
 def test_cli_train(tmp_path, capsys):
-    argv = [
-        "train",
-        "smp",
-        "env1",
-        "--agent",
-        "both",
-        "--epochs",
-        "3",
-        "--out",
-        str(tmp_path),
-        "--quiet",
-        "--json",
-        "--threads",
-        "1",
-    ]
+    argv = ["train", "smp", "env1", "--agent", "both", "--epochs", "3", "--out", str(tmp_path),
+            "--json", "--threads", "1"]
     assert main(argv) == 0
     runs = json.loads(capsys.readouterr().out)["runs"]
-    assert [r["agent"] for r in runs] == ["evader", "pursuer"] and all(
-        r["epochs_run"] == 3 for r in runs
-    )
+    assert [r["agent"] for r in runs] == ["evader", "pursuer"] and all(r["epochs_run"] == 3 for r in runs)
     folder = tmp_path / "env1" / "res1"
     names = {p.name for p in folder.iterdir()}
-    assert {
-        "evader.safetensors",
-        "pursuer.safetensors",
-        "evader.train.csv",
-        "pursuer.train.png",
-        "pursuer.train.json",
-    } <= names
+    assert {"evader.safetensors", "pursuer.safetensors", "evader.train.csv", "pursuer.train.png",
+            "pursuer.train.json"} <= names
     assert not [n for n in names if n.endswith(".tmp")]
-    assert (
-        main(
-            [
-                "train",
-                "smp",
-                "env1",
-                "--agent",
-                "pursuer",
-                "--epochs",
-                "2",
-                "--out",
-                str(tmp_path),
-                "--quiet",
-            ]
-        )
-        == 0
-    )
-    assert (
-        "env1 res 1 pursuer [thesis, adam, batch 256, fit train]: 2 epochs"
-        in capsys.readouterr().out
-    )
+    argv = ["train", "smp", "env1", "--agent", "pursuer", "--epochs", "2", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    assert "env1 res 1 pursuer [thesis, adam, batch 256, fit train]: 2 epochs" in capsys.readouterr().out
+
+
+def test_cli_settings_preset_flags_and_set(tmp_path, capsys):
+    """Defaults, then the preset, then the flags, then ``--set``: the summary and the
+    checkpoint's config record the result."""
+    argv = ["train", "smp", "env1", "--agent", "evader", "--out", str(tmp_path), "--json",
+            "--preset", "deployment", "--epochs", "4", "--set", "epochs=2", "--set", "patience=none",
+            "--set", "optimizer=adamw", "--set", "batch_size=512"]
+    assert main(argv) == 0
+    (run,) = json.loads(capsys.readouterr().out)["runs"]
+    assert (run["fit"], run["variant"], run["optimizer"], run["batch_size"], run["epochs_run"]) == (
+        "all", "cosine", "adamw", 512, 2)
+    _, meta = load_checkpoint(tmp_path / "env1" / "res1" / "evader.safetensors")
+    assert meta["config"] == TrainConfig(epochs=2, patience=None, optimizer="adamw", batch_size=512,
+                                         fit="all", lr_schedule="cosine").to_dict()
+
+
+def test_cli_help_lists_every_setting(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "smp", "--help"])
+    out = capsys.readouterr().out
+    for key in TrainConfig.__dataclass_fields__:
+        assert f"  {key} = " in out
+    assert "--preset {deployment,thesis}" in out
 
 
 def test_cli_train_from_dataset_file(tmp_path, capsys, env1):
     path = save_dataset(dataset_path(tmp_path, "env1", 1, "evader"), env1[1]["evader"])
-    argv = [
-        "train",
-        "smp",
-        "env1",
-        "--agent",
-        "evader",
-        "--epochs",
-        "2",
-        "--out",
-        str(tmp_path / "o"),
-        "--quiet",
-        "--data",
-        str(path),
-    ]
+    argv = ["train", "smp", "env1", "--agent", "evader", "--epochs", "2", "--out", str(tmp_path / "o"),
+            "--data", str(path)]
     assert main(argv) == 0
     capsys.readouterr()
     argv[argv.index("env1")] = "env2"
@@ -377,16 +336,22 @@ def test_cli_train_from_dataset_file(tmp_path, capsys, env1):
     [
         (["--agent", "hunter"], "--agent 'hunter': must be evader, pursuer or both"),
         (["--agent", "evader", "--epochs", "0"], "epochs 0: must be an integer >= 1"),
-        (["--agent", "evader", "--variant", "huge"], "variant 'huge'"),
+        (["--agent", "evader", "--set", "variant=huge"], "no setting 'variant'"),
+        (["--agent", "evader", "--set", "epochs=many"], "epochs = 'many': expected an integer"),
+        (["--agent", "evader", "--set", "epochs"], "expected KEY=VALUE"),
         (["--agent", "evader", "--res", "0"], "resolution 0"),
         (["--agent", "evader", "--threads", "0"], "--threads 0"),
-        (["--agent", "evader", "--batch-size", "-1"], "batch_size -1"),
-        (["--agent", "evader", "--patience", "soon"], "--patience 'soon'"),
-        (["--agent", "evader", "--max-minutes", "-2"], "max_seconds -120"),
+        (["--agent", "evader", "--set", "batch_size=-1"], "batch_size -1"),
+        (["--agent", "evader", "--set", "patience=soon"], "patience 'soon'"),
+        (["--agent", "evader", "--set", "patience=0"], "patience 0"),
+        (["--agent", "evader", "--set", "max_seconds=-120"], "max_seconds -120"),
+        (["--agent", "evader", "--set", "lr_schedule=linear"], "lr_schedule 'linear'"),
+        (["--agent", "both", "--data", "x.npz"], "--data holds one agent's set"),
+        (["--agent", "evader", "--data", "x.npz", "--offset-games", "2"], "does not apply to --data"),
     ],
 )
 def test_cli_train_bad_input(tmp_path, capsys, extra, message):
-    assert main(["train", "smp", "env1", "--out", str(tmp_path), "--quiet"] + extra) == 2
+    assert main(["train", "smp", "env1", "--out", str(tmp_path)] + extra) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
     assert not any(tmp_path.rglob("*.safetensors"))
@@ -395,24 +360,10 @@ def test_cli_train_bad_input(tmp_path, capsys, extra, message):
 def test_cli_train_unwritable_out_and_foreign_data(tmp_path, capsys, env1):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    assert (
-        main(["train", "smp", "env1", "--agent", "evader", "--out", str(blocker / "o"), "--quiet"])
-        == 2
-    )
+    assert main(["train", "smp", "env1", "--agent", "evader", "--out", str(blocker / "o")]) == 2
     assert "--out" in capsys.readouterr().err
     other = save_dataset(tmp_path / "res1.npz", env1[1]["evader"])
-    base = [
-        "train",
-        "smp",
-        "env1",
-        "--agent",
-        "evader",
-        "--epochs",
-        "1",
-        "--out",
-        str(tmp_path / "o"),
-        "--quiet",
-    ]
+    base = ["train", "smp", "env1", "--agent", "evader", "--epochs", "1", "--out", str(tmp_path / "o")]
     assert main(base + ["--res", "2", "--data", str(other)]) == 2
     assert "field 'res' = 1, expected 2" in capsys.readouterr().err
     assert main(base + ["--agent", "pursuer", "--data", str(other)]) == 2
@@ -435,3 +386,18 @@ def test_bench_quick():
             r["epochs"] == 20 and r["thesis_val_acc"] in (85.89, 86.62) and 0 < r["val_acc"] <= 100
         )
         assert r["val_minus_thesis"] == pytest.approx(r["val_acc"] - r["thesis_val_acc"], abs=0.01)
+
+
+def test_bench_sets_are_the_thesis_rows_and_the_largest_set():
+    rows = list(dict.fromkeys((m, r) for m, r, _ in thesis.smp_training()))
+    assert bench_sets() == rows + [("env3", 2)]
+
+
+def test_presets_are_settings_of_the_config():
+    from learners.config import load_presets, with_settings
+    from learners.smp_cli import PRESETS
+
+    presets = load_presets(PRESETS)
+    assert with_settings(TrainConfig(), presets["thesis"]) == TrainConfig()
+    deployment = with_settings(TrainConfig(), presets["deployment"])
+    assert deployment == TrainConfig(fit="all", lr_schedule="cosine")
