@@ -17,6 +17,7 @@ frame costs a few blits.
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -294,6 +295,16 @@ def save_animation(frames: Sequence[np.ndarray], path: str | Path, fps: float = 
         h, w = stack.shape[1] - stack.shape[1] % 2, stack.shape[2] - stack.shape[2] % 2
         imageio.mimwrite(path, list(stack[:, :h, :w]), fps=fps, macro_block_size=1)
     return path
+
+
+def display_available() -> bool:
+    """Whether a window can be shown: not with SDL's ``dummy`` / ``offscreen`` video drivers, and
+    on Linux only with ``DISPLAY`` or ``WAYLAND_DISPLAY`` set."""
+    if os.environ.get("SDL_VIDEODRIVER", "").lower() in ("dummy", "offscreen"):
+        return False
+    if sys.platform.startswith("linux"):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
 
 
 def check_save_path(path: str | Path) -> Path:

@@ -112,6 +112,7 @@ def run(args) -> int:
             options["distance"] = args.distance
         state = draw_states(game, np.random.default_rng(args.seed), 1, options)[0]
     interactive = getattr(evader, "interactive", False) or getattr(pursuer, "interactive", False)
+    _check_display(interactive, args.save)
     if interactive:
         trajectory = play_interactive(
             game, evader, pursuer, state, args.horizon, args.seed, args.fps, args.size
@@ -151,12 +152,24 @@ def _replay_scenario(scenario, args) -> int:
         + (f"escape after {result.escape[k]} time steps" if result.escape[k] >= 0 else "no escape")
         + f" (E = {'inf' if truth < 0 else truth})"
     )
+    _check_display(False, args.save)
     if args.save:
         path = render_game(game, trajectory, args.save, fps=args.fps, size=args.size)
         print(f"wrote {path} ({len(trajectory)} frames)")
     else:
         render_game(game, trajectory, None, fps=args.fps, size=args.size)
     return 0
+
+
+def _check_display(interactive: bool, save: str | None) -> None:
+    """A window is needed to play with a person, or to watch without ``--save``."""
+    from pe_game.render import display_available
+
+    if (interactive or not save) and not display_available():
+        why = "a human player needs a window" if interactive else "there is no window to show the game in"
+        raise ValueError(
+            f"no display ({why}); set DISPLAY, or pass --save FILE.gif with non-human players"
+        )
 
 
 def build_policy(text: str, agent: str, game, option: str):

@@ -261,6 +261,7 @@ def test_watch_interactive_with_human(tmp_path, monkeypatch, capsys):
         return real_act(self, obs, mask)
 
     monkeypatch.setattr(human_module.HumanPolicy, "act", act)
+    monkeypatch.setattr("pe_game.render.display_available", lambda: True)  # dummy driver, keys posted
     out = tmp_path / "h.gif"
     argv = [
         "watch",
@@ -282,3 +283,17 @@ def test_watch_interactive_with_human(tmp_path, monkeypatch, capsys):
     assert main(argv) == 0
     assert "evader escaped after 3 time steps" in capsys.readouterr().out
     assert len(imageio.mimread(out)) == 4
+
+
+def test_watch_without_a_display_says_so_instead_of_showing_nothing_or_hanging(tmp_path, capsys):
+    from pe_game.render import display_available
+
+    assert not display_available()  # the suite runs with SDL's dummy video driver
+    for argv, why in [
+        (["watch", "env1", "--horizon", "3"], "there is no window to show the game in"),
+        (["watch", "env1", "--evader", "human", "--save", str(tmp_path / "h.gif")], "a human player needs a window"),
+    ]:
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert f"no display ({why}); set DISPLAY, or pass --save FILE.gif" in err
+    assert not (tmp_path / "h.gif").exists()
