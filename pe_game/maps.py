@@ -21,14 +21,13 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import shapely
 
-from pe_game.resources import builtin_maps_dir
+from pe_game.resources import builtin_maps_dir, read_toml
 
 #: Largest map side accepted, in unit cells (a guard against absurd inputs).
 MAX_MAP_SIDE = 1000
@@ -120,12 +119,7 @@ def load_map(spec: str | Path | GameMap) -> GameMap:
 
 def read_map_file(path: Path) -> GameMap:
     """Read and validate one map file."""
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise MapError(f"{path}: malformed TOML: {exc}") from None
-    except OSError as exc:
-        raise MapError(f"{path}: cannot read: {exc.strerror}") from None
+    data = read_toml(path, MapError)
     return parse_map(data, source=str(path), default_name=path.stem)
 
 

@@ -8,6 +8,7 @@ location, e.g. for a copy of the scenarios elsewhere.
 from __future__ import annotations
 
 import os
+import tomllib
 from pathlib import Path
 
 
@@ -31,3 +32,18 @@ def cache_dir() -> Path:
         return Path(env)
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "pe-game"
+
+
+def read_toml(path: Path, error: type[ValueError]) -> dict:
+    """A TOML file as a dict; an unreadable, non-UTF-8 or malformed file raises ``error`` in one
+    line naming the file."""
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: malformed TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+    except ValueError as exc:  # e.g. a NUL byte in the path
+        raise error(f"{str(path)!r}: not a usable file name ({exc})") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read: {exc.strerror or exc}") from None

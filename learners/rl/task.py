@@ -36,7 +36,6 @@ State samplers (seeded, pure functions of the task and the seed):
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, fields, replace
 from functools import cached_property
 from pathlib import Path
@@ -47,7 +46,7 @@ from pe_game.game import Game
 from pe_game.maps import MapError, check_name, load_map, name_from_stem
 from pe_game.policies.base import PolicyError
 from pe_game.policies.builtin import validate_loop
-from pe_game.resources import scenarios_dir
+from pe_game.resources import read_toml, scenarios_dir
 
 STATE_KINDS = ("fixed", "handpicked", "generalized")
 POSITION_KINDS = ("continuous", "cells")
@@ -219,10 +218,7 @@ def load_task(spec: str | Path) -> RLTask:
     """Load and validate a task file (a built-in name such as ``env1`` or a path)."""
     path = resolve_task_path(spec)
     source = str(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise RLConfigError(f"{source}: malformed TOML: {exc}") from None
+    data = read_toml(path, RLConfigError)
     return parse_task(data, source, default_name=path.stem, base_dir=path.parent)
 
 

@@ -58,8 +58,12 @@ import numpy as np
 from pe_game.limits import MAX_GAMES, MAX_HORIZON
 from pe_game.maps import GameMap, MapError, check_name, load_map, name_from_stem
 from pe_game.policies.base import AGENTS, PolicyContext
+from pe_game.resources import read_toml
 
 INITIAL_MODES = ("visible-cells", "perturbed", "distance", "list", "file")
+#: Largest evader-pursuer distance bound of ``mode = "distance"`` (unit cells; maps are at most
+#: 1000 x 1000, so any larger bound means "no bound").
+MAX_DISTANCE = 1500
 DEFAULT_HORIZON = 200
 
 
@@ -149,10 +153,7 @@ def load_scenario(path: str | Path, overrides: dict | None = None, allow_python:
     path = Path(path)
     if not path.exists():
         raise ScenarioError(f"{path}: scenario file not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
+    data = read_toml(path, ScenarioError)
     for key, value in (overrides or {}).items():
         _set_dotted(data, key, value, path)
     return replace(parse_scenario(data, path), allow_python=python_allowed(allow_python))
@@ -251,19 +252,26 @@ def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
         if not isinstance(spec, dict) or not isinstance(spec.get("kind"), str):
             fail(agent, spec, "a policy spec needs kind = \"NAME\"")
         specs[agent] = dict(spec)
+    for table in ("initial", "output", "thesis"):
+        if table in data and not isinstance(data[table], dict):
+            fail(table, data[table], f"must be a table ([{table}] with keys)")
     initial = dict(data.get("initial", {"mode": "visible-cells"}))
     _validate_initial(initial, fail, base)
     output = dict(data.get("output", {}))
     for key in output:
-        if key not in ("trajectories", "dir", "exact_truth"):
-            fail(f"output.{key}", output[key], "unknown key (known: trajectories, dir, exact_truth)")
+        if key not in ("trajectories", "exact_truth"):
+            fail(f"output.{key}", output[key],
+                 "unknown key (known: trajectories, exact_truth; the report folder is chosen with --out)")
     for key in ("trajectories", "exact_truth"):
         if key in output and not isinstance(output[key], bool):
             fail(f"output.{key}", output[key], "must be true or false")
     thesis = dict(data.get("thesis", {}))
     conf = thesis.get("confusion")
-    if conf is not None and (not isinstance(conf, list) or len(conf) != 4):
-        fail("thesis.confusion", conf, "must be [X, Y, Z, W]")
+    if conf is not None and (
+        not isinstance(conf, list) or len(conf) != 4
+        or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in conf)
+    ):
+        fail("thesis.confusion", conf, "must be [X, Y, Z, W], four counts of games")
     name = check_name(data["name"], src) if "name" in data else name_from_stem(path.stem if path else "scenario")
     return Scenario(name, path, game_map, res, rule, stay, games, horizon, seed, specs["evader"], specs["pursuer"],
                     initial, output, thesis, str(data.get("description", "")), data)
@@ -284,8 +292,9 @@ def _validate_initial(initial: dict, fail, base: Path) -> None:
         fail("initial.sd", initial["sd"], "must be a non-negative number (unit cells)")
     if mode == "distance":
         d = initial.get("distance")
-        if not isinstance(d, int | float) or isinstance(d, bool) or d < 0:
-            fail("initial.distance", d, "mode 'distance' needs distance = a non-negative number (unit cells)")
+        if not isinstance(d, int | float) or isinstance(d, bool) or not 0 <= d <= MAX_DISTANCE:
+            fail("initial.distance", d,
+                 f"mode 'distance' needs distance = a number between 0 and {MAX_DISTANCE} (unit cells)")
     if mode == "list":
         states = initial.get("states")
         if not isinstance(states, list) or not states:
