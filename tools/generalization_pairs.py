@@ -9,7 +9,8 @@ which from each learned player, using the checkpoints of a ``pe-game reproduce -
 
 Rows: evaders (cell DMP, exact DMP, thesis SMP, deployment SMP); columns: pursuers (cell DMP, exact
 DMP, offset-trained SMP). Each cell is ``Y / Z = Y+Z`` over the scenario's games. Policies whose
-checkpoint is missing from the run are left out.
+checkpoint is missing from the run are left out. Progress (one line per pairing) goes to stderr;
+bad arguments fail in one line.
 """
 
 from __future__ import annotations
@@ -48,20 +49,30 @@ def main(argv: list[str]) -> int:
     if len(argv) not in (2, 3):
         print(__doc__)
         return 2
-    map, res = argv[0], int(argv[1])
+    map, res = argv[0], argv[1]
+    if not res.isdigit() or int(res) < 1:
+        print(f"generalization_pairs: resolution {res!r}: must be a positive integer", file=sys.stderr)
+        return 2
+    res = int(res)
     run = Path(argv[2]) if len(argv) == 3 else Path("runs/reproduce-full")
     path = scenarios_dir() / map / f"res{res}" / "generalization.toml"
     if not path.exists():
-        print(f"{path}: no generalization scenario for {map} at res {res}")
+        print(f"generalization_pairs: {path}: no generalization scenario for {map} at res {res}", file=sys.stderr)
+        return 2
+    if len(argv) == 3 and not run.is_dir():
+        print(f"generalization_pairs: {run}: no such reproduce folder", file=sys.stderr)
         return 2
     base = load_scenario(path)
     pursuers = policies(run, map, res, "pursuer")
-    lines, games = [], None
-    for e_name, e_spec in policies(run, map, res, "evader").items():
+    evaders = policies(run, map, res, "evader")
+    lines, games, done = [], None, 0
+    for e_name, e_spec in evaders.items():
         cells = []
-        for p_spec in pursuers.values():
+        for p_name, p_spec in pursuers.items():
             overrides = {f"evader.{k}": v for k, v in e_spec.items()}
             overrides |= {f"pursuer.{k}": v for k, v in p_spec.items()}
+            done += 1
+            print(f"[{done}/{len(evaders) * len(pursuers)}] {e_name} vs {p_name}", file=sys.stderr, flush=True)
             result = run_scenario(load_scenario(path, overrides))
             games, c = result.games, result.confusion()
             cells.append(f"{c['Y']} / {c['Z']} = {c['Y'] + c['Z']}")
@@ -79,4 +90,7 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    try:
+        sys.exit(main(sys.argv[1:]))
+    except (ValueError, OSError) as exc:  # a bad checkpoint or scenario: one line, no traceback
+        sys.exit(f"generalization_pairs: {exc}")

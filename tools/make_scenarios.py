@@ -6,14 +6,16 @@ For every thesis (map, resolution) of Table 4.4: the four evaluation scenarios o
 (Tables 4.7-4.10, C.2) are transcribed into the files that have one.
 
     python tools/make_scenarios.py
+
+The (map, resolution) list comes from :mod:`pe_game.thesis`; each folder written is printed.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
-PAIRS = [("env1", 1), ("env1", 2), ("env1", 3), ("env2", 1), ("env2", 2), ("env2", 3),
-         ("env3", 1), ("env3", 2), ("env4", 1), ("env4", 2)]
+from pe_game import thesis
 
 THESIS_CONFUSION = {
     ("env1", 1): {"evader": [118, 22, 0, 152], "pursuer": [140, 0, 136, 16], "simultaneous": [138, 2, 118, 34],
@@ -73,14 +75,19 @@ def scenario_text(name: str, res: int, kind: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> None:
+def main() -> int:
     root = Path("scenarios")
-    for name, res in PAIRS:
+    if not (root / "thesis.toml").is_file():
+        print(f"make_scenarios: {root.resolve()}: no thesis.toml here; run from the repository root", file=sys.stderr)
+        return 2
+    for name, res in thesis.dataset_sizes():  # every thesis (map, res), Table 4.4 / C.1
         folder = root / name / f"res{res}"
         folder.mkdir(parents=True, exist_ok=True)
         for kind in KINDS:
             (folder / f"{kind}.toml").write_text(scenario_text(name, res, kind))
+        print(f"{folder}: {', '.join(KINDS)}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

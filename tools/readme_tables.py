@@ -2,7 +2,8 @@
 
     python tools/readme_tables.py runs/reproduce-full/report.json
 
-Only formats what the report holds (no number is typed by hand).
+Only formats what the report holds (no number is typed by hand), with the report's rounding
+rule (:func:`learners.reproduce.report.fixed`). A missing or malformed report fails in one line.
 """
 
 from __future__ import annotations
@@ -11,20 +12,36 @@ import json
 import sys
 from collections import defaultdict
 
+from learners.reproduce.report import fixed
+
+SECTIONS = ("datasets_and_E", "smp", "scenarios", "rl", "selfplay")
+
 
 def fmt(v, digits=2) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return f"{v:.{digits}f}"
-    return str(v)
+    return fixed(v, digits) if isinstance(v, float) else ("" if v is None else str(v))
+
+
+def load(path: str) -> dict:
+    """The report at ``path``; a ``ValueError`` naming the file and what is wrong otherwise."""
+    try:
+        with open(path) as fh:
+            rep = json.load(fh)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such report (run pe-game reproduce first)") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable JSON report ({exc})") from None
+    missing = [k for k in ("budget", "date", "machine", "seconds") if k not in rep]
+    missing += [f"sections.{k}" for k in SECTIONS if k not in rep.get("sections", {})]
+    if missing:
+        raise ValueError(f"{path}: not a pe-game reproduce report (missing {', '.join(missing)})")
+    return rep
 
 
 def main(path: str) -> None:
-    rep = json.load(open(path))
+    rep = load(path)
     sec = rep["sections"]
     print(f"Run: `pe-game reproduce --{rep['budget']} --jobs 2`, {rep['date']}, {rep['machine']}, "
-          f"{rep['seconds'] / 60:.0f} min end to end.\n")
+          f"{fixed(rep['seconds'] / 60, 0)} min end to end.\n")
 
     print("E table (visibility + solve, seconds) and data-set sizes:\n")
     print("| map, res | free cells | evader / pursuer set | thesis | ours (s) | thesis (s) | speed-up |")
@@ -32,7 +49,7 @@ def main(path: str) -> None:
     for r in sec["datasets_and_E"]:
         same = "equal" if r["evader_label"] == r["pursuer_label"] == "exact match" else "DIFFERENT"
         print(f"| {r['map']}, {r['res']} | {r['free_cells']} | {r['evader_set']} / {r['pursuer_set']} | {same} | "
-              f"{r['E_seconds']:.3f} | {fmt(r['thesis_E_seconds'])} | {fmt(r['speedup'], 0)}x |")
+              f"{fixed(r['E_seconds'], 3)} | {fmt(r['thesis_E_seconds'])} | {fmt(r['speedup'], 0)}x |")
 
     print("\nSMP training, thesis architecture (validation accuracy %, seconds per network on one core):\n")
     print("| map, res | evader val | thesis | pursuer val | thesis | time evader / pursuer (s) | thesis (s, GPU) |")
@@ -43,8 +60,8 @@ def main(path: str) -> None:
             smp[(r["map"], r["res"])][r["agent"]] = r
     for (m, res), a in smp.items():
         e, p = a["evader"], a["pursuer"]
-        print(f"| {m}, {res} | {e['val_acc']:.2f} | {fmt(e['thesis_val_acc'])} | {p['val_acc']:.2f} | "
-              f"{fmt(p['thesis_val_acc'])} | {e['seconds']:.0f} / {p['seconds']:.0f} | "
+        print(f"| {m}, {res} | {fixed(e['val_acc'])} | {fmt(e['thesis_val_acc'])} | {fixed(p['val_acc'])} | "
+              f"{fmt(p['thesis_val_acc'])} | {fixed(e['seconds'], 0)} / {fixed(p['seconds'], 0)} | "
               f"{fmt(e['thesis_seconds'], 0)} / {fmt(p['thesis_seconds'], 0)} |")
 
     print("\nOff-diagonal Y+Z of the four thesis scenarios (evader / pursuer / simultaneous / generalization):\n")
@@ -81,7 +98,7 @@ def main(path: str) -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     for r in sec["rl"]:
         print(f"| {r['map']} | {r['algo']} | {fmt(r['mean'])} of {r['cap']} | {fmt(r['thesis_mean'])} | "
-              f"{r['train_s']:.0f} | {fmt(r['thesis_hours'])} | {fmt(r['SMP'])} | {fmt(r['DMP'])} | {fmt(r['ceiling'])} |")
+              f"{fixed(r['train_s'], 0)} | {fmt(r['thesis_hours'])} | {fmt(r['SMP'])} | {fmt(r['DMP'])} | {fmt(r['ceiling'])} |")
 
     if sec.get("rl_seeds"):
         print("\nThesis algorithms over training seeds (mean time in view, continuous evaluation states):\n")
@@ -95,10 +112,13 @@ def main(path: str) -> None:
     print("| map | iterations | time (s) | evader gap: SMP -> self-play | pursuer gap: SMP -> self-play |")
     print("|---|---|---|---|---|")
     for r in sec["selfplay"]:
-        print(f"| {r['map']} | {r['iterations']} | {r['seconds']:.0f} | {fmt(r['start evader_mean_gap'], 3)} -> "
+        print(f"| {r['map']} | {r['iterations']} | {fixed(r['seconds'], 0)} | {fmt(r['start evader_mean_gap'], 3)} -> "
               f"{fmt(r['final evader_mean_gap'], 3)} | {fmt(r['start pursuer_mean_gap'], 3)} -> "
               f"{fmt(r['final pursuer_mean_gap'], 3)} |")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "runs/reproduce-full/report.json")
+    try:
+        main(sys.argv[1] if len(sys.argv) > 1 else "runs/reproduce-full/report.json")
+    except (ValueError, KeyError) as exc:
+        sys.exit(f"readme_tables: {exc.args[0] if isinstance(exc, ValueError) else f'report lacks key {exc}'}")

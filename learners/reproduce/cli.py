@@ -17,7 +17,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from learners.reproduce import FULL, QUICK, reproduce
+    from learners.reproduce.budget import FULL, QUICK
+    from learners.reproduce.plan import reproduce
 
     budget = FULL if args.full else QUICK
     maps = [m.strip() for m in args.maps.split(",") if m.strip()] if args.maps else None

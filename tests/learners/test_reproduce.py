@@ -5,7 +5,9 @@ from __future__ import annotations
 import dataclasses
 import json
 
-from learners.reproduce import FULL, QUICK, SECTION_TITLES, plan, reproduce, rl_seed_rows
+from learners.reproduce.budget import FULL, QUICK
+from learners.reproduce.plan import plan, reproduce
+from learners.reproduce.report import SECTION_TITLES, rl_seed_rows
 
 TINY = dataclasses.replace(QUICK, smp_epochs=3, smp_patience=None, rl_episodes={"env1": 24},
                            selfplay_iterations=1, smp_offset_pursuers={("env1", 1): (2, 2, "adam")},

@@ -1,0 +1,102 @@
+"""How much work each ``pe-game reproduce`` step gets: the :class:`Budget` and its two instances.
+
+``QUICK`` (the README's main job) runs env1 at resolution 1 with reduced budgets that are stated
+in the report; ``FULL`` runs every thesis map and resolution with thesis budgets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pe_game import thesis
+
+#: every (map, resolution) the thesis reports (Table 4.4 / C.1), in its order
+THESIS_PAIRS = list(thesis.dataset_sizes())
+SCENARIO_KINDS = ("evader", "pursuer", "simultaneous", "generalization")
+RL_MAPS = ("env1", "env3")
+RL_ALGOS = ("rmp", "irmp", "mrmp")
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How much work each step gets; ``--quick`` and ``--full`` are two instances."""
+
+    name: str
+    pairs: tuple[tuple[str, int], ...]
+    smp_epochs: int
+    smp_patience: int | str | None
+    smp_batch: int
+    smp_max_steps: dict = field(default_factory=dict)  # res -> most gradient steps (None = no cap)
+    #: resolutions whose thesis-protocol SMPs run the whole step budget without early stopping
+    #: (the thesis' fixed-epoch protocol; the best validation epoch is kept)
+    smp_full_budget_res: tuple[int, ...] = ()
+    smp_thesis_optimizer: bool = False  # each network's optimiser from thesis Table 4.5 / C.1
+    rl_episodes: dict = field(default_factory=dict)  # map -> episodes (None = thesis)
+    rl_maps: tuple[str, ...] = RL_MAPS
+    rl_best_variant: bool = False  # also train and evaluate our best variant (learners.reinforce)
+    #: training seeds of the thesis algorithms (seed 0 is step ``rl/MAP/ALGO``, others ``.../sSEED``);
+    #: with more than one, the report adds the mean and range over seeds next to the thesis' single run
+    rl_seeds: tuple[int, ...] = (0,)
+    smp_deploy_pairs: tuple[tuple[str, int], ...] = ()  # also the fit=all SMPs and their scenarios
+    optimal_pair_max_cells: int = 0  # exact-pair generalization reference where n <= this
+    #: (map, res) -> (offset games, epochs, optimizer): pursuer SMPs trained on exact shifted-lattice data,
+    #: evaluated with the deployment evader (needs the pair in ``smp_deploy_pairs``)
+    smp_offset_pursuers: dict = field(default_factory=dict)
+    selfplay_iterations: int = 0
+    selfplay_maps: tuple[str, ...] = ()
+    note: str = ""
+
+
+QUICK = Budget(
+    name="quick",
+    pairs=(("env1", 1),),
+    smp_epochs=1000,
+    smp_patience=100,
+    smp_batch=256,
+    rl_episodes={},
+    rl_maps=("env1",),
+    smp_deploy_pairs=(("env1", 1),),
+    optimal_pair_max_cells=250,
+    smp_offset_pursuers={("env1", 1): (64, 60, "adam")},
+    selfplay_iterations=20,
+    selfplay_maps=("env1",),
+    note="env1 at resolution 1 only (the other maps and resolutions are --full); SMPs: thesis "
+    "architecture and optimiser (Adam, lr 1e-3, batch 256), up to 1000 epochs with early stopping after "
+    "100 epochs without a better validation accuracy; pursuer RL on env1: thesis episodes (12000) and "
+    "hyperparameters (Table 5.1), generalized training states, one seed; deployment SMPs (fit on every "
+    "state, cosine learning rate, until every DMP decision is reproduced, at most 1000 epochs) and a "
+    "pursuer SMP trained on the cell set plus 64 exactly labelled shifted-lattice games (60 epochs, cosine); "
+    "self-play: 20 iterations (the default run is 40).",
+)
+FULL = Budget(
+    name="full",
+    pairs=tuple(THESIS_PAIRS),
+    smp_epochs=1000,
+    smp_patience="auto",
+    smp_batch=256,
+    smp_max_steps={1: 15000, 2: 40000, 3: 40000},
+    smp_full_budget_res=(1,),
+    smp_thesis_optimizer=True,
+    rl_episodes={},
+    rl_maps=RL_MAPS,
+    rl_best_variant=True,
+    rl_seeds=tuple(range(10)),
+    smp_deploy_pairs=(("env1", 1), ("env2", 1), ("env3", 1), ("env4", 1), ("env1", 2)),
+    optimal_pair_max_cells=250,
+    smp_offset_pursuers={("env1", 1): (64, 60, "adam"), ("env2", 1): (32, 40, "adamw"),
+                         ("env3", 1): (32, 15, "adamw"), ("env4", 1): (96, 60, "adam"),
+                         ("env1", 2): (32, 15, "adam")},
+    selfplay_iterations=20,
+    selfplay_maps=("env1", "env3"),
+    note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
+    "network's thesis optimiser (Table 4.5 / C.1; Adam where the thesis gives none), up to 1000 epochs "
+    "and at most 15000 gradient steps at resolution 1 (about 2 minutes on one core), all of them run "
+    "as the thesis runs a fixed number of epochs, or 40000 above (about 5 minutes; the thesis' own "
+    "epoch counts would take up to 40 minutes per large network here) with early stopping after 100 "
+    "epochs or 25000 steps without a better validation accuracy; the best validation epoch is kept; "
+    "pursuer RL: thesis episodes and hyperparameters (Tables 5.1, 5.5), ten training seeds (seed 0 in "
+    "the main table), plus our best "
+    "variant (PPO + entropy, 32000 episodes); deployment SMPs (fit all, cosine) and pursuer SMPs "
+    "trained with exactly labelled shifted-lattice games on env1-4 res 1 and env1 res 2; self-play: 20 "
+    "iterations on env1 and env3.",
+)

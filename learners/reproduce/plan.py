@@ -1,0 +1,158 @@
+"""``pe-game reproduce``: the thesis pipeline end to end, beside the thesis' own numbers.
+
+Steps (each cached by a content digest, see :mod:`learners.reproduce.pipeline`):
+
+1. ``solve/{map}/res{r}`` -- visibility and ``E`` (recomputed, so times are true): data-set sizes
+   (Table 4.4 / C.1) and E-table times (Tables 3.1 / 4.3);
+2. ``smp/{map}/res{r}/{agent}`` -- the SMP networks (Table 4.5 / C.1), thesis architecture;
+   ``smp-all/...`` the deployment SMPs and ``smp-offsets/...`` the offset-trained pursuers;
+3. ``scenarios/{map}/res{r}`` -- the four evaluation scenarios (Tables 4.7-4.10 / C.2), also
+   ``scenarios-all/...`` and ``scenarios-offsets/...`` with the other SMPs;
+4. ``exploit/{map}/res{r}`` -- exact exploitability of the DMPs and the SMPs (beyond the thesis);
+5. ``rl/{map}/{algo}`` -- pursuer deep RL, Algorithms 3-5 (Tables 5.2-5.6, Figs. 5.15, 5.25);
+6. ``selfplay/{map}`` -- a short min-max self-play run with exact exploitability (beyond the thesis).
+
+Steps 1-2 are planned up front (:func:`plan`); steps 3-6 take the SMP checkpoints' paths from the
+results of step 2 (:func:`checkpoint_steps`), so they are planned once those ran.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from learners.reproduce.budget import RL_ALGOS, Budget
+from learners.reproduce.pipeline import Pipeline, Step
+from learners.reproduce.report import build_report, render_html, render_markdown
+from pe_game.atomic import write_json_atomic, write_text_atomic
+
+STEPS = "learners.reproduce.steps"
+
+
+def _thesis_optimizer(map: str, res: int, agent: str) -> str:
+    """The optimiser of thesis Table 4.5 / C.1 for this network (Adam where the thesis gives none)."""
+    from pe_game import thesis
+
+    return thesis.smp_training().get((map, res, agent), {}).get("optimizer", "adam")
+
+
+def _pairs(budget: Budget, maps: list[str] | None) -> list[tuple[str, int]]:
+    return [(m, r) for m, r in budget.pairs if maps is None or m in maps]
+
+
+def _smp_kwargs(budget: Budget, m: str, r: int, agent: str, **extra) -> dict:
+    kwargs = {"map": m, "res": r, "agent": agent, "epochs": budget.smp_epochs,
+              "patience": budget.smp_patience, "batch": budget.smp_batch} | extra
+    if budget.smp_max_steps.get(r) is not None:
+        kwargs["max_steps"] = budget.smp_max_steps[r]
+    return kwargs
+
+
+def plan(budget: Budget, maps: list[str] | None) -> list[Step]:
+    """The steps that need no earlier result (solve, SMP training), in order."""
+    pairs = _pairs(budget, maps)
+    steps = [Step(f"solve/{m}/res{r}", f"{STEPS}:step_solve", {"map": m, "res": r}) for m, r in pairs]
+    for m, r in pairs:
+        for agent in ("evader", "pursuer"):
+            extra = {"patience": None} if r in budget.smp_full_budget_res else {}
+            kwargs = _smp_kwargs(budget, m, r, agent, **extra)
+            if budget.smp_thesis_optimizer:
+                kwargs["optimizer"] = _thesis_optimizer(m, r, agent)
+            steps.append(Step(f"smp/{m}/res{r}/{agent}", f"{STEPS}:step_smp", kwargs, deps=(f"solve/{m}/res{r}",)))
+    for m, r in pairs:
+        if (m, r) not in budget.smp_deploy_pairs:
+            continue
+        for agent in ("evader", "pursuer"):
+            kwargs = _smp_kwargs(budget, m, r, agent, fit="all", variants=["cosine"])
+            steps.append(Step(f"smp-all/{m}/res{r}/{agent}", f"{STEPS}:step_smp", kwargs,
+                              deps=(f"solve/{m}/res{r}",)))
+        if (m, r) in budget.smp_offset_pursuers:
+            games, epochs, optimizer = budget.smp_offset_pursuers[(m, r)]
+            kwargs = {"map": m, "res": r, "agent": "pursuer", "epochs": epochs, "patience": None,
+                      "batch": budget.smp_batch, "variants": ["cosine"], "offset_games": games,
+                      "optimizer": optimizer}
+            steps.append(Step(f"smp-offsets/{m}/res{r}/pursuer", f"{STEPS}:step_smp", kwargs,
+                              deps=(f"solve/{m}/res{r}",)))
+    return steps
+
+
+def _scenario_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step]:
+    """The scenario steps of one (map, res): thesis SMPs, and where planned the deployment SMPs and
+    the deployment evader with the offset-trained pursuer. Maps with few free cells also get the
+    exact references (the exact-DMP pair, the exact value of each perturbed start)."""
+    def ckpt(step: str, agent: str) -> str:
+        return results[f"{step}/{m}/res{r}/{agent}"]["checkpoint"]
+
+    exact = {"exact_truth": True} if results[f"solve/{m}/res{r}"]["free_cells"] <= budget.optimal_pair_max_cells else {}
+    kwargs = {"map": m, "res": r, "evader_checkpoint": ckpt("smp", "evader"),
+              "pursuer_checkpoint": ckpt("smp", "pursuer")}
+    optimal = {"optimal_pair": True} if exact else {}
+    steps = [Step(f"scenarios/{m}/res{r}", f"{STEPS}:step_scenarios", kwargs | optimal | exact,
+                  (f"smp/{m}/res{r}/evader", f"smp/{m}/res{r}/pursuer"))]
+    if (m, r) not in budget.smp_deploy_pairs:
+        return steps
+    dev, dpu = ckpt("smp-all", "evader"), ckpt("smp-all", "pursuer")
+    steps.append(Step(f"scenarios-all/{m}/res{r}", f"{STEPS}:step_scenarios",
+                      {"map": m, "res": r, "evader_checkpoint": dev, "pursuer_checkpoint": dpu,
+                       "variant": "deployment SMPs (fit all, cosine)"} | exact,
+                      (f"smp-all/{m}/res{r}/evader", f"smp-all/{m}/res{r}/pursuer")))
+    if (m, r) in budget.smp_offset_pursuers:
+        steps.append(Step(f"scenarios-offsets/{m}/res{r}", f"{STEPS}:step_scenarios",
+                          {"map": m, "res": r, "evader_checkpoint": dev,
+                           "pursuer_checkpoint": ckpt("smp-offsets", "pursuer"),
+                           "variant": "deployment evader + offset-trained pursuer"} | exact,
+                          (f"smp-all/{m}/res{r}/evader", f"smp-offsets/{m}/res{r}/pursuer")))
+    return steps
+
+
+def _policy_steps(results: dict, budget: Budget, m: str) -> list[Step]:
+    """The resolution-1 steps that start from the thesis SMPs: exploitability, pursuer RL, self-play."""
+    ev = results[f"smp/{m}/res1/evader"]["checkpoint"]
+    pu = results[f"smp/{m}/res1/pursuer"]["checkpoint"]
+    deps = (f"smp/{m}/res1/evader", f"smp/{m}/res1/pursuer")
+    steps = [Step(f"exploit/{m}/res1", f"{STEPS}:step_exploit",
+                  {"map": m, "res": 1, "evader_checkpoint": ev, "pursuer_checkpoint": pu}, deps)]
+    if m in budget.rl_maps:
+        for algo in RL_ALGOS:
+            for seed in budget.rl_seeds:
+                kw = {"map": m, "algo": algo, "episodes": budget.rl_episodes.get(m), "smp_checkpoint": pu}
+                if seed:  # seed 0 is the step function's default
+                    kw["seed"] = seed
+                steps.append(Step(f"rl/{m}/{algo}" + (f"/s{seed}" if seed else ""), f"{STEPS}:step_rl", kw,
+                                  (f"smp/{m}/res1/pursuer",)))
+        if budget.rl_best_variant:
+            steps.append(Step(f"rl/{m}/best", f"{STEPS}:step_rl",
+                              {"map": m, "algo": "rmp", "episodes": None, "smp_checkpoint": pu, "preset": "best"},
+                              (f"smp/{m}/res1/pursuer",)))
+    if m in budget.selfplay_maps and budget.selfplay_iterations:
+        steps.append(Step(f"selfplay/{m}", f"{STEPS}:step_selfplay",
+                          {"map": m, "iterations": budget.selfplay_iterations,
+                           "evader_checkpoint": ev, "pursuer_checkpoint": pu}, deps))
+    return steps
+
+
+def checkpoint_steps(results: dict, budget: Budget, maps: list[str] | None) -> list[Step]:
+    """The steps that need the SMP checkpoints' paths (known once the steps of :func:`plan` ran)."""
+    out = []
+    for m, r in _pairs(budget, maps):
+        out += _scenario_steps(results, budget, m, r)
+        if r == 1:
+            out += _policy_steps(results, budget, m)
+    return out
+
+
+def reproduce(budget: Budget, out: Path, maps: list[str] | None = None, force: tuple[str, ...] = (),
+              jobs: int = 1, log=print) -> dict:
+    """Run the pipeline and write ``report.md``, ``report.html`` and ``report.json`` into ``out``."""
+    t0 = time.perf_counter()
+    pipe = Pipeline(out, force=force, jobs=jobs, log=log)
+    pipe.log(f"reproduce --{budget.name}: {budget.note}")
+    first = plan(budget, maps)
+    results = pipe.run(first)
+    results = pipe.run(first + checkpoint_steps(results, budget, maps))
+    report = build_report(budget, results, pipe.status, time.perf_counter() - t0)
+    write_json_atomic(out / "report.json", report)
+    write_text_atomic(out / "report.md", render_markdown(report, out))
+    write_text_atomic(out / "report.html", render_html(report))
+    pipe.log(f"report: {out / 'report.md'} and report.html ({time.perf_counter() - t0:.1f} s)")
+    return report

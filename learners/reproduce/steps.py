@@ -1,0 +1,166 @@
+"""The steps of ``pe-game reproduce``: one function per kind of step.
+
+Each is called as ``step(out_dir, **kwargs)`` and returns a JSON-able summary; they live at module
+level because :class:`learners.reproduce.pipeline.Pipeline` may run them in worker processes. Each
+imports what it needs (torch, the trainers) inside, so that planning a run stays light.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from learners.reproduce.budget import SCENARIO_KINDS
+from pe_game.atomic import write_json_atomic, write_text_atomic
+
+
+def step_solve(out: Path, map: str, res: int) -> dict:
+    from pe_game.solver import solve
+
+    sol = solve(map, res, cache=False)
+    solve(map, res)  # leave the table in the user cache for the later steps
+    return sol.summary()
+
+
+def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: int | str | None, batch: int,
+             seed: int = 0, max_steps: int | None = None, optimizer: str = "adam", fit: str = "train",
+             variants: tuple[str, ...] = (), offset_games: int = 0) -> dict:
+    """One SMP network; ``max_steps`` caps the epochs so that at most that many gradient steps run
+    (deterministic, unlike a wall-clock budget). ``fit="all"`` is the deployment variant (every
+    state, until every DMP decision is reproduced); ``offset_games`` adds that many exactly
+    labelled shifted-lattice sets (:func:`learners.datasets.build_offset_dataset`)."""
+    import torch
+
+    from learners.datasets import training_dataset
+    from learners.smp import TrainConfig, train_smp, write_outputs
+    from pe_game.solver import solve
+
+    torch.set_num_threads(1)
+    sol = solve(map, res)
+    ds = training_dataset(sol, agent, offset_games)
+    if max_steps is not None:
+        n_train = len(ds.labels) - (0 if fit == "all" else math.ceil(0.2 * len(ds.labels)))
+        epochs = max(1, min(epochs, max_steps // math.ceil(n_train / batch)))
+    cfg = TrainConfig(epochs=epochs, patience=patience, batch_size=batch, seed=seed, optimizer=optimizer,
+                      fit=fit, variants=tuple(variants))
+    result = train_smp(ds, cfg)
+    paths = write_outputs(result, out)
+    summary = {k: v for k, v in result.summary.items() if k != "thesis"}
+    summary["thesis"] = result.summary.get("thesis")
+    summary["checkpoint"] = str(paths["checkpoint"].resolve())
+    summary["curves_png"] = str(paths["png"].resolve())
+    return summary
+
+
+def step_scenarios(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str,
+                   optimal_pair: bool = False, variant: str = "thesis SMPs", exact_truth: bool = False) -> dict:
+    """The four thesis scenarios with these SMPs. ``exact_truth`` also scores the generalization
+    games against the exact value of each perturbed start (``[output] exact_truth``).
+    ``optimal_pair`` adds the confusion of the offset-exact DMP pair (:mod:`pe_game.offset_game`)
+    against the cell reference: the Y+Z that optimal play in the continuous game shows there. That
+    pair escapes after exactly the exact value (Theorem 1 off the centres, tested in
+    ``tests/test_offset_game.py``), so it is read off the same exact values, not played again."""
+    from pe_game.analysis.evaluate import confusion_matrix, run_scenario
+    from pe_game.analysis.report import comparison_markdown, write_scenario_report
+    from pe_game.analysis.scenario import load_scenario
+    from pe_game.resources import scenarios_dir
+
+    summaries = {}
+    for kind in SCENARIO_KINDS:
+        path = scenarios_dir() / map / f"res{res}" / f"{kind}.toml"
+        plain = load_scenario(path)
+        overrides = {}
+        for agent, ckpt in (("evader", evader_checkpoint), ("pursuer", pursuer_checkpoint)):
+            if getattr(plain, agent)["kind"] == "smp":
+                overrides[f"{agent}.checkpoint"] = ckpt
+        perturbed = plain.initial.get("mode") == "perturbed"
+        if perturbed and (exact_truth or optimal_pair):
+            overrides["output.exact_truth"] = True
+        scn = load_scenario(path, overrides)
+        result = run_scenario(scn)
+        s = write_scenario_report(result, out / kind)
+        s.pop("per_game", None)
+        s["figures"] = {name: str((out / kind / f"{name}.png").resolve()) for name in ("confusion", "difference")}
+        if optimal_pair and perturbed:
+            c = confusion_matrix(result.truth, result.exact_truth)
+            s["optimal_pair"] = {"confusion": c, "off_diagonal": c["Y"] + c["Z"]}
+        summaries[kind] = s
+    write_text_atomic(out / "comparison.md", comparison_markdown(list(summaries.values())))
+    return {"map": map, "res": res, "variant": variant, "scenarios": summaries}
+
+
+def step_exploit(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str) -> dict:
+    from pe_game.analysis.exploit import exploitability
+    from pe_game.maps import load_map
+    from pe_game.policies import PolicyContext, make_policy
+    from pe_game.solver import solve
+
+    sol = solve(map, res)
+    game_map = load_map(map)
+    rows = {}
+    pairs = {
+        "DMP": ({"kind": "dmp"}, {"kind": "dmp"}),
+        "SMP": ({"kind": "smp", "checkpoint": evader_checkpoint}, {"kind": "smp", "checkpoint": pursuer_checkpoint}),
+        "random": ({"kind": "random", "seed": 0}, {"kind": "random", "seed": 0}),
+    }
+    for label, (ev, pu) in pairs.items():
+        e = make_policy(ev, PolicyContext("evader", game_map, res))
+        p = make_policy(pu, PolicyContext("pursuer", game_map, res))
+        rep = exploitability(sol, e, p)
+        summary = rep.summary(worst=3)
+        rows[label] = {"metrics": rep.metrics(), "summary": summary}
+    write_json_atomic(out / "exploit.json", rows)
+    return {"map": map, "res": res, "pairs": {k: v["metrics"] for k, v in rows.items()}}
+
+
+def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint: str, seed: int = 0,
+            preset: str = "thesis") -> dict:
+    """One pursuer-RL algorithm on the thesis task (generalized states), then the thesis'
+    complementary evaluation of SMP / this policy / DMP / the exact ceiling. ``preset="best"``
+    trains our best variant (:data:`learners.reinforce.BEST_VARIANT`) instead."""
+    from dataclasses import replace
+
+    import torch
+
+    from learners.reinforce import Settings, best_variant_settings, train
+    from learners.rl_config import load_rl_config
+    from learners.rl_eval import evaluate, evaluation_states, pursuer_from_checkpoint
+
+    torch.set_num_threads(1)
+    task = load_rl_config(map)
+    if preset == "best":
+        settings = best_variant_settings(task, seed)
+        name = "best"
+    else:
+        hyper = task.hyperparameters if episodes is None else replace(task.hyperparameters, episodes=episodes)
+        settings = Settings(algo=algo, states="generalized", hyper=hyper, seed=seed, smp=smp_checkpoint)
+        name = algo.upper()
+    result = train(task, settings, out / "run", overwrite=True, progress=False)
+    best = out / "run" / "best.safetensors"
+    pursuers = {"SMP": pursuer_from_checkpoint(task, smp_checkpoint, "smp"),
+                name: pursuer_from_checkpoint(task, best, "rl", name)}
+    states = evaluation_states(task, positions="continuous")
+    scores = evaluate(task, pursuers, states)
+    means = {k: float(v.mean()) for k, v in scores.items()}
+    hyper = settings.hyper
+    return {"map": map, "algo": algo, "name": name, "seed": seed, "label": settings.label, "episodes": hyper.episodes,
+            "batch_size": hyper.batch_size, "train_seconds": round(result.seconds, 1),
+            "best_test_reward": result.best_test, "evaluation_states": len(states), "cap": task.cap,
+            "means": means, "thesis_means": dict(task.thesis.get("mean_escape", {})),
+            "thesis_hours": task.thesis.get("training_hours", {}).get("generalized", {}).get(algo),
+            "curve_png": str((out / "run" / "curve.png").resolve())}
+
+
+def step_selfplay(out: Path, map: str, iterations: int, evader_checkpoint: str, pursuer_checkpoint: str,
+                  seed: int = 0) -> dict:
+    """A short min-max self-play run from the SMPs, exploitability measured exactly per iteration."""
+    from learners.selfplay import SelfPlayConfig, train
+
+    cfg = SelfPlayConfig(map=map, iterations=iterations, seed=seed, evader_init=evader_checkpoint,
+                         pursuer_init=pursuer_checkpoint)
+    result = train(cfg, out / "run", overwrite=True, progress=False)
+    first, last = result.curve[0], result.curve[-1]
+    return {"map": map, "iterations": iterations, "seconds": round(result.seconds, 1),
+            "start": {k: v for k, v in first.items() if "gap" in k or k == "nash_conv"},
+            "final": {k: v for k, v in last.items() if "gap" in k or k == "nash_conv"},
+            "curve_png": str((out / "run" / "curve.png").resolve())}
