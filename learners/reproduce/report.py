@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from learners.reproduce.budget import Budget
+from learners.reproduce.budget import SCENARIO_KINDS, Budget
 from pe_game import thesis
 from pe_game.analysis.report import environment_info
 
@@ -130,10 +130,13 @@ def smp_rows(results: dict) -> list[dict]:
 
 
 def scenario_rows(results: dict) -> list[dict]:
-    """Confusion matrices of the four scenarios against Tables 4.7-4.10 / C.2, per set of policies."""
+    """Confusion matrices of the four scenarios against Tables 4.7-4.10 / C.2, per set of policies,
+    in the thesis' order of scenarios (a cached result holds them sorted by name)."""
     rows = []
     for r in _of(results, "scenarios/", "scenarios-all/", "scenarios-offsets/"):
-        for kind, s in r["scenarios"].items():
+        order = sorted(r["scenarios"], key=lambda k: (SCENARIO_KINDS.index(k) if k in SCENARIO_KINDS else 99, k))
+        for kind in order:
+            s = r["scenarios"][kind]
             c = s["confusion"]
             t = (s.get("thesis") or {}).get("confusion")
             t_off = (s.get("thesis") or {}).get("off_diagonal")

@@ -1,17 +1,32 @@
-"""pe-game reproduce: a tiny-budget run end to end, every report section, cached second run."""
+"""pe-game reproduce: a tiny-budget run end to end (every report section, figures that resolve, a
+cached second run, a forced step), and the plan of the quick and full budgets."""
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
+import re
 
 from learners.reproduce.budget import FULL, QUICK
-from learners.reproduce.plan import plan, reproduce
-from learners.reproduce.report import SECTION_TITLES, rl_seed_rows
+from learners.reproduce.plan import checkpoint_steps, plan, reproduce
+from learners.reproduce.report import SECTION_TITLES
+from pe_game import thesis
 
 TINY = dataclasses.replace(QUICK, smp_epochs=3, smp_patience=None, rl_episodes={"env1": 24},
                            selfplay_iterations=1, smp_offset_pursuers={("env1", 1): (2, 2, "adam")},
                            rl_seeds=(0, 1))
+
+
+def _images(md: str) -> list[str]:
+    return re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
+
+
+def _numbers(report: dict) -> dict:
+    """The report without what changes from run to run (date, step status, times)."""
+    drop = {"seconds", "train_s", "train_s_mean", "time_label", "E_seconds", "E_label", "speedup", "step_seconds"}
+    return {k: [{c: v for c, v in row.items() if c not in drop} for row in rows]
+            for k, rows in report["sections"].items()}
 
 
 def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
@@ -19,41 +34,96 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
     logs: list[str] = []
     report = reproduce(TINY, tmp_path / "rep", log=logs.append)
     sections = report["sections"]
+    assert list(sections) == list(SECTION_TITLES)
     for key in SECTION_TITLES:
         assert sections[key], f"section {key} is empty"
     sizes = sections["datasets_and_E"][0]
-    assert sizes["evader_label"] == sizes["pursuer_label"] == "exact match"
+    assert (sizes["evader_set"], sizes["pursuer_set"]) == thesis.dataset_sizes()[("env1", 1)] == (1209, 1425)
+    assert sizes["evader_label"] == sizes["pursuer_label"] == "exact match" and sizes["free_cells"] == 45
     assert {r["scenario"] for r in sections["scenarios"]} == {"evader", "pursuer", "simultaneous", "generalization"}
     assert {r["policies"] for r in sections["scenarios"]} == {
         "thesis SMPs", "deployment SMPs (fit all, cosine)", "deployment evader + offset-trained pursuer"}
+    for r in sections["scenarios"]:
+        assert r["X"] + r["Y"] + r["Z"] + r["W"] == r["games"] == 292 and r["off_diagonal"] == r["Y"] + r["Z"]
+        assert (r["exact_off_diagonal"] is not None) == (r["scenario"] == "generalization")
     general = [r for r in sections["scenarios"] if r["scenario"] == "generalization"]
-    assert all(r["optimal_pair_off_diagonal"] == 57 for r in general if r["policies"] == "thesis SMPs")
-    assert {r["algo"] for r in sections["rl"]} == {"RMP", "IRMP", "MRMP"}  # seed 0 only
+    assert [r["optimal_pair_off_diagonal"] for r in general] == [57, None, None]  # the thesis SMPs' row only
+    assert [r["policies"] for r in sections["exploitability"]] == ["DMP", "SMP", "random"]
+    assert sections["exploitability"][0]["nash_conv"] == 0.0  # the DMPs are the exact equilibrium
+    assert [r["algo"] for r in sections["rl"]] == ["RMP", "IRMP", "MRMP"]  # seed 0 only
     seeds = {r["algo"]: r for r in sections["rl_seeds"]}
     assert set(seeds) == {"RMP", "IRMP", "MRMP"}
     for r in sections["rl"]:
         s = seeds[r["algo"]]
         assert s["seeds"] == 2 and len(s["per_seed"]) == 2 and s["per_seed"][0] == r["mean"]
-        assert s["min"] <= s["mean"] <= s["max"]
-    md = (tmp_path / "rep/report.md").read_text()
+        assert s["min"] <= s["mean"] <= s["max"] and r["thesis_mean"] == thesis.rl("env1")["mean_escape"][r["algo"]]
+    assert sections["selfplay"][0]["iterations"] == 1
+    out = tmp_path / "rep"
+    assert json.loads((out / "report.json").read_text()) == report
+    md = (out / "report.md").read_text()
     for title in SECTION_TITLES.values():
-        assert title in md
-    html = (tmp_path / "rep/report.html").read_text()
-    assert "data:image/png;base64," in html
-    assert json.loads((tmp_path / "rep/report.json").read_text())["budget"] == "quick"
+        assert f"## {title}" in md
+    assert "| env1 | 1 | 45 | 1209 | 1209 | exact match | 1425 | 1425 | exact match |" in md
+    images = _images(md)
+    assert len(images) >= 3 * 4 * 2  # every scenario's two figures, and the curves
+    assert all((out / path).is_file() for path in images), "a figure link does not resolve from report.md"
+    html = (out / "report.html").read_text()
+    assert html.count('src="data:image/png;base64,') == len(images)
     ran = [line for line in logs if line.endswith(": running")]
     # solve, 2 SMPs, 2 deployment SMPs, 1 offset-trained pursuer, 3 x scenarios, exploit,
     # 3 RL algorithms x 2 seeds, self-play
     assert len(ran) == 17
+    assert all(r["step_seconds"] >= 0 for r in json_results(out))
 
     logs.clear()
-    reproduce(TINY, tmp_path / "rep", log=logs.append)
+    again = reproduce(TINY, out, log=logs.append)
     assert not [line for line in logs if line.endswith(": running")]
     assert len([line for line in logs if "cached (skipped)" in line]) == len(ran)
+    assert set(again["steps"].values()) == {"cached"} and again["sections"] == sections
 
     logs.clear()
-    reproduce(TINY, tmp_path / "rep", force=("scenarios",), log=logs.append)
+    forced = reproduce(TINY, out, force=("scenarios",), log=logs.append)
     assert [line for line in logs if line.endswith(": running")] == ["step scenarios/env1/res1: running"]
+    assert _numbers(forced) == _numbers(report)  # the scenarios are deterministic
+
+
+def json_results(out) -> list[dict]:
+    return [json.loads(p.read_text())["result"] for p in (out / "steps").rglob("result.json")]
+
+
+def test_steps_live_in_the_steps_module():
+    steps = plan(FULL, None)
+    steps += checkpoint_steps(_fake_results(steps), FULL, None)
+    for s in steps:
+        module, _, name = s.func.partition(":")
+        assert module == "learners.reproduce.steps" and callable(getattr(importlib.import_module(module), name))
+    assert {s.func.partition(":")[2] for s in steps} == {
+        "step_solve", "step_smp", "step_scenarios", "step_exploit", "step_rl", "step_selfplay"}
+
+
+def _fake_results(steps) -> dict:
+    cells = {("env1", 1): 45}
+    return {s.name: {"checkpoint": f"/ck/{s.name}", "free_cells": cells.get((s.kwargs["map"], s.kwargs["res"]), 999)}
+            for s in steps}
+
+
+def test_checkpoint_steps_of_the_quick_plan():
+    steps = plan(QUICK, None)
+    later = {s.name: s for s in checkpoint_steps(_fake_results(steps), QUICK, None)}
+    assert list(later) == ["scenarios/env1/res1", "scenarios-all/env1/res1", "scenarios-offsets/env1/res1",
+                           "exploit/env1/res1", "rl/env1/rmp", "rl/env1/irmp", "rl/env1/mrmp", "selfplay/env1"]
+    assert later["scenarios/env1/res1"].kwargs == {
+        "map": "env1", "res": 1, "evader_checkpoint": "/ck/smp/env1/res1/evader",
+        "pursuer_checkpoint": "/ck/smp/env1/res1/pursuer", "optimal_pair": True, "exact_truth": True}
+    assert later["scenarios-offsets/env1/res1"].kwargs["pursuer_checkpoint"] == "/ck/smp-offsets/env1/res1/pursuer"
+    assert later["scenarios-offsets/env1/res1"].deps == ("smp-all/env1/res1/evader", "smp-offsets/env1/res1/pursuer")
+    assert later["rl/env1/rmp"].kwargs == {"map": "env1", "algo": "rmp", "episodes": None,
+                                           "smp_checkpoint": "/ck/smp/env1/res1/pursuer"}
+    # a map with more free cells than optimal_pair_max_cells gets no exact references
+    full = plan(FULL, ["env3"])
+    big = {s.name: s for s in checkpoint_steps(_fake_results(full), FULL, ["env3"])}
+    assert "exact_truth" not in big["scenarios/env3/res1"].kwargs and "optimal_pair" not in big["scenarios/env3/res1"].kwargs
+    assert "exploit/env3/res2" not in big and "rl/env3/mrmp/s9" in big and "rl/env3/best" in big
 
 
 def test_full_plan_budgets():
@@ -65,18 +135,3 @@ def test_full_plan_budgets():
     assert steps["smp/env2/res1/pursuer"].kwargs["optimizer"] == "adamw"  # thesis Table 4.5
     # the quick plan keeps its early stopping, so its numbers stay those of earlier runs
     assert {s.name: s for s in plan(QUICK, None)}["smp/env1/res1/evader"].kwargs["patience"] == 100
-
-
-def test_rl_seed_rows():
-    def run(seed, mean):
-        return {"map": "env1", "algo": "rmp", "name": "RMP", "seed": seed, "means": {"RMP": mean},
-                "thesis_means": {"RMP": 13.0}, "train_seconds": 10.0}
-
-    rows = rl_seed_rows({("env1", "RMP"): [run(1, 14.0), run(0, 10.0), run(2, 12.0)]})
-    assert rows == [{"map": "env1", "algo": "RMP", "seeds": 3, "per_seed": [10.0, 14.0, 12.0], "mean": 12.0,
-                     "sd": 2.0, "min": 10.0, "max": 14.0, "train_s_mean": 10.0, "thesis_mean": 13.0,
-                     "thesis_vs_seeds": "within range (1 of 3 seeds better)"}]
-    assert rl_seed_rows({("env1", "RMP"): [run(0, 10.0)]}) == []  # one seed: the main table says it all
-    assert rl_seed_rows({("env1", "RMP"): [run(0, 14.0), run(1, 13.0)]})[0]["thesis_vs_seeds"] == "seed mean better"
-    assert rl_seed_rows({("env1", "RMP"): [run(0, 11.0), run(1, 12.0)]})[0]["thesis_vs_seeds"] == (
-        "every seed worse")
