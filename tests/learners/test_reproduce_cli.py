@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+import learners.reproduce.plan
 from pe_game.cli import main
 
 
@@ -12,11 +13,13 @@ from pe_game.cli import main
     (["--full", "--maps", "env1,env5"], "'env5' is not in the --full plan (maps: env1, env2, env3, env4)"),
     (["--jobs", "0"], "--jobs 0: must be >= 1"),
 ])
-def test_bad_arguments_fail_in_one_line(tmp_path, capsys, argv, message):
+def test_bad_arguments_fail_in_one_line(tmp_path, capsys, monkeypatch, argv, message):
+    ran = []
+    monkeypatch.setattr(learners.reproduce.plan, "reproduce", lambda *a, **k: ran.append(a))
     assert main(["reproduce", *argv, "--out", str(tmp_path / "rep")]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
-    assert not (tmp_path / "rep").exists()  # nothing ran
+    assert not ran and not (tmp_path / "rep").exists()  # nothing ran
 
 
 def test_help_lists_the_six_flags(capsys):
@@ -25,3 +28,13 @@ def test_help_lists_the_six_flags(capsys):
     out = capsys.readouterr().out
     for flag in ("--quick", "--full", "--maps", "--out", "--jobs", "--force"):
         assert flag in out
+
+
+def test_arguments_reach_the_pipeline(tmp_path, monkeypatch):
+    ran = []
+    monkeypatch.setattr(learners.reproduce.plan, "reproduce", lambda *a, **k: ran.append(a))
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--full", "--maps", "env3,env1", "--jobs", "2", "--force", "smp",
+                 "--force", "rl/env1", "--out", str(out)]) == 0
+    (budget, path, maps, force, jobs), = ran
+    assert (budget.name, path, maps, force, jobs) == ("full", out, ["env3", "env1"], ("smp", "rl/env1"), 2)
