@@ -19,28 +19,51 @@ RL_ALGOS = ("rmp", "irmp", "mrmp")
 
 @dataclass(frozen=True)
 class Budget:
-    """How much work each step gets; ``--quick`` and ``--full`` are two instances."""
+    """How much work each step gets; ``--quick`` and ``--full`` are two instances.
+
+    Attributes:
+        name: the budget's name, as in ``--quick`` / ``--full`` and the default output folder.
+        pairs: the (map, resolution) pairs solved, trained and evaluated.
+        smp_epochs: most epochs of an SMP network.
+        smp_patience: epochs without a better validation accuracy before early stopping
+            (``"auto"``: the trainer's rule; None: no early stopping).
+        smp_batch: SMP batch size.
+        smp_max_steps: resolution -> most gradient steps of an SMP network (caps the epochs;
+            deterministic, unlike a wall-clock budget); a missing resolution has no cap.
+        smp_full_budget_res: resolutions whose thesis-protocol SMPs run the whole step budget without
+            early stopping (the thesis' fixed-epoch protocol; the best validation epoch is kept).
+        smp_thesis_optimizer: each network's optimiser from thesis Table 4.5 / C.1 (else Adam).
+        rl_episodes: map -> RL training episodes; a missing map uses the thesis' count.
+        rl_maps: maps with pursuer RL.
+        rl_best_variant: also train and evaluate our best RL variant (``learners.reinforce``).
+        rl_seeds: training seeds of the thesis algorithms (seed 0 is step ``rl/MAP/ALGO``, others
+            ``.../sSEED``); with more than one, the report adds the mean and range over seeds next to
+            the thesis' single run.
+        smp_deploy_pairs: pairs that also get the deployment SMPs (fit on every state) and their scenarios.
+        optimal_pair_max_cells: pairs with at most this many free cells get the exact references
+            (the exact-DMP pair, the exact value of each perturbed start) in their scenarios.
+        smp_offset_pursuers: (map, res) -> (offset games, epochs, optimizer): pursuer SMPs trained on
+            exactly labelled shifted-lattice data, evaluated with the deployment evader (needs the
+            pair in ``smp_deploy_pairs``).
+        selfplay_iterations: self-play iterations (0: no self-play).
+        selfplay_maps: maps with self-play (resolution 1).
+        note: the budget in words, printed at the top of the report.
+    """
 
     name: str
     pairs: tuple[tuple[str, int], ...]
     smp_epochs: int
     smp_patience: int | str | None
     smp_batch: int
-    smp_max_steps: dict = field(default_factory=dict)  # res -> most gradient steps (None = no cap)
-    #: resolutions whose thesis-protocol SMPs run the whole step budget without early stopping
-    #: (the thesis' fixed-epoch protocol; the best validation epoch is kept)
+    smp_max_steps: dict = field(default_factory=dict)
     smp_full_budget_res: tuple[int, ...] = ()
-    smp_thesis_optimizer: bool = False  # each network's optimiser from thesis Table 4.5 / C.1
-    rl_episodes: dict = field(default_factory=dict)  # map -> episodes (None = thesis)
+    smp_thesis_optimizer: bool = False
+    rl_episodes: dict = field(default_factory=dict)
     rl_maps: tuple[str, ...] = RL_MAPS
-    rl_best_variant: bool = False  # also train and evaluate our best variant (learners.reinforce)
-    #: training seeds of the thesis algorithms (seed 0 is step ``rl/MAP/ALGO``, others ``.../sSEED``);
-    #: with more than one, the report adds the mean and range over seeds next to the thesis' single run
+    rl_best_variant: bool = False
     rl_seeds: tuple[int, ...] = (0,)
-    smp_deploy_pairs: tuple[tuple[str, int], ...] = ()  # also the fit=all SMPs and their scenarios
-    optimal_pair_max_cells: int = 0  # exact-pair generalization reference where n <= this
-    #: (map, res) -> (offset games, epochs, optimizer): pursuer SMPs trained on exact shifted-lattice data,
-    #: evaluated with the deployment evader (needs the pair in ``smp_deploy_pairs``)
+    smp_deploy_pairs: tuple[tuple[str, int], ...] = ()
+    optimal_pair_max_cells: int = 0
     smp_offset_pursuers: dict = field(default_factory=dict)
     selfplay_iterations: int = 0
     selfplay_maps: tuple[str, ...] = ()
