@@ -54,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pe_game.maps import GameMap, MapError, load_map
+from pe_game.maps import GameMap, MapError, check_name, load_map, name_from_stem
 from pe_game.policies.base import AGENTS, PolicyContext
 
 INITIAL_MODES = ("visible-cells", "perturbed", "distance", "list", "file")
@@ -102,10 +102,11 @@ class Scenario:
     def source(self) -> str:
         return str(self.path) if self.path else f"<scenario {self.name}>"
 
-    def context(self, agent: str) -> PolicyContext:
-        """The policy context of one side of this scenario."""
+    def context(self, agent: str, game=None) -> PolicyContext:
+        """The policy context of one side of this scenario; ``game`` (a :class:`~pe_game.game.Game`
+        of this scenario) lets the policy share its grid and solved table."""
         return PolicyContext(agent, self.game_map, self.res, self.rule, self.pursuer_stay, self.base_dir,
-                             f"{self.source}: [{agent}]")
+                             f"{self.source}: [{agent}]", game)
 
     def describe(self) -> dict:
         """The scenario as plain data (for reports): everything that determines the games."""
@@ -246,7 +247,7 @@ def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
     conf = thesis.get("confusion")
     if conf is not None and (not isinstance(conf, list) or len(conf) != 4):
         fail("thesis.confusion", conf, "must be [X, Y, Z, W]")
-    name = data.get("name") or (path.stem if path else "scenario")
+    name = check_name(data["name"], src) if "name" in data else name_from_stem(path.stem if path else "scenario")
     return Scenario(name, path, game_map, res, rule, stay, games, horizon, seed, specs["evader"], specs["pursuer"],
                     initial, output, thesis, str(data.get("description", "")), data)
 

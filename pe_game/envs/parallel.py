@@ -1,4 +1,4 @@
-"""The tracking game as a PettingZoo ``ParallelEnv`` with an ordered step (SPEC section 6).
+"""The tracking game as a PettingZoo ``ParallelEnv`` with an ordered step.
 
 The rules are :class:`pe_game.game.Game` at batch size 1; this module only adapts them to the
 PettingZoo API. Module-level :func:`parallel_env` and :func:`env` (the AEC view) make the module
@@ -38,7 +38,8 @@ class Phase(IntEnum):
     PURSUER = 1
 
 
-def _check_int(value, name: str, low: int = 1) -> int:
+def check_int(value, name: str, low: int = 1) -> int:
+    """``value`` as an int, refused with a one-line error unless it is an integer >= ``low``."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
         raise ValueError(f"{name} {value!r}: must be an integer >= {low}")
     return int(value)
@@ -90,7 +91,7 @@ class TrackingEnv(ParallelEnv):
     A pursuer (blue diamond) tries to keep an evader (red square) in sight on a map of
     rectilinear obstacles; the evader tries to break the line of sight. Positions are continuous
     ``(y, x)`` points in unit cells (``y`` down, ``x`` right); every move is ``1 / res`` long.
-    Visibility follows ``rule`` (``thesis`` or ``interior``, SPEC section 1).
+    Visibility follows ``rule`` (``thesis`` or ``interior``, see :mod:`pe_game.visibility`).
 
     One **time step** (thesis 3.2) is two env steps: the *evader phase* (the evader moves,
     knowing ``(e_t, p_t)``), then the *pursuer phase* (the pursuer moves, knowing ``(e_{t+1},
@@ -201,14 +202,14 @@ class TrackingEnv(ParallelEnv):
         render_size: int = 600,
     ):
         self.game = make_game(map, res, rule, pursuer_stay)
-        self.horizon = _check_int(horizon, "horizon")
-        self.max_cycles = None if max_cycles is None else _check_int(max_cycles, "max_cycles")
+        self.horizon = check_int(horizon, "horizon")
+        self.max_cycles = None if max_cycles is None else check_int(max_cycles, "max_cycles")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r}: must be None or one of {self.metadata['render_modes']}"
             )
         self.render_mode = render_mode
-        self.render_size = _check_int(render_size, "render_size", 16)
+        self.render_size = check_int(render_size, "render_size", 16)
         if reset_options is not None and not isinstance(reset_options, Mapping):
             raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
         self.reset_options = dict(reset_options or {})
