@@ -323,3 +323,13 @@ def config_from_args(cls: type, args: argparse.Namespace, base: Any | None = Non
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. --set seed=3")
         cfg = with_settings(cfg, {key.strip(): parse_value(text.strip())}, "--set")
     return cfg
+
+
+def add_run_arguments(parser: argparse.ArgumentParser, out_help: str) -> None:
+    """The options of a trainer that writes a run folder (:class:`learners.runs.RunFolder`):
+    ``--out``, ``--resume``, ``--overwrite``, ``--no-progress``, ``--json``."""
+    parser.add_argument("--out", type=Path, help=out_help)
+    parser.add_argument("--resume", action="store_true", help="continue the run held by --out (same settings)")
+    parser.add_argument("--overwrite", action="store_true", help="replace the run held by --out")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")

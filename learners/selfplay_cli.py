@@ -16,7 +16,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from learners.config import add_config_arguments, config_from_args
+from learners.config import add_config_arguments, add_run_arguments, config_from_args
 from learners.selfplay import SelfPlayConfig, train
 from pe_game.maps import load_map
 
@@ -28,11 +28,7 @@ FLAGS = ("res", "iterations", "episodes", "seed", "evader_init", "pursuer_init")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("map", metavar="MAP", help="built-in map (env1..env4) or a map .toml path")
     add_config_arguments(parser, SelfPlayConfig, flags=FLAGS, presets=PRESETS)
-    parser.add_argument("--out", type=Path, help="run folder (default runs/selfplay/MAP/resR)")
-    parser.add_argument("--resume", action="store_true", help="continue the run held by --out (same settings)")
-    parser.add_argument("--overwrite", action="store_true", help="replace the run held by --out")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_run_arguments(parser, "run folder (default runs/selfplay/MAP/resR)")
 
 
 def run(args: argparse.Namespace) -> int:

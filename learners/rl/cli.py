@@ -14,7 +14,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from learners.config import add_config_arguments, config_from_args
+from learners.config import add_config_arguments, add_run_arguments, config_from_args
 from learners.rl.config import RLConfig
 from learners.rl.task import load_task
 from learners.rl.train import train
@@ -26,11 +26,7 @@ FLAGS = ("algo", "states", "hyper.episodes", "seed", "smp")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("task", metavar="MAP", help="RL task: env1, env3 (scenarios/rl/*.toml) or a task .toml path")
     add_config_arguments(parser, RLConfig, flags=FLAGS, presets=PRESETS)
-    parser.add_argument("--out", type=Path, help="run folder (default runs/rl/MAP/LABEL-sSEED)")
-    parser.add_argument("--resume", action="store_true", help="continue the run held by --out")
-    parser.add_argument("--overwrite", action="store_true", help="replace the run held by --out")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_run_arguments(parser, "run folder (default runs/rl/MAP/LABEL-sSEED)")
 
 
 def preset_config(name: str, **fields) -> RLConfig:
