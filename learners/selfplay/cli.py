@@ -20,7 +20,7 @@ from learners.config import add_config_arguments, add_run_arguments, config_from
 from learners.selfplay import SelfPlayConfig, train
 from pe_game.maps import load_map
 
-PRESETS = Path(__file__).parent / "presets" / "selfplay.toml"
+PRESETS = Path(__file__).parents[1] / "presets" / "selfplay.toml"
 #: The settings with a flag of their own; the rest through --set.
 FLAGS = ("res", "iterations", "episodes", "seed", "evader_init", "pursuer_init")
 
