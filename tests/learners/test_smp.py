@@ -94,10 +94,10 @@ def test_small_training_lowers_loss_and_reloads_identically(env1, tmp_path):
     assert h[-1]["val_loss"] < h[0]["val_loss"] and result.summary["val_acc"] > 0.5
     s = result.summary
     assert (s["train_states"], s["val_states"]) == (967, 242)
-    assert s["best_epoch"] == 1 + max(
-        range(len(h)), key=lambda i: (h[i]["val_acc"], -h[i]["val_loss"])
-    )
+    # the kept epoch is one of the best by validation accuracy (the selection rule itself is
+    # tested on data built for it in test_smp_selection.py)
     assert s["val_acc"] == pytest.approx(max(r["val_acc"] for r in h))
+    assert h[s["best_epoch"] - 1]["val_acc"] == pytest.approx(s["val_acc"])
     paths = write_outputs(result, tmp_path)
     assert paths["checkpoint"] == tmp_path / "env1" / "res1" / "evader.safetensors"
     model, meta = load_checkpoint(
