@@ -74,3 +74,9 @@ def rl(task: str) -> dict:
     """Chapter-5 numbers of an RL task (``env1``, ``env3``): ``mean_escape`` per policy,
     ``dmp_test_mean`` and ``training_hours[states][algo]``; empty for other tasks."""
     return dict(_raw().get("rl", {}).get(task, {}))
+
+
+def confusions() -> dict[tuple[str, int], dict[str, list[int]]]:
+    """``[X, Y, Z, W]`` of the four evaluation scenarios per ``(map, res)`` (Tables 4.7-4.10, C.2),
+    by scenario (``evader``, ``pursuer``, ``simultaneous``, ``generalization``)."""
+    return {key: {k: list(v) for k, v in row.items()} for key, row in _by_map_res("confusion").items()}

@@ -3,7 +3,7 @@
 For every thesis (map, resolution) of Table 4.4: the four evaluation scenarios of thesis 4.3
 (evader, pursuer, simultaneous, generalization) with the SMP checkpoints where
 ``pe-game train smp`` puts them, and a DMP-vs-DMP baseline. The thesis confusion matrices
-(Tables 4.7-4.10, C.2) are transcribed into the files that have one.
+(Tables 4.7-4.10, C.2) come from ``scenarios/thesis.toml`` into the files that have one.
 
     python tools/make_scenarios.py
 
@@ -16,19 +16,6 @@ import sys
 from pathlib import Path
 
 from pe_game import thesis
-
-THESIS_CONFUSION = {
-    ("env1", 1): {"evader": [118, 22, 0, 152], "pursuer": [140, 0, 136, 16], "simultaneous": [138, 2, 118, 34],
-                  "generalization": [132, 8, 78, 74]},
-    ("env1", 2): {"evader": [252, 0, 0, 125], "pursuer": [252, 0, 97, 28], "simultaneous": [252, 0, 61, 64],
-                  "generalization": [245, 7, 43, 82]},
-    ("env2", 1): {"evader": [233, 18, 0, 102], "pursuer": [251, 0, 99, 3], "simultaneous": [241, 10, 63, 39],
-                  "generalization": [233, 18, 54, 48]},
-    ("env3", 1): {"evader": [293, 6, 0, 80], "pursuer": [299, 0, 69, 11], "simultaneous": [296, 3, 53, 27],
-                  "generalization": [287, 12, 43, 37]},
-    ("env4", 1): {"evader": [177, 4, 0, 168], "pursuer": [181, 0, 148, 20], "simultaneous": [180, 1, 130, 38],
-                  "generalization": [179, 2, 124, 44]},
-}
 
 KINDS = {
     "evader": ("Thesis 4.3 scenario 1, evader evaluation: SMP evader vs DMP pursuer", "smp", "dmp", "visible-cells"),
@@ -69,9 +56,9 @@ def scenario_text(name: str, res: int, kind: str) -> str:
         f'mode = "{mode}"',
         "replace = false",
     ]
-    thesis = THESIS_CONFUSION.get((name, res), {}).get(kind)
-    if thesis:
-        lines += ["", "[thesis]", f"confusion = {thesis}   # X, Y, Z, W"]
+    thesis_confusion = thesis.confusions().get((name, res), {}).get(kind)
+    if thesis_confusion:
+        lines += ["", "[thesis]", f"confusion = {thesis_confusion}   # X, Y, Z, W"]
     return "\n".join(lines) + "\n"
 
 

@@ -348,8 +348,8 @@ def test_presets_flags_and_set_build_the_config():
     """A preset's values, then explicit flags, then --set: each layer overrides the one before."""
     import argparse
 
-    from learners.selfplay import cli as selfplay_cli
     from learners.config import config_from_args, load_presets
+    from learners.selfplay import cli as selfplay_cli
 
     parser = argparse.ArgumentParser()
     selfplay_cli.add_arguments(parser)
