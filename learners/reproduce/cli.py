@@ -18,7 +18,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from learners.reproduce.budget import FULL, QUICK
-    from learners.reproduce.plan import reproduce
+    from learners.reproduce.plan import check_force, reproduce
 
     budget = FULL if args.full else QUICK
     maps = [m.strip() for m in args.maps.split(",") if m.strip()] if args.maps else None
@@ -30,6 +30,7 @@ def run(args) -> int:
                              f"(maps: {', '.join(sorted(known))})")
     if args.jobs < 1:
         raise ValueError(f"--jobs {args.jobs}: must be >= 1")
+    check_force(tuple(args.force), budget, maps)
     out = Path(args.out or f"runs/reproduce-{budget.name}")
     reproduce(budget, out, maps, tuple(args.force), args.jobs)
     return 0

@@ -141,6 +141,25 @@ def checkpoint_steps(results: dict, budget: Budget, maps: list[str] | None) -> l
     return out
 
 
+def step_names(budget: Budget, maps: list[str] | None) -> list[str]:
+    """Every step name of the plan, in order (the later steps planned with placeholder results)."""
+    first = plan(budget, maps)
+    placeholders = {s.name: {"checkpoint": "", "free_cells": 0} for s in first}
+    return [s.name for s in first + checkpoint_steps(placeholders, budget, maps)]
+
+
+def check_force(force: tuple[str, ...], budget: Budget, maps: list[str] | None) -> None:
+    """Refuse a ``--force`` value that names no step of the plan and no prefix of one, in one line
+    listing the known step prefixes."""
+    names = step_names(budget, maps)
+    for f in force:
+        prefix = f.rstrip("/") + "/"
+        if not any(n == f or n.startswith(prefix) for n in names):
+            known = list(dict.fromkeys(n.split("/")[0] for n in names))
+            raise ValueError(f"--force {f!r}: no step of the --{budget.name} plan is named so or lies under it "
+                             f"(step prefixes: {', '.join(known)}; e.g. smp/env1 or rl/env1/rmp)")
+
+
 def reproduce(budget: Budget, out: Path, maps: list[str] | None = None, force: tuple[str, ...] = (),
               jobs: int = 1, log=print) -> dict:
     """Run the pipeline and write ``report.md``, ``report.html`` and ``report.json`` into ``out``."""

@@ -12,6 +12,11 @@ from pe_game.cli import main
     (["--maps", "env9"], "--maps 'env9': 'env9' is not in the --quick plan (maps: env1)"),
     (["--full", "--maps", "env1,env5"], "'env5' is not in the --full plan (maps: env1, env2, env3, env4)"),
     (["--jobs", "0"], "--jobs 0: must be >= 1"),
+    (["--force", "smpx"], "--force 'smpx': no step of the --quick plan is named so or lies under it "
+                          "(step prefixes: solve, smp, smp-all, smp-offsets, scenarios, scenarios-all, "
+                          "scenarios-offsets, exploit, rl, selfplay;"),
+    (["--force", "smp", "--force", "rl/env3"], "--force 'rl/env3': no step of the --quick plan"),
+    (["--full", "--maps", "env1", "--force", "smp/env2"], "--force 'smp/env2': no step of the --full plan"),
 ])
 def test_bad_arguments_fail_in_one_line(tmp_path, capsys, monkeypatch, argv, message):
     ran = []
@@ -38,3 +43,12 @@ def test_arguments_reach_the_pipeline(tmp_path, monkeypatch):
                  "--force", "rl/env1", "--out", str(out)]) == 0
     (budget, path, maps, force, jobs), = ran
     assert (budget.name, path, maps, force, jobs) == ("full", out, ["env3", "env1"], ("smp", "rl/env1"), 2)
+
+
+def test_force_accepts_whole_step_names_and_prefixes(tmp_path, monkeypatch):
+    ran = []
+    monkeypatch.setattr(learners.reproduce.plan, "reproduce", lambda *a, **k: ran.append(a))
+    forces = ["solve", "smp/", "scenarios-offsets/env1", "rl/env1/irmp", "selfplay/env1", "exploit/env1/res1"]
+    argv = [x for f in forces for x in ("--force", f)]
+    assert main(["reproduce", *argv, "--out", str(tmp_path / "rep")]) == 0
+    assert ran[0][3] == tuple(forces)
