@@ -23,6 +23,7 @@ from pathlib import Path
 
 from learners.reproduce.budget import RL_ALGOS, Budget
 from learners.reproduce.pipeline import Pipeline, Step
+from learners.reproduce.publish import PUBLISH_ROOT, publish_message, publish_smps
 from learners.reproduce.report import build_report, render_html, render_markdown
 from pe_game.atomic import write_json_atomic, write_text_atomic
 
@@ -161,8 +162,9 @@ def check_force(force: tuple[str, ...], budget: Budget, maps: list[str] | None) 
 
 
 def reproduce(budget: Budget, out: Path, maps: list[str] | None = None, force: tuple[str, ...] = (),
-              jobs: int = 1, log=print) -> dict:
-    """Run the pipeline and write ``report.md``, ``report.html`` and ``report.json`` into ``out``."""
+              jobs: int = 1, log=print, publish: Path | None = PUBLISH_ROOT) -> dict:
+    """Run the pipeline and write ``report.md``, ``report.html`` and ``report.json`` into ``out``; then
+    publish the thesis SMPs under ``publish`` (:func:`learners.reproduce.publish.publish_smps`; None: not)."""
     t0 = time.perf_counter()
     pipe = Pipeline(out, force=force, jobs=jobs, log=log)
     pipe.log(f"reproduce --{budget.name}: {budget.note}")
@@ -173,5 +175,7 @@ def reproduce(budget: Budget, out: Path, maps: list[str] | None = None, force: t
     write_json_atomic(out / "report.json", report)
     write_text_atomic(out / "report.md", render_markdown(report, out))
     write_text_atomic(out / "report.html", render_html(report))
+    if publish is not None:
+        pipe.log(publish_message(*publish_smps(results, out, publish)))
     pipe.log(f"report: {out / 'report.md'} and report.html ({time.perf_counter() - t0:.1f} s)")
     return report

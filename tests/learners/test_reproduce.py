@@ -74,6 +74,13 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
     # 3 RL algorithms x 2 seeds, self-play
     assert len(ran) == 17
     assert all(r["step_seconds"] >= 0 for r in json_results(out))
+    # the thesis SMPs are published where the scenarios, train selfplay and train rl look
+    smp = tmp_path / "runs" / "smp" / "env1" / "res1"
+    for agent in ("evader", "pursuer"):
+        ckpt = json.loads((out / "steps/smp/env1/res1" / agent / "result.json").read_text())["result"]["checkpoint"]
+        assert (smp / f"{agent}.safetensors").read_bytes() == open(ckpt, "rb").read()
+    assert ("SMPs: published runs/smp/env1/res1/evader.safetensors, runs/smp/env1/res1/pursuer.safetensors"
+            in logs)
 
     logs.clear()
     again = reproduce(TINY, out, log=logs.append)
