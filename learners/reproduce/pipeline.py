@@ -6,7 +6,9 @@ function, keyword arguments, the digests of its dependencies and :data:`PIPELINE
 whose folder holds ``result.json`` with the same digest is skipped ("cached"). A step's
 ``result.json`` is written last and atomically, so an interrupted run leaves no result for the
 step it was in, and the next run redoes exactly that step and those after it ("resume").
-``force`` names steps (or prefixes, e.g. ``smp``) to redo regardless.
+``force`` names steps (or prefixes, e.g. ``smp``) to redo regardless. A step that runs longer than
+``heartbeat_after`` seconds logs ``step NAME: running, 40 s`` every ``heartbeat_every`` seconds, from a
+thread of the parent process (so also for steps in worker processes).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -46,8 +49,13 @@ class Pipeline:
     """Runs steps in dependency order under ``root/steps/<name>``, logging to ``root/pipeline.log``."""
 
     def __init__(self, root: Path, force: tuple[str, ...] = (), jobs: int = 1,
-                 log: Callable[[str], None] | None = None):
+                 log: Callable[[str], None] | None = None, heartbeat_after: float = 10.0,
+                 heartbeat_every: float = 30.0):
         self.root = Path(root)
+        self.heartbeat_after = float(heartbeat_after)
+        self.heartbeat_every = float(heartbeat_every)
+        self._started: dict[str, float] = {}  # running step -> start (perf_counter)
+        self._lock = threading.Lock()
         self.force = tuple(force)
         self.jobs = max(1, int(jobs))
         self.digests: dict[str, str] = {}
@@ -56,10 +64,23 @@ class Pipeline:
         self._log_fn = log or print
 
     def log(self, message: str) -> None:
-        self.root.mkdir(parents=True, exist_ok=True)
-        with open(self.root / "pipeline.log", "a") as fh:
-            fh.write(message + "\n")
-        self._log_fn(message)
+        with self._lock:
+            self.root.mkdir(parents=True, exist_ok=True)
+            with open(self.root / "pipeline.log", "a") as fh:
+                fh.write(message + "\n")
+            self._log_fn(message)
+
+    def _heartbeat(self, stop: threading.Event) -> None:
+        """Log each step running longer than ``heartbeat_after`` s, then every ``heartbeat_every`` s."""
+        beats: dict[str, int] = {}
+        tick = max(0.01, min(self.heartbeat_after, self.heartbeat_every) / 4)
+        while not stop.wait(tick):
+            now = time.perf_counter()
+            for name, t0 in list(self._started.items()):
+                n = beats.get(name, 0)
+                if now - t0 >= self.heartbeat_after + n * self.heartbeat_every and name in self._started:
+                    beats[name] = n + 1
+                    self.log(f"step {name}: running, {now - t0:.0f} s")
 
     def folder(self, name: str) -> Path:
         return self.root / "steps" / name
@@ -95,6 +116,8 @@ class Pipeline:
         pending = [s for s in steps if s.name not in self.results]  # done earlier in this run
         running: dict = {}
         pool = ProcessPoolExecutor(self.jobs) if self.jobs > 1 else None
+        stop = threading.Event()
+        threading.Thread(target=self._heartbeat, args=(stop,), daemon=True).start()
         try:
             while pending or running:
                 ready = [s for s in pending if all(d in self.results for d in s.deps)]
@@ -113,6 +136,7 @@ class Pipeline:
                     folder = self.folder(step.name)
                     folder.mkdir(parents=True, exist_ok=True)
                     self.log(f"step {step.name}: running")
+                    self._started[step.name] = time.perf_counter()
                     if pool is None:
                         t0 = time.perf_counter()
                         result = _call(step.func, str(folder), step.kwargs)
@@ -127,11 +151,14 @@ class Pipeline:
                 elif pending and not ready:
                     raise ValueError(f"steps {[s.name for s in pending]} wait on steps that never ran")
         finally:
+            stop.set()
+            self._started.clear()
             if pool is not None:
                 pool.shutdown(cancel_futures=True)
         return self.results
 
     def _finish(self, step: Step, digest: str, result: dict, seconds: float) -> None:
+        self._started.pop(step.name, None)
         result = dict(result)
         result.setdefault("step_seconds", round(seconds, 3))
         write_json_atomic(self.folder(step.name) / "result.json", {"digest": digest, "result": result})

@@ -102,3 +102,25 @@ def test_jobs_run_in_worker_processes_with_the_same_results_and_cache(tmp_path):
     assert set(status.values()) == {"cached"}
     with pytest.raises(ValueError, match="unknown step 'nowhere'"):
         _run(tmp_path / "three", [Step("x", f"{HERE}:double", {"value": 1}, deps=("nowhere",))])
+
+
+def slow(out: Path, seconds: float) -> dict:
+    """A toy step that takes ``seconds``."""
+    import time
+
+    time.sleep(seconds)
+    return {"value": seconds}
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_long_step_logs_a_heartbeat_and_a_short_one_does_not(tmp_path, jobs):
+    logs: list[str] = []
+    pipe = Pipeline(tmp_path, jobs=jobs, log=logs.append, heartbeat_after=0.2, heartbeat_every=0.3)
+    pipe.run([Step("slow", f"{HERE}:slow", {"seconds": 1.0}), Step("quick", f"{HERE}:double", {"value": 1})])
+    beats = [line for line in logs if line.startswith("step slow: running, ")]
+    assert len(beats) >= 2, logs  # at about 0.2, 0.5 and 0.8 s
+    assert all(line.endswith(" s") for line in beats)
+    assert not [line for line in logs if line.startswith("step quick: running, ")]
+    done = next(i for i, line in enumerate(logs) if line.startswith("step slow: done in "))
+    assert logs.index(beats[-1]) < done
+    assert beats[0] in (tmp_path / "pipeline.log").read_text()
