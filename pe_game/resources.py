@@ -1,7 +1,8 @@
 """Where the project's data files live.
 
-The built-in maps and scenarios sit in the repository's top-level ``scenarios/`` folder (the
-project is installed in editable mode, as the README says). ``PE_GAME_SCENARIOS`` overrides the
+The built-in maps and scenarios sit in the repository's top-level ``scenarios/`` folder. A source
+checkout (an editable install, as the README says) reads that folder; a wheel (``pip install .``)
+ships a copy of it inside the package as ``pe_game/_data``. ``PE_GAME_SCENARIOS`` overrides the
 location, e.g. for a copy of the scenarios elsewhere.
 """
 
@@ -13,11 +14,14 @@ from pathlib import Path
 
 
 def scenarios_dir() -> Path:
-    """The ``scenarios/`` folder: ``$PE_GAME_SCENARIOS`` or the one beside the package."""
+    """The ``scenarios/`` folder: ``$PE_GAME_SCENARIOS``, else the one beside the package (a source
+    checkout), else the copy a wheel ships in the package (``pe_game/_data``)."""
     env = os.environ.get("PE_GAME_SCENARIOS")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[1] / "scenarios"
+    here = Path(__file__).resolve().parent
+    checkout = here.parent / "scenarios"
+    return checkout if (checkout / "maps").is_dir() else here / "_data"
 
 
 def builtin_maps_dir() -> Path:
