@@ -176,6 +176,7 @@ def parse_map(data: dict, source: str = "<map>", default_name: str = "map") -> G
     polygons = []
     for k, poly in enumerate(raw):
         polygons.append(_validate_polygon(poly, f"obstacles[{k}]", height, width, fail))
+    _check_overlaps(polygons, raw, fail)
     game_map = GameMap(name, height, width, tuple(polygons), description, source)
     if game_map.blocked_cells().all():
         fail("obstacles", f"{len(polygons)} polygons", "the map has no free cell")
@@ -213,6 +214,19 @@ def _validate_polygon(poly, fld: str, height: int, width: int, fail) -> Polygon:
     if shape.area == 0:
         fail(fld, poly, "polygon has zero area")
     return tuple(verts)
+
+
+def _check_overlaps(polygons: list[Polygon], raw: list, fail) -> None:
+    """Refuse two obstacles whose interiors overlap (sharing an edge or a corner is fine)."""
+    if len(polygons) < 2:
+        return
+    shapes = [shapely.Polygon([(x, y) for y, x in verts]) for verts in polygons]
+    tree = shapely.STRtree(shapes)
+    pairs = tree.query(shapes, predicate="intersects")
+    for j, i in sorted({(max(a, b), min(a, b)) for a, b in pairs.T.tolist() if a != b}):
+        if not shapes[i].touches(shapes[j]):
+            fail(f"obstacles[{j}]", raw[j], f"overlaps obstacles[{i}] (obstacles may touch but not "
+                 "overlap; draw overlapping ones as one polygon)")
 
 
 def _rasterize(obstacles: tuple[Polygon, ...], height: int, width: int) -> np.ndarray:

@@ -133,3 +133,27 @@ def test_a_default_name_from_a_file_stem_is_made_safe(tmp_path):
     path = tmp_path / "my map (v2).toml"
     path.write_text("height = 2\nwidth = 3\n")
     assert load_map(path).name == "my-map--v2-"
+
+
+def _square(y: int, x: int, side: int) -> list[list[int]]:
+    return [[y, x], [y, x + side], [y + side, x + side], [y + side, x]]
+
+
+@pytest.mark.parametrize(("obstacles", "message"), [
+    ([_square(0, 0, 2), _square(4, 4, 1), _square(1, 1, 2)],
+     "m.toml: field 'obstacles[2]' = [[1, 1], [1, 3], [3, 3], [3, 1]]: overlaps obstacles[0] (obstacles may "
+     "touch but not overlap; draw overlapping ones as one polygon)"),
+    ([_square(0, 0, 4), _square(1, 1, 1)], "field 'obstacles[1]' = [[1, 1], [1, 2], [2, 2], [2, 1]]: overlaps obstacles[0]"),
+    ([_square(2, 2, 2), _square(0, 0, 6)], "field 'obstacles[1]' = [[0, 0], [0, 6], [6, 6], [6, 0]]: overlaps obstacles[0]"),
+])
+def test_overlapping_obstacles_are_refused_naming_both(obstacles, message):
+    with pytest.raises(MapError) as err:
+        parse_map({"height": 8, "width": 8, "obstacles": obstacles}, "m.toml")
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_obstacles_that_touch_are_fine_and_no_builtin_map_overlaps():
+    touching = [_square(0, 0, 2), _square(0, 2, 2), _square(2, 4, 1)]  # an edge, a corner
+    assert parse_map({"height": 8, "width": 8, "obstacles": touching}).blocked_cells().sum() == 9
+    for name in builtin_map_names():
+        load_map(name)  # parses with the overlap check
