@@ -223,6 +223,8 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
     sections = {"datasets_and_E": solve_rows(results), "smp": smp_rows(results),
                 "scenarios": scenario_rows(results), "exploitability": exploit_rows(results),
                 "rl": rl, "rl_seeds": rl_seeds, "selfplay": selfplay_rows(results)}
+    _one_smp_nash_conv(sections)
+    step_seconds = sum(r.get("step_seconds", 0.0) for r in results.values())
     return {
         "title": "pe-game reproduction of the thesis 'Game based deep reinforcement learning for target tracking'",
         "budget": budget.name,
@@ -230,9 +232,66 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
         "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": f"{platform.machine()}, {environment_info().get('cpus')} CPUs, {platform.platform()}",
         "seconds": rounded(seconds, 1),
+        "step_seconds": rounded(step_seconds, 1),
+        "cached_steps": sum(1 for v in status.values() if v == "cached"),
         "steps": status,
+        "summary": summary_rows(sections),
         "sections": sections,
     }
+
+
+def _one_smp_nash_conv(sections: dict) -> None:
+    """The exploitability table's SMP row plays the argmax over every move (as the ``smp`` policy kind
+    does in the scenarios); where a self-play run starts from the same SMPs, the SMP pair's NashConv is
+    shown once, in the self-play section (masked argmax: legal moves only). ``nash_conv`` stays in
+    report.json; ``nash_conv_shown`` is what the table prints."""
+    selfplay = {r["map"] for r in sections["selfplay"]}
+    for r in sections["exploitability"]:
+        shown = r["nash_conv"]
+        if r["policies"] == "SMP" and r["res"] == 1 and r["map"] in selfplay:
+            shown = "see self-play (masked)"
+        r["nash_conv_shown"] = shown
+
+
+def _slash(values) -> str:
+    return " / ".join(_cell(v) for v in values)
+
+
+def summary_rows(sections: dict) -> list[dict]:
+    """The headline numbers against the thesis: SMP validation accuracy, the thesis SMPs' Y+Z per
+    scenario, the RL means and the self-play NashConv (every number as the sections print it)."""
+    rows = []
+    smp: dict = {}
+    for r in sections["smp"]:
+        if r["fit"] == "80/20 (thesis)":
+            smp.setdefault((r["map"], r["res"]), {})[r["agent"]] = r
+    for (m, res), by in smp.items():
+        agents = [a for a in ("evader", "pursuer") if a in by]
+        rows.append({"what": f"{m} res {res}: SMP validation accuracy % ({' / '.join(agents)})",
+                     "ours": _slash(by[a]["val_acc"] for a in agents),
+                     "thesis": _slash(by[a]["thesis_val_acc"] for a in agents)})
+    scen: dict = {}
+    for r in sections["scenarios"]:
+        if r["policies"] == "thesis SMPs":
+            scen.setdefault((r["map"], r["res"]), []).append(r)
+    for (m, res), rs in scen.items():
+        rows.append({"what": f"{m} res {res}: Y+Z of the thesis SMPs ({' / '.join(r['scenario'] for r in rs)}; "
+                             f"{rs[0]['games']} games)",
+                     "ours": _slash(r["off_diagonal"] for r in rs),
+                     "thesis": _slash(r["thesis_off_diagonal"] for r in rs)})
+    rl: dict = {}
+    for r in sections["rl"]:
+        if not r["algo"].startswith("best"):
+            rl.setdefault(r["map"], []).append(r)
+    for m, rs in rl.items():
+        rows.append({"what": f"{m}: pursuer RL mean time in view ({' / '.join(r['algo'] for r in rs)}; "
+                             f"cap {rs[0]['cap']})",
+                     "ours": _slash(r["mean"] for r in rs), "thesis": _slash(r["thesis_mean"] for r in rs)})
+    for r in sections["selfplay"]:
+        rows.append({"what": f"{r['map']}: NashConv, SMP pair -> after {r['iterations']} self-play iterations",
+                     "ours": f"{_cell(r.get('start nash_conv'))} -> {_cell(r.get('final nash_conv'))}",
+                     "thesis": "(not measured)"})
+    return rows
 
 
 def rl_seed_rows(by_algo: dict[tuple[str, str], list[dict]]) -> list[dict]:
@@ -296,30 +355,56 @@ SECTION_TITLES = {
 }
 #: A paragraph under a section's title: what its less obvious columns mean.
 SECTION_NOTES = {
+    "exploitability": "The SMP row plays the unmasked argmax (as the `smp` policy kind acts in the scenarios). "
+                      "Where self-play starts from the same SMPs, the SMP pair's NashConv is given once, in the "
+                      "self-play section (masked); report.json keeps the unmasked value too (`nash_conv`).",
     "scenarios": "Ground truth is `E` of the cells each start was drawn from (thesis 4.3). For the "
                  "generalization scenario on maps with few free cells, *exact-DMP pair Y+Z* is how often "
                  "optimal play from the perturbed starts itself disagrees with that reference, and "
                  "*Y+Z vs exact value* scores the same games against the exact escape length of the "
                  "continuous game from each perturbed start (`pe_game.offset_game`, beyond the thesis).",
 }
+#: The terms the tables use, printed under the summary.
+LEGEND = [
+    ("X / Y / Z / W", "the confusion matrix of thesis Table 4.6 over a scenario's games: X = the reference "
+     "(`E` of the start cells, the DMP pair) and the policies' game both end in an escape; Y = the reference "
+     "escapes, the policies' game does not; Z = the reference has no escape, the policies' game escapes; "
+     "W = neither escapes. Y+Z (the off-diagonal) counts the games where the policies disagree with the "
+     "reference: lower is better"),
+    ("half the thesis", "*<= half thesis* is *met* when a Y+Z is at most half the thesis' Y+Z on the same "
+     "scenario (the project's target), *missed* otherwise"),
+    ("thesis SMPs", "SMPs trained as the thesis trains them: 80/20 split, the best validation epoch kept"),
+    ("deployment", "SMPs fit on every state (no validation split) with a cosine learning rate until every "
+     "DMP decision is reproduced (`pe-game train smp --preset deployment`)"),
+    ("offset-trained", "a pursuer SMP trained on the cell set plus exactly labelled games from start points "
+     "off the cell centres (shifted lattices), played against the deployment evader"),
+    ("exact ceiling", "the best mean time in view any pursuer reaches against the loop evader from the same "
+     "evaluation states (an exact dynamic programme, `learners.rl.ceiling`)"),
+    ("cap", "the longest a chapter-5 game lasts; a game kept in view to the cap scores the cap"),
+    ("NashConv", "evader mean gap + pursuer mean gap to the exact best responses (0: both play optimally). "
+     "*Masked*: the networks act by the argmax over legal moves (as in self-play); *unmasked*: over every "
+     "move, an illegal argmax leaving the mover in place (as the `smp` policy kind acts in the scenarios)"),
+    ("vs thesis", "*exact match*, *better* or *worse* than the thesis' number (times: lower is better; "
+     "Y+Z: lower is better)"),
+]
 SECTION_COLUMNS = {
     "datasets_and_E": [("map", "map"), ("res", "res"), ("free_cells", "free cells"), ("evader_set", "evader set"),
-                       ("thesis_evader_set", "thesis"), ("evader_label", ""), ("pursuer_set", "pursuer set"),
-                       ("thesis_pursuer_set", "thesis"), ("pursuer_label", ""), ("E_seconds", "E time (s)"),
-                       ("thesis_E_seconds", "thesis (s)"), ("speedup", "speed-up"), ("E_label", "")],
+                       ("thesis_evader_set", "thesis"), ("evader_label", "vs thesis"), ("pursuer_set", "pursuer set"),
+                       ("thesis_pursuer_set", "thesis"), ("pursuer_label", "vs thesis"), ("E_seconds", "E time (s)"),
+                       ("thesis_E_seconds", "thesis (s)"), ("speedup", "speed-up"), ("E_label", "time vs thesis")],
     "smp": [("map", "map"), ("res", "res"), ("agent", "agent"), ("fit", "fit"), ("optimizer", "optimizer"),
             ("epochs", "epochs"),
-            ("seconds", "time (s)"), ("thesis_seconds", "thesis (s)"), ("time_label", ""),
+            ("seconds", "time (s)"), ("thesis_seconds", "thesis (s)"), ("time_label", "time vs thesis"),
             ("train_acc", "train acc %"), ("val_acc", "val acc %"), ("thesis_val_acc", "thesis val %"),
-            ("val_label", "")],
+            ("val_label", "val vs thesis")],
     "scenarios": [("map", "map"), ("res", "res"), ("policies", "policies"), ("scenario", "scenario"),
                   ("games", "games"), ("X", "X"), ("Y", "Y"), ("Z", "Z"), ("W", "W"), ("thesis", "thesis X/Y/Z/W"),
-                  ("off_diagonal", "Y+Z"), ("thesis_off_diagonal", "thesis Y+Z"), ("label", ""),
+                  ("off_diagonal", "Y+Z"), ("thesis_off_diagonal", "thesis Y+Z"), ("label", "Y+Z vs thesis"),
                   ("half_target", "<= half thesis"), ("optimal_pair_off_diagonal", "exact-DMP pair Y+Z"),
                   ("exact_off_diagonal", "Y+Z vs exact value"), ("half_target_exact", "<= half (exact value)")],
     "rl": [("map", "map"), ("algo", "algorithm"), ("episodes", "episodes"), ("train_s", "train (s)"),
-           ("thesis_hours", "thesis (h)"), ("time_label", ""), ("mean", "mean time in view"),
-           ("thesis_mean", "thesis"), ("mean_label", ""), ("SMP", "SMP"), ("DMP", "DMP"),
+           ("thesis_hours", "thesis (h)"), ("time_label", "time vs thesis"), ("mean", "mean time in view"),
+           ("thesis_mean", "thesis"), ("mean_label", "mean vs thesis"), ("SMP", "SMP"), ("DMP", "DMP"),
            ("ceiling", "exact ceiling"), ("cap", "cap")],
     "rl_seeds": [("map", "map"), ("algo", "algorithm"), ("seeds", "seeds"), ("per_seed", "per seed"),
                  ("mean", "mean"), ("sd", "sd"), ("min", "min"), ("max", "max"), ("train_s_mean", "train (s)"),
@@ -327,11 +412,11 @@ SECTION_COLUMNS = {
     "selfplay": [("map", "map"), ("iterations", "iterations"), ("seconds", "time (s)"),
                  ("start evader_mean_gap", "SMP evader gap"), ("final evader_mean_gap", "self-play evader gap"),
                  ("start pursuer_mean_gap", "SMP pursuer gap"), ("final pursuer_mean_gap", "self-play pursuer gap"),
-                 ("start nash_conv", "SMP NashConv"), ("final nash_conv", "self-play NashConv")],
+                 ("start nash_conv", "SMP NashConv (masked)"), ("final nash_conv", "self-play NashConv")],
     "exploitability": [("map", "map"), ("res", "res"), ("policies", "policies"),
                        ("evader_mean_gap", "evader mean gap"), ("evader_exploitable_share", "evader exploitable"),
                        ("pursuer_mean_gap", "pursuer mean gap"),
-                       ("pursuer_exploitable_share", "pursuer exploitable"), ("nash_conv", "NashConv")],
+                       ("pursuer_exploitable_share", "pursuer exploitable"), ("nash_conv_shown", "NashConv")],
 }
 
 
@@ -344,13 +429,28 @@ def _relative(path: str, root: Path | None) -> str:
         return path
 
 
+SUMMARY_COLUMNS = [("what", "headline"), ("ours", "ours"), ("thesis", "thesis")]
+
+
+def _run_line(report: dict) -> str:
+    """When, where and how long; a run served (partly) from the cache also gives the steps' own time."""
+    steps = len(report.get("steps", {}))
+    cached = report.get("cached_steps", 0)
+    line = f"Run: `--{report['budget']}`, {report['date']}, {report['machine']}, {report['seconds']} s"
+    if "step_seconds" not in report:
+        return line + "."
+    if cached:
+        return line + (f" ({cached} of {steps} steps from the cache; the steps took "
+                       f"{report['step_seconds']} s when they ran).")
+    return line + f" ({report['step_seconds']} s of step time)."
+
+
 def render_markdown(report: dict, root: Path | None = None) -> str:
     """The report as Markdown; figure links relative to ``root`` (the report's folder)."""
-    lines = [f"# {report['title']}", "",
-             f"Run: `--{report['budget']}`, {report['date']}, {report['machine']}, {report['seconds']} s.", "",
-             f"Budget: {report['budget_note']}", "",
-             "Labels compare each number with the thesis: *exact match*, *better* or *worse* "
-             "(times: lower is better; off-diagonal Y+Z: lower is better).", ""]
+    lines = [f"# {report['title']}", "", _run_line(report), "", f"Budget: {report['budget_note']}", "",
+             "## Summary", ""]
+    lines += _table(report.get("summary", []), SUMMARY_COLUMNS)
+    lines += ["Terms:", ""] + [f"- **{term}**: {text}" for term, text in LEGEND] + [""]
     for key, title in SECTION_TITLES.items():
         lines += [f"## {title}", ""]
         if key in SECTION_NOTES:
@@ -370,6 +470,20 @@ def render_markdown(report: dict, root: Path | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _html_table(rows: list[dict], cols: list[tuple[str, str]]) -> str:
+    import html
+
+    out = ["<table><tr>" + "".join(f"<th>{html.escape(t)}</th>" for _, t in cols) + "</tr>"]
+    for r in rows:
+        cells = []
+        for k, _ in cols:
+            text = _cell(r.get(k))
+            cls = {"better": "better", "worse": "worse", "exact match": "exact"}.get(text, "")
+            cells.append(f"<td class='{cls}'>{html.escape(text)}</td>")
+        out.append("<tr>" + "".join(cells) + "</tr>")
+    return "\n".join(out + ["</table>"])
+
+
 def render_html(report: dict) -> str:
     """A self-contained HTML page (PNG figures embedded as data URIs)."""
     import html
@@ -386,8 +500,10 @@ def render_html(report: dict) -> str:
              "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}.better{color:#070}.worse{color:#a00}"
              ".exact{color:#007}</style></head><body>",
              f"<h1>{html.escape(report['title'])}</h1>",
-             f"<p>Run <code>--{report['budget']}</code>, {report['date']}, {html.escape(report['machine'])}, "
-             f"{report['seconds']} s.</p><p>Budget: {html.escape(report['budget_note'])}</p>"]
+             f"<p>{html.escape(_run_line(report))}</p><p>Budget: {html.escape(report['budget_note'])}</p>",
+             "<h2>Summary</h2>", _html_table(report.get("summary", []), SUMMARY_COLUMNS),
+             "<p>Terms:</p><ul>" + "".join(f"<li><b>{html.escape(t)}</b>: {html.escape(d)}</li>" for t, d in LEGEND)
+             + "</ul>"]
     for key, title in SECTION_TITLES.items():
         parts.append(f"<h2>{html.escape(title)}</h2>")
         if key in SECTION_NOTES:
@@ -397,16 +513,7 @@ def render_html(report: dict) -> str:
             parts.append("<p>(not run)</p>")
             continue
         if key in SECTION_COLUMNS:
-            cols = SECTION_COLUMNS[key]
-            parts.append("<table><tr>" + "".join(f"<th>{html.escape(t)}</th>" for _, t in cols) + "</tr>")
-            for r in rows:
-                cells = []
-                for k, _ in cols:
-                    text = _cell(r.get(k))
-                    cls = {"better": "better", "worse": "worse", "exact match": "exact"}.get(text, "")
-                    cells.append(f"<td class='{cls}'>{html.escape(text)}</td>")
-                parts.append("<tr>" + "".join(cells) + "</tr>")
-            parts.append("</table>")
+            parts.append(_html_table(rows, SECTION_COLUMNS[key]))
         else:
             parts.append(f"<pre>{html.escape(json.dumps(rows, indent=1)[:4000])}</pre>")
         for r in rows:

@@ -87,6 +87,8 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
     assert not [line for line in logs if line.endswith(": running")]
     assert len([line for line in logs if "cached (skipped)" in line]) == len(ran)
     assert set(again["steps"].values()) == {"cached"} and again["sections"] == sections
+    assert again["step_seconds"] == report["step_seconds"] > 0 and again["cached_steps"] == len(ran)
+    assert f"the steps took {report['step_seconds']} s when they ran" in (out / "report.md").read_text()
 
     logs.clear()
     forced = reproduce(TINY, out, force=("scenarios",), log=logs.append)

@@ -10,12 +10,14 @@ import pytest
 
 from learners.reproduce.budget import QUICK
 from learners.reproduce.report import (
+    SECTION_COLUMNS,
     _cell,
     _half_target,
     build_report,
     fixed,
     label,
     percent,
+    render_html,
     render_markdown,
     rl_seed_rows,
     rounded,
@@ -154,3 +156,56 @@ def test_labels_and_half_target():
     assert label(4, 5, higher_is_better=False) == "better" and label(None, 5) == label(5, None) == "n/a"
     assert _half_target(43, 86) == "met" and _half_target(44, 86) == "missed" and _half_target(None, 86) is None
     assert _cell(None) == "" and _cell([118, 22, 0, 152]) == "118/22/0/152" and _cell(3) == "3"
+
+
+def _with_exploit_and_scenarios() -> dict:
+    results = _results()
+    results["smp/env1/res1/pursuer"] = results["smp/env1/res1/evader"] | {"agent": "pursuer", "val_acc": 0.9544}
+    results["exploit/env1/res1"] = {"map": "env1", "res": 1, "pairs": {
+        "DMP": {"exploit/nash_conv": 0.0}, "SMP": {"exploit/nash_conv": 53.3125}}}
+    confusion = {"X": 100, "Y": 2, "Z": 4, "W": 186}
+    results["scenarios/env1/res1"] = {"map": "env1", "res": 1, "variant": "thesis SMPs", "scenarios": {
+        kind: {"games": 292, "confusion": confusion, "off_diagonal": 6} for kind in ("pursuer", "evader")}}
+    return results
+
+
+def test_report_opens_with_a_summary_and_a_legend():
+    report = build_report(QUICK, _with_exploit_and_scenarios(), {}, 1.0)
+    summary = {r["what"]: (r["ours"], r["thesis"]) for r in report["summary"]}
+    t = thesis.smp_training()
+    assert summary["env1 res 1: SMP validation accuracy % (evader / pursuer)"] == (
+        "86.78 / 95.44", f"{t[('env1', 1, 'evader')]['val_acc']} / {t[('env1', 1, 'pursuer')]['val_acc']}")
+    assert summary["env1 res 1: Y+Z of the thesis SMPs (evader / pursuer; 292 games)"][0] == "6 / 6"
+    assert summary["env1: pursuer RL mean time in view (RMP / IRMP; cap 33)"] == ("5.67 / 12.22", "13.51 / 13.53")
+    assert summary["env1: NashConv, SMP pair -> after 20 self-play iterations"] == ("52.21 -> 3.037", "(not measured)")
+    md = render_markdown(report)
+    assert md.index("## Summary") < md.index("Terms:") < md.index("## Data-set sizes")
+    assert "| env1 res 1: SMP validation accuracy % (evader / pursuer) | 86.78 / 95.44 |" in md
+    for term in ("X / Y / Z / W", "half the thesis", "deployment", "offset-trained", "exact ceiling", "cap"):
+        assert f"- **{term}**: " in md
+    assert all(title for cols in SECTION_COLUMNS.values() for _, title in cols)  # every column has a header
+    assert "| vs thesis |" in md and "| Y+Z vs thesis |" in md and "| mean vs thesis |" in md
+    assert "<h2>Summary</h2>" in render_html(report)
+
+
+def test_one_smp_nash_conv_row_the_masked_one_of_self_play():
+    report = build_report(QUICK, _with_exploit_and_scenarios(), {}, 1.0)
+    smp = next(r for r in report["sections"]["exploitability"] if r["policies"] == "SMP")
+    assert smp["nash_conv"] == 53.3125 and smp["nash_conv_shown"] == "see self-play (masked)"  # kept in JSON
+    md = render_markdown(report)
+    assert "53.31" not in md and md.count("52.21") == 2  # the summary and the self-play table
+    assert "| SMP NashConv (masked) |" in md and "| env1 | 1 | DMP |" in md
+    no_selfplay = _with_exploit_and_scenarios()
+    del no_selfplay["selfplay/env1"]
+    assert "53.31" in render_markdown(build_report(QUICK, no_selfplay, {}, 1.0))
+
+
+def test_a_cached_rerun_keeps_the_steps_own_time():
+    results = {k: v | {"step_seconds": 10.25} for k, v in _results().items()}
+    status = dict.fromkeys(results, "cached")
+    report = build_report(QUICK, results, status, 0.5)
+    assert report["step_seconds"] == 61.5 and report["cached_steps"] == 6
+    assert "0.5 s (6 of 6 steps from the cache; the steps took 61.5 s when they ran)." in render_markdown(report)
+    status["rl/env1/rmp"] = "ran"
+    assert "(5 of 6 steps from the cache" in render_markdown(build_report(QUICK, results, status, 0.5))
+    assert "0.5 s (61.5 s of step time)." in render_markdown(build_report(QUICK, results, {}, 0.5))
