@@ -115,10 +115,12 @@ def slow(out: Path, seconds: float) -> dict:
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_a_long_step_logs_a_heartbeat_and_a_short_one_does_not(tmp_path, jobs):
     logs: list[str] = []
-    pipe = Pipeline(tmp_path, jobs=jobs, log=logs.append, heartbeat_after=0.2, heartbeat_every=0.3)
-    pipe.run([Step("slow", f"{HERE}:slow", {"seconds": 1.0}), Step("quick", f"{HERE}:double", {"value": 1})])
+    pipe = Pipeline(tmp_path, jobs=jobs, log=logs.append, heartbeat_after=0.6, heartbeat_every=0.4)
+    # the quick step waits for the slow one, so that it does not pay for starting a worker process
+    pipe.run([Step("slow", f"{HERE}:slow", {"seconds": 1.6}),
+              Step("quick", f"{HERE}:double", {"value": 1}, deps=("slow",))])
     beats = [line for line in logs if line.startswith("step slow: running, ")]
-    assert len(beats) >= 2, logs  # at about 0.2, 0.5 and 0.8 s
+    assert len(beats) >= 2, logs  # at about 0.6, 1.0 and 1.4 s
     assert all(line.endswith(" s") for line in beats)
     assert not [line for line in logs if line.startswith("step quick: running, ")]
     done = next(i for i, line in enumerate(logs) if line.startswith("step slow: done in "))
