@@ -45,6 +45,7 @@ from torch import nn
 
 from pe_game.atomic import write_bytes_atomic
 from pe_game.grid import EvaderAction, PursuerAction
+from pe_game.limits import check_memory
 from pe_game.maps import GameMap, load_map
 from pe_game.policies.base import AGENTS, N_ACTIONS, PolicyContext, PolicyError
 from pe_game.spec import GameSpec
@@ -183,6 +184,34 @@ def build_model(arch: Mapping) -> ThesisMLP:
     )
 
 
+def mlp_parameters(in_features: int, widths: Sequence[int], n_actions: int) -> int:
+    """Number of weights and biases of a :class:`ThesisMLP` with these sizes (nothing allocated)."""
+    sizes = [int(in_features), *(int(w) for w in widths), int(n_actions)]
+    return sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:], strict=True))
+
+
+#: Copies of each parameter a training run holds: weights, gradients, two Adam moments, the best
+#: weights, the saved state; an estimate for :func:`check_network_size`.
+TRAINING_COPIES = 6
+
+
+def check_network_size(in_features: int, widths: Sequence[int], n_actions: int, what: str, hint: str) -> int:
+    """The parameter count of the network; :class:`~pe_game.limits.SizeError` (one line, the
+    estimate against :func:`pe_game.limits.check_memory`'s limit) when training it would not fit."""
+    n = mlp_parameters(in_features, widths, n_actions)
+    check_memory(n * 4 * TRAINING_COPIES, f"{what} ({n:,} parameters, float32, {TRAINING_COPIES} copies in training)", hint)
+    return n
+
+
+def non_finite_tensor(tensors: Mapping[str, torch.Tensor]) -> str | None:
+    """The name of the first floating-point tensor (sorted by name) holding NaN or infinity, or None."""
+    for name in sorted(tensors):
+        t = tensors[name]
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            return name
+    return None
+
+
 def count_parameters(model: nn.Module) -> int:
     """Number of trainable parameters."""
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
@@ -279,6 +308,9 @@ def save_checkpoint(path: str | Path, model: ThesisMLP, metadata: Mapping) -> Pa
             f"{path}: model {type(model).__name__} has no architecture(); use learners.nets.ThesisMLP"
         )
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    bad = non_finite_tensor(tensors)
+    if bad is not None:
+        raise CheckpointError(f"{path}: tensor {bad!r} holds NaN or infinite values; refused to write it")
     meta.update(
         format=FORMAT,
         version=CHECKPOINT_VERSION,
@@ -386,6 +418,9 @@ def load_checkpoint(path: str | Path, expect: Mapping | None = None) -> tuple[Th
         raise CheckpointError(f"{path}: corrupted safetensors data ({exc})") from None
     if tensors_digest(tensors) != meta.get("sha256"):
         raise CheckpointError(f"{path}: checksum mismatch (weights corrupted or edited)")
+    bad = non_finite_tensor(tensors)
+    if bad is not None:
+        raise CheckpointError(f"{path}: tensor {bad!r} holds NaN or infinite values; retrain the network")
     try:
         model = build_model(meta["architecture"])
         model.load_state_dict(tensors, strict=True)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import shutil
 import signal
 import threading
@@ -207,10 +208,63 @@ def module_tensors(prefix: str, module: torch.nn.Module) -> dict[str, torch.Tens
     return {f"{prefix}/{k}": v for k, v in module.state_dict().items()}
 
 
-def load_module(module: torch.nn.Module, prefix: str, tensors: Mapping[str, torch.Tensor]) -> None:
-    """Inverse of :func:`module_tensors`."""
+def bad_state(source: str | Path, what: str) -> RunDirError:
+    """The one-line refusal of a training state that is tampered with or made by another program."""
+    return RunDirError(f"{source}: {what}; the training state is damaged or foreign, pass --overwrite to start again")
+
+
+def state_value(source: str | Path, state: Mapping, key: str, kind: type, low: float | None = None,
+                high: float | None = None, optional: bool = False):
+    """``state[key]`` when it is a ``kind`` (``int``, ``float``: finite, ``list``, ``dict``, ``str``)
+    in ``[low, high]`` (None allowed with ``optional``); else :func:`bad_state` naming the field."""
+    if key not in state:
+        raise bad_state(source, f"field {key!r} is missing")
+    value = state[key]
+    if value is None and optional:
+        return None
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    ok = {int: isinstance(value, int) and number, float: number and math.isfinite(value)}.get(kind, isinstance(value, kind))
+    if ok and low is not None and value < low:
+        ok = False
+    if ok and high is not None and value > high:
+        ok = False
+    if not ok:
+        where = "" if low is None and high is None else f" in [{low}, {high}]"
+        raise bad_state(source, f"field {key!r} = {json.dumps(value, default=str)[:60]}: expected {kind.__name__}{where}")
+    return value
+
+
+def state_rows(source: str | Path, state: Mapping, key: str, fields: Sequence[str], count: int | None = None) -> list[dict]:
+    """``state[key]`` as a list of rows (objects) holding every one of ``fields``, ``count`` of them if given."""
+    rows = state_value(source, state, key, list)
+    for i, row in enumerate(rows):
+        missing = [f for f in fields if f not in row] if isinstance(row, dict) else list(fields)
+        if missing:
+            raise bad_state(source, f"field {key!r}: row {i} is not a curve row (no {missing[0]!r})")
+    if count is not None and len(rows) != count:
+        raise bad_state(source, f"field {key!r} holds {len(rows)} rows, expected {count}")
+    return [dict(r) for r in rows]
+
+
+def load_module(module: torch.nn.Module, prefix: str, tensors: Mapping[str, torch.Tensor],
+                source: str | Path = "training state") -> None:
+    """Inverse of :func:`module_tensors`; names, shapes and dtypes must match the module's and the
+    values be finite, else :func:`bad_state` naming the tensor."""
     cut = len(prefix) + 1
-    module.load_state_dict({k[cut:]: v for k, v in tensors.items() if k.startswith(prefix + "/")})
+    given = {k[cut:]: v for k, v in tensors.items() if k.startswith(prefix + "/")}
+    own = module.state_dict()
+    for name in sorted(set(own) | set(given)):
+        if name not in given:
+            raise bad_state(source, f"tensor {prefix}/{name} is missing")
+        if name not in own:
+            raise bad_state(source, f"tensor {prefix}/{name} is not part of the network")
+        a, b = given[name], own[name]
+        if a.shape != b.shape or a.dtype != b.dtype:
+            raise bad_state(source, f"tensor {prefix}/{name} has shape {list(a.shape)} {a.dtype}, "
+                                    f"the network's is {list(b.shape)} {b.dtype}")
+        if a.is_floating_point() and not bool(torch.isfinite(a).all()):
+            raise bad_state(source, f"tensor {prefix}/{name} holds NaN or infinite values")
+    module.load_state_dict(given)
 
 
 def optimizer_state(prefix: str, opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], dict]:
@@ -225,14 +279,24 @@ def optimizer_state(prefix: str, opt: torch.optim.Optimizer) -> tuple[dict[str, 
     return tensors, {"param_groups": sd["param_groups"]}
 
 
-def load_optimizer(opt: torch.optim.Optimizer, prefix: str, tensors: Mapping[str, torch.Tensor], groups: Mapping) -> None:
-    """Inverse of :func:`optimizer_state`."""
+def load_optimizer(opt: torch.optim.Optimizer, prefix: str, tensors: Mapping[str, torch.Tensor], groups: Mapping,
+                   source: str | Path = "training state") -> None:
+    """Inverse of :func:`optimizer_state`; a state that does not fit ``opt`` (its parameters'
+    shapes, the groups) is :func:`bad_state`."""
+    params = [p for g in opt.param_groups for p in g["params"]]
     state: dict = {}
-    for name, t in tensors.items():
-        if name.startswith(prefix + "/"):
-            _, idx, key = name.rsplit("/", 2)
-            state.setdefault(int(idx), {})[key] = t.clone()
-    opt.load_state_dict({"state": state, "param_groups": groups["param_groups"]})
+    try:
+        for name, t in tensors.items():
+            if name.startswith(prefix + "/"):
+                _, idx, key = name.rsplit("/", 2)
+                i = int(idx)
+                if not 0 <= i < len(params) or (t.dim() and t.shape != params[i].shape):
+                    raise ValueError(f"tensor {name} does not fit the optimiser's parameter {idx}")
+                state.setdefault(i, {})[key] = t.clone()
+        opt.load_state_dict({"state": state, "param_groups": groups["param_groups"]})
+    except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise bad_state(source, f"optimiser state {prefix!r} does not fit ({first[:120]})") from None
 
 
 def rng_state(rng: np.random.Generator) -> dict:
@@ -240,8 +304,12 @@ def rng_state(rng: np.random.Generator) -> dict:
     return rng.bit_generator.state
 
 
-def set_rng_state(rng: np.random.Generator, state: Mapping) -> None:
-    rng.bit_generator.state = dict(state)
+def set_rng_state(rng: np.random.Generator, state: Mapping, source: str | Path = "training state") -> None:
+    """Inverse of :func:`rng_state`; a state of another generator is :func:`bad_state`."""
+    try:
+        rng.bit_generator.state = dict(state)
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        raise bad_state(source, f"random state unusable ({str(exc)[:80] or type(exc).__name__})") from None
 
 
 class StopFlag:

@@ -9,8 +9,10 @@ hyperparameters default to the task file's (thesis Tables 5.1 / 5.5): a field of
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields, replace
 
+from learners.nets import check_network_size
 from learners.rl.episodes import ALGORITHMS
 from learners.rl.task import (
     POSITION_KINDS,
@@ -20,6 +22,7 @@ from learners.rl.task import (
     RLTask,
     validate_task,
 )
+from pe_game.grid import N_PURSUER_ACTIONS
 
 #: Variants beyond the thesis, combinable (name -> what it does).
 VARIANTS = {
@@ -126,6 +129,10 @@ def validate_config(cfg: RLConfig) -> RLConfig:
     _one_of("inputs", cfg.inputs, INPUTS)
     if cfg.positions is not None:
         _one_of("positions", cfg.positions, POSITION_KINDS)
+    for f in fields(cfg):
+        value = getattr(cfg, f.name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise RLConfigError(f"field {f.name!r} = {value!r}: must be a finite number")
     checks = [
         ("entropy_coef", cfg.entropy_coef >= 0, ">= 0"),
         ("ppo_epochs", cfg.ppo_epochs >= 1, ">= 1"),
@@ -139,6 +146,9 @@ def validate_config(cfg: RLConfig) -> RLConfig:
     for name, ok, why in checks:
         if not ok:
             raise RLConfigError(f"field {name!r} = {getattr(cfg, name)!r}: must be {why}")
+    check_network_size(6 if cfg.inputs == "relative" else 4, [cfg.hidden] * cfg.depth, N_PURSUER_ACTIONS,
+                       f"a policy network of hidden = {cfg.hidden}, depth = {cfg.depth}",
+                       "lower hidden or depth")
     return cfg
 
 

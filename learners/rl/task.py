@@ -36,6 +36,7 @@ State samplers (seeded, pure functions of the task and the seed):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
 from functools import cached_property
 from pathlib import Path
@@ -80,6 +81,10 @@ class Hyperparameters:
 
     def validate(self, source: str = "<hyperparameters>") -> Hyperparameters:
         """Raise :class:`RLConfigError` for values outside their domain; returns self."""
+        for name in _FLOAT_HYPER:
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise RLConfigError(f"{source}: field {name!r} = {value!r}: must be a finite number")
         checks = [
             ("episodes", self.episodes >= 1, "must be >= 1"),
             ("batch_size", self.batch_size >= 1, "must be >= 1"),

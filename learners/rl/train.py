@@ -80,6 +80,7 @@ from learners.rl.task import (
     load_task,
 )
 from learners.runs import (
+    STATE_FILE,
     RunFolder,
     StopFlag,
     load_module,
@@ -88,6 +89,8 @@ from learners.runs import (
     optimizer_state,
     rng_state,
     set_rng_state,
+    state_rows,
+    state_value,
 )
 from pe_game import thesis
 from pe_game.atomic import write_text_atomic
@@ -240,6 +243,22 @@ def update(learner: Learner, roll: Rollout, hp: Hyperparameters, cfg: RLConfig, 
     return reinforce_update(learner, roll, hp.gamma, cfg)
 
 
+class DivergedError(ValueError):
+    """A training update left a non-finite loss or weights; the run stops, its best checkpoint kept."""
+
+
+def check_finite(learner: Learner, loss: float, u: int, prog: Progress, folder: RunFolder | None) -> None:
+    """Raise :class:`DivergedError` (one line) when ``loss`` or a trained weight is NaN or infinite;
+    the best weights and the last saved training state are left as they are (both finite)."""
+    if math.isfinite(loss) and all(bool(torch.isfinite(p).all()) for p in learner.params):
+        return
+    what = f"loss {loss}" if not math.isfinite(loss) else "the weights"
+    kept = "no best weights yet" if prog.best_update < 0 else f"the best weights (update {prog.best_update}, test reward {prog.best:.2f})"
+    where = "" if folder is None or prog.best_update < 0 else f" stay in {folder.path / 'best.safetensors'}"
+    raise DivergedError(f"update {u}: {what} became NaN or infinite; training stopped, {kept}{where}; "
+                        "lower hyper.alpha and start again with --overwrite")
+
+
 def curve_row(rows: list[dict], u: int, episodes: int, eps: float, roll: Rollout, test: float, best: float,
               loss: float, elapsed: float) -> dict:
     """One ``curve.csv`` row (:data:`CURVE_FIELDS`)."""
@@ -278,18 +297,42 @@ def save_state(folder: RunFolder, learner: Learner, prog: Progress, rng: np.rand
     folder.save_state(tensors | opt_tensors, state)
 
 
-def load_state(folder: RunFolder, learner: Learner, rng: np.random.Generator) -> Progress:
-    """The inverse of :func:`save_state`: restores the learner and the generator in place."""
+def load_state(folder: RunFolder, learner: Learner, rng: np.random.Generator, n_updates: int) -> Progress:
+    """The inverse of :func:`save_state`: restores the learner and the generator in place; a state
+    whose fields, tensors or counters do not fit this run is one :class:`~learners.runs.RunDirError`."""
     tensors, state = folder.load_state()
-    load_module(learner.net, "net", tensors)
+    src = folder.file(STATE_FILE)
+    upto = state_value(src, state, "update", int, 0, n_updates)
+    rows = state_rows(src, state, "rows", CURVE_FIELDS, upto)
+    best = state_value(src, state, "best", float, optional=True)
+    best_update = state_value(src, state, "best_update", int, -1, upto - 1)
+    elapsed = state_value(src, state, "elapsed", float, 0)
+    load_module(learner.net, "net", tensors, src)
     if learner.critic is not None:
-        load_module(learner.critic, "critic", tensors)
-    load_optimizer(learner.opt, "opt", tensors, state["opt"])
-    set_rng_state(rng, state["rng"])
-    best = -math.inf if state["best"] is None else float(state["best"])
-    best_state = {k[len("best/"):]: v for k, v in tensors.items() if k.startswith("best/")}
-    return Progress([dict(r) for r in state["rows"]], best_state, best, int(state["best_update"]),
-                    int(state["update"]), float(state["elapsed"]))
+        load_module(learner.critic, "critic", tensors, src)
+    best_net = copy.deepcopy(learner.net)
+    load_module(best_net, "best", tensors, src)
+    load_optimizer(learner.opt, "opt", tensors, state_value(src, state, "opt", dict), src)
+    set_rng_state(rng, state_value(src, state, "rng", dict), src)
+    return Progress(rows, best_net.state_dict(), -math.inf if best is None else float(best), best_update, upto,
+                    float(elapsed))
+
+
+def adopt_saved_best(folder: RunFolder, prog: Progress) -> Progress:
+    """``prog`` with the weights of ``best.safetensors`` when they carry a better test reward than
+    the saved state's best (a run killed after writing them and before its next state): a resumed
+    run then replaces them only with better weights."""
+    path = folder.path / "best.safetensors"
+    if not path.exists():
+        return prog
+    net, meta = load_checkpoint(path)
+    reward, upd = meta.get("best_test_reward"), meta.get("best_update")
+    if not isinstance(reward, int | float) or not math.isfinite(reward) or reward <= prog.best:
+        return prog
+    state = net.state_dict()
+    if set(state) != set(prog.best_state) or any(state[k].shape != v.shape for k, v in prog.best_state.items()):
+        return prog
+    return replace(prog, best_state=state, best=float(reward), best_update=int(upd) if isinstance(upd, int) else -1)
 
 
 def save_best(folder: RunFolder, task: RLTask, cfg: RLConfig, learner: Learner, prog: Progress, batch: int,
@@ -388,7 +431,7 @@ def train(
         if out_dir is not None:
             folder = RunFolder(out_dir, CHECKPOINT_KIND)
             if folder.claim(run_identity(task, cfg, smp_meta), resume=resume, overwrite=overwrite):
-                prog = load_state(folder, learner, rng)
+                prog = adopt_saved_best(folder, load_state(folder, learner, rng, n_updates))
         bar = progress_bar(progress, hp, prog.start * B, f"{task.name} {cfg.label}")
         interrupted, last_save, u = False, time.perf_counter(), prog.start
         with StopFlag() as flag:
@@ -402,6 +445,7 @@ def train(
                 learner.net.train()
                 roll = collect(env, train_states[idx], Behaviour(cfg.algo, learner.actor, eps, rng, master))
                 loss = update(learner, roll, hp, cfg, rng)
+                check_finite(learner, loss, u, prog, folder)
                 # -- greedy test; a strictly better reward keeps these weights
                 learner.net.eval()
                 test = float(evaluate_greedy(task, learner.net, test_states).mean())
