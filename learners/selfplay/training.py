@@ -19,12 +19,16 @@ from torch import nn
 
 from learners.nets import tensors_digest
 from learners.runs import (
+    STATE_FILE,
     RunFolder,
     StopFlag,
+    bad_state,
     load_module,
     load_optimizer,
     module_tensors,
     optimizer_state,
+    state_rows,
+    state_value,
 )
 from learners.selfplay.config import SelfPlayConfig, SelfPlayError
 from learners.selfplay.episodes import collect, make_env
@@ -121,13 +125,25 @@ class _Run:
                                          "best": self.best, "baseline": self.baseline, "optimizers": groups})
 
     def restore(self) -> None:
-        """Load the saved training state into the networks and optimisers."""
+        """Load the saved training state into the networks and optimisers; a state whose fields,
+        tensors or counters do not fit this run is one :class:`~learners.runs.RunDirError`."""
         tensors, state = self.folder.load_state()
+        src = self.folder.file(STATE_FILE)
+        k = state_value(src, state, "iteration", int, 0)
+        curve = state_rows(src, state, "curve", CURVE_FIELDS, k + 1)
+        if [r["iteration"] for r in curve] != list(range(k + 1)):
+            raise bad_state(src, f"field 'curve' does not hold iterations 0 to {k}")
+        best = state_value(src, state, "best", dict)
         for a in AGENTS:
-            load_module(self.nets[a], f"net/{a}", tensors)
-            load_optimizer(self.opts[a], f"opt/{a}", tensors, state["optimizers"][a])
-        self.curve, self.best, self.baseline = state["curve"], state["best"], state["baseline"]
-        self.seconds = state["seconds"]
+            state_value(src, best, a, dict)
+            state_value(src, best[a], "iteration", int, 0, k)
+            state_value(src, best[a], "mean_gap", float)
+        groups = state_value(src, state, "optimizers", dict)
+        for a in AGENTS:
+            load_module(self.nets[a], f"net/{a}", tensors, src)
+            load_optimizer(self.opts[a], f"opt/{a}", tensors, state_value(src, groups, a, dict), src)
+        self.curve, self.best, self.baseline = curve, best, state_value(src, state, "baseline", dict)
+        self.seconds = state_value(src, state, "seconds", float, 0)
 
 
 #: The curve plot: both players' exploitability (mean gap) and their sum against training time.
