@@ -214,11 +214,12 @@ def bad_state(source: str | Path, what: str) -> RunDirError:
 
 
 def state_value(source: str | Path, state: Mapping, key: str, kind: type, low: float | None = None,
-                high: float | None = None, optional: bool = False):
+                high: float | None = None, optional: bool = False, within: str = ""):
     """``state[key]`` when it is a ``kind`` (``int``, ``float``: finite, ``list``, ``dict``, ``str``)
-    in ``[low, high]`` (None allowed with ``optional``); else :func:`bad_state` naming the field."""
+    in ``[low, high]`` (None allowed with ``optional``); else :func:`bad_state` naming the field
+    (``within`` + ``key``, e.g. ``within="best.pursuer."`` for a nested one)."""
     if key not in state:
-        raise bad_state(source, f"field {key!r} is missing")
+        raise bad_state(source, f"field {within + key!r} is missing")
     value = state[key]
     if value is None and optional:
         return None
@@ -230,7 +231,8 @@ def state_value(source: str | Path, state: Mapping, key: str, kind: type, low: f
         ok = False
     if not ok:
         where = "" if low is None and high is None else f" in [{low}, {high}]"
-        raise bad_state(source, f"field {key!r} = {json.dumps(value, default=str)[:60]}: expected {kind.__name__}{where}")
+        shown = json.dumps(value, default=str)[:60]
+        raise bad_state(source, f"field {within + key!r} = {shown}: expected {kind.__name__}{where}")
     return value
 
 

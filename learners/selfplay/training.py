@@ -135,13 +135,13 @@ class _Run:
             raise bad_state(src, f"field 'curve' does not hold iterations 0 to {k}")
         best = state_value(src, state, "best", dict)
         for a in AGENTS:
-            state_value(src, best, a, dict)
-            state_value(src, best[a], "iteration", int, 0, k)
-            state_value(src, best[a], "mean_gap", float)
+            state_value(src, best, a, dict, within="best.")
+            state_value(src, best[a], "iteration", int, 0, k, within=f"best.{a}.")
+            state_value(src, best[a], "mean_gap", float, within=f"best.{a}.")
         groups = state_value(src, state, "optimizers", dict)
         for a in AGENTS:
             load_module(self.nets[a], f"net/{a}", tensors, src)
-            load_optimizer(self.opts[a], f"opt/{a}", tensors, state_value(src, groups, a, dict), src)
+            load_optimizer(self.opts[a], f"opt/{a}", tensors, state_value(src, groups, a, dict, within="optimizers."), src)
         self.curve, self.best, self.baseline = curve, best, state_value(src, state, "baseline", dict)
         self.seconds = state_value(src, state, "seconds", float, 0)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ import pytest
 import torch
 
 from learners.nets import NetPolicy, ThesisMLP, game_fields, greedy_actions, save_checkpoint
-from learners.runs import RunDirError
+from learners.runs import RunDirError, RunFolder
 from learners.selfplay import (
     Decisions,
     SelfPlayConfig,
@@ -30,6 +31,7 @@ from learners.selfplay import (
     selfplay_loss,
     train,
 )
+from learners.selfplay.folder import CHECKPOINT_KIND
 from pe_game.analysis.exploit import exploitability, policy_table, state_batch
 from pe_game.cli import main as cli_main
 from pe_game.game import Game
@@ -360,3 +362,23 @@ def test_presets_flags_and_set_build_the_config():
     assert cfg.episodes == preset["episodes"] == 16384 and cfg.iterations == 7
     assert (cfg.horizon, cfg.pursuer_stay, cfg.lr) == (50, False, 1e-3)
     assert SelfPlayConfig().episodes == 4096 and SelfPlayConfig().horizon == 100  # defaults untouched
+
+
+@pytest.mark.parametrize("change,message", [
+    (lambda t, s: s.__setitem__("iteration", 1e9), "field 'iteration' = 1000000000.0: expected int"),
+    (lambda t, s: s.__setitem__("iteration", 5), "field 'curve' holds 2 rows, expected 6"),
+    (lambda t, s: s.pop("best"), "field 'best' is missing"),
+    (lambda t, s: s["best"]["pursuer"].__setitem__("iteration", 9), "field 'best.pursuer.iteration' = 9: expected int in \\[0, 1\\]"),
+    (lambda t, s: t.__setitem__("net/evader/body.0.weight", torch.zeros(2, 4)), "tensor net/evader/body.0.weight has shape"),
+    (lambda t, s: s["optimizers"].pop("pursuer"), "field 'optimizers.pursuer' is missing"),
+])
+def test_a_tampered_state_is_refused_in_one_line(smp_dir, change, message):
+    cfg = SelfPlayConfig(map="env1", iterations=1, horizon=30, **TINY)
+    train(cfg, smp_dir / "t")
+    folder = RunFolder(smp_dir / "t", CHECKPOINT_KIND)
+    tensors, state = folder.load_state()
+    change(tensors, state)
+    folder.save_state(tensors, state)
+    with pytest.raises(RunDirError, match=message) as err:
+        train(replace(cfg, iterations=2), smp_dir / "t", resume=True)
+    assert "\n" not in str(err.value) and "--overwrite" in str(err.value)
