@@ -254,6 +254,14 @@ class _Best:
             self.since += 1
 
 
+def diverged(epoch: int, best: _Best) -> str:
+    """``"diverged"`` when epoch ``epoch``'s training loss is NaN or infinite: training stops and
+    keeps the best earlier epoch; :class:`TrainError` when there is none."""
+    if best.state is None:
+        raise TrainError(f"epoch {epoch}: the training loss became NaN or infinite before any epoch was kept; lower lr")
+    return "diverged"
+
+
 def stop_reason(cfg: TrainConfig, best: _Best, key: tuple, patience: int | None, row: dict) -> str | None:
     """Why training stops after this epoch (``target_accuracy``, ``patience``, ``max_seconds``),
     or None to go on."""
@@ -315,6 +323,9 @@ def train_smp(
             row = {"epoch": epoch} | train_epoch(
                 model, opt, schedule, data.x_train, data.y_train, cfg.batch_size, gen
             )
+            if not math.isfinite(row["train_loss"]):
+                reason = diverged(epoch, best)
+                break
             key = score_epoch(model, data, cfg, row)
             row["seconds"] = time.perf_counter() - t0
             history.append(row)

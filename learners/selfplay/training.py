@@ -9,6 +9,7 @@ wall-clock ``seconds`` column is the only thing that differs.
 from __future__ import annotations
 
 import copy
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -192,6 +193,16 @@ def _open(cfg: SelfPlayConfig, out, resume: bool, overwrite: bool, init, progres
     return run
 
 
+def check_finite(run: _Run, losses: dict[str, float], k: int) -> None:
+    """:class:`SelfPlayError` (one line) when iteration ``k`` left a player's loss or weights NaN or
+    infinite; nothing of the iteration is saved, so ``best/`` and the training state stay finite."""
+    for a in AGENTS:
+        if not (math.isfinite(losses[a]) and all(bool(torch.isfinite(p).all()) for p in run.nets[a].parameters())):
+            b = run.best[a]
+            raise SelfPlayError(f"iteration {k}: the {a}'s loss or weights became NaN or infinite; training stopped, "
+                                f"best/ keeps its iteration {b['iteration']} (mean gap {b['mean_gap']:.4g}); lower lr")
+
+
 def _iteration(run: _Run, env, anchor: AnchorStates, k: int) -> tuple[dict, dict]:
     """Iteration ``k``: play, update both players, measure; appends and returns the curve row."""
     cfg, sol = run.cfg, run.sol
@@ -205,6 +216,7 @@ def _iteration(run: _Run, env, anchor: AnchorStates, k: int) -> tuple[dict, dict
     old = run.tables
     greedy = {"evader": old.greedy_e, "pursuer": old.greedy_p}
     losses = {a: update(run.nets[a], run.opts[a], decisions[a], a, cfg, rng, greedy[a], anchor) for a in AGENTS}
+    check_finite(run, losses, k)
     run.tables = new = measure(sol, run.nets["evader"], run.nets["pursuer"], cfg.horizon)
     run.seconds += time.perf_counter() - t0
     extra = {}

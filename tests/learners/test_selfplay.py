@@ -18,7 +18,14 @@ import numpy as np
 import pytest
 import torch
 
-from learners.nets import NetPolicy, ThesisMLP, game_fields, greedy_actions, save_checkpoint
+from learners.nets import (
+    NetPolicy,
+    ThesisMLP,
+    game_fields,
+    greedy_actions,
+    load_checkpoint,
+    save_checkpoint,
+)
 from learners.runs import RunDirError, RunFolder
 from learners.selfplay import (
     Decisions,
@@ -382,3 +389,27 @@ def test_a_tampered_state_is_refused_in_one_line(smp_dir, change, message):
     with pytest.raises(RunDirError, match=message) as err:
         train(replace(cfg, iterations=2), smp_dir / "t", resume=True)
     assert "\n" not in str(err.value) and "--overwrite" in str(err.value)
+
+
+def test_a_diverging_update_stops_in_one_line_and_keeps_best(smp_dir, monkeypatch):
+    import learners.selfplay.training as training
+
+    real, calls = training.update, []
+
+    def diverge(net, *args):
+        calls.append(1)
+        loss = real(net, *args)
+        if len(calls) >= 3:  # iteration 2
+            with torch.no_grad():
+                net.body[0].weight.fill_(float("nan"))
+            return float("nan")
+        return loss
+
+    monkeypatch.setattr(training, "update", diverge)
+    with pytest.raises(SelfPlayError, match="iteration 2: the evader's loss or weights became NaN .*lower lr") as err:
+        train(SelfPlayConfig(map="env1", iterations=3, horizon=30, **TINY), smp_dir / "d")
+    assert "\n" not in str(err.value)
+    tensors, state = RunFolder(smp_dir / "d", CHECKPOINT_KIND).load_state()
+    assert state["iteration"] == 1 and all(torch.isfinite(t).all() for t in tensors.values() if t.is_floating_point())
+    for agent in AGENTS:
+        assert torch.isfinite(load_checkpoint(smp_dir / "d" / "best" / f"{agent}.safetensors")[0].body[0].weight).all()

@@ -401,3 +401,27 @@ def test_presets_are_settings_of_the_config():
     assert with_settings(TrainConfig(), presets["thesis"]) == TrainConfig()
     deployment = with_settings(TrainConfig(), presets["deployment"])
     assert deployment == TrainConfig(fit="all", lr_schedule="cosine")
+
+
+def test_a_diverging_loss_stops_training_and_keeps_the_best_finite_epoch(env1, monkeypatch):
+    import learners.smp as smp
+
+    real, epochs = smp.train_epoch, []
+
+    def diverge(model, *args):
+        epochs.append(1)
+        row = real(model, *args)
+        if len(epochs) >= 3:
+            with torch.no_grad():
+                model.body[0].weight.fill_(float("nan"))
+            row["train_loss"] = float("nan")
+        return row
+
+    monkeypatch.setattr(smp, "train_epoch", diverge)
+    result = train_smp(env1[1]["pursuer"], TrainConfig(epochs=10, patience=None))
+    assert result.summary["stop_reason"] == "diverged" and result.summary["best_epoch"] <= 2
+    assert len(result.history) == 2 and all(torch.isfinite(v).all() for v in result.model.state_dict().values())
+    epochs.clear()
+    epochs += [1, 1]  # the first epoch already diverges
+    with pytest.raises(TrainError, match="epoch 1: the training loss became NaN or infinite .*lower lr"):
+        train_smp(env1[1]["pursuer"], TrainConfig(epochs=10, patience=None))
