@@ -14,7 +14,8 @@ command line of a trainer is
   code path).
 
 The value of a field is its default, then the preset's, then an explicit flag's, then ``--set``'s.
-Unknown keys and values of the wrong type raise :class:`ConfigError` naming the key and value;
+Unknown keys and values of the wrong type (a NaN or infinite number included) raise
+:class:`ConfigError` naming the key and value;
 the range of each value is checked by the configuration's own ``validate``.
 """
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import re
 import tomllib
 import types
@@ -132,13 +134,16 @@ def coerce(value: Any, hint: Any, key: str) -> Any:
         members = typing.get_args(hint)
         if value is None and type(None) in members:
             return None
+        finite = None
         for member in members:
             if member is type(None):
                 continue
             try:
                 return coerce(value, member, key)
-            except ConfigError:
-                continue
+            except ConfigError as exc:
+                finite = exc if "finite" in str(exc) else finite
+        if finite is not None:
+            raise finite
         raise ConfigError(f"setting {key} = {value!r}: expected {' or '.join(_type_name(m) for m in members)}")
     if origin is tuple:
         items = [s.strip() for s in value.split(",") if s.strip()] if isinstance(value, str) else value
@@ -164,6 +169,8 @@ def coerce(value: Any, hint: Any, key: str) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"setting {key} = {value!r}: expected a number")
+        if not math.isfinite(value):
+            raise ConfigError(f"setting {key} = {value!r}: expected a finite number")
         return float(value)
     if hint is str:
         if not isinstance(value, str):

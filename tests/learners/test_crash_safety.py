@@ -129,6 +129,19 @@ def test_a_tampered_rl_state_is_refused_in_one_line(env1, runs, tmp_path, case):
 # -- non-finite numbers ----------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("value", [float("inf"), float("-inf"), float("nan")])
+def test_settings_refuse_non_finite_numbers(value):
+    from learners.config import ConfigError, with_settings
+    from learners.rl.config import RLConfig
+    from learners.selfplay import SelfPlayConfig
+    from learners.smp import TrainConfig
+
+    for cfg, key in ((RLConfig(), "hyper.alpha"), (RLConfig(), "entropy_coef"), (TrainConfig(), "lr"),
+                     (TrainConfig(), "max_seconds"), (SelfPlayConfig(), "anchor_evader")):
+        with pytest.raises(ConfigError, match=f"setting {key} = {value!r}: expected a finite number"):
+            with_settings(cfg, {key: value}, "--set")
+
+
 def _nan_net() -> ThesisMLP:
     m = net(0)
     with torch.no_grad():
@@ -169,9 +182,11 @@ def test_non_finite_settings_are_refused(env1, name):
                                   ["train", "smp", "env1", "--agent", "evader", "--set", "lr=nan"],
                                   ["train", "selfplay", "env1", "--set", "lr=nan", "--no-progress"]])
 def test_cli_refuses_non_finite_settings_in_one_line(argv, tmp_path, capsys):
+    """Every float setting of the command line is read by :func:`learners.config.coerce`."""
     assert main([*argv, "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert ("alpha" in err or "lr nan" in err) and "Traceback" not in err and err.count("\n") == 1
+    assert "= nan: expected a finite number" in err or "= inf: expected a finite number" in err
+    assert "Traceback" not in err and err.count("\n") == 1
 
 
 def test_a_diverging_run_stops_in_one_line_and_keeps_its_best(env1, runs, tmp_path, monkeypatch):
