@@ -11,6 +11,11 @@ A run folder holds
 (the trainer's products)    checkpoints, ``summary.json``, ...
 ==========================  ===================================================================
 
+A trainer checks what :meth:`RunFolder.load_state` returns before using it: counters and curve
+with :func:`state_value` / :func:`state_rows`, tensors with :func:`load_module` (names, shapes,
+dtypes, finite values), optimiser and random state with :func:`load_optimizer` /
+:func:`set_rng_state`; a tampered or foreign state is one :class:`RunDirError`.
+
 :meth:`RunFolder.claim` decides whether a folder may be used: a different run is refused with
 the fields that differ, the same run needs ``resume`` (continue) or ``overwrite`` (start again).
 """

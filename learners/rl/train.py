@@ -33,7 +33,11 @@ early-saturating criterion), the input transform ``relative``, and every hyperpa
 A run folder (:class:`learners.runs.RunFolder`) holds ``run.json`` (identity), ``curve.csv`` and
 ``curve.png`` (one row per update; thesis Figs. 5.3-5.13), ``best.safetensors`` (best weights +
 metadata, rewritten whenever the test reward improves), ``state.safetensors`` (the training
-state to resume from) and ``summary.json``.
+state to resume from) and ``summary.json``. A resumed run starts from the better of the state's
+best and ``best.safetensors`` (a run killed between writing the two leaves the file ahead), so
+later weights replace the file only when they beat it. A saved state is checked field by field
+before use; an update that leaves a NaN or infinite loss or weight stops the run
+(:class:`DivergedError`), the best checkpoint and the last saved state kept as they were.
 """
 
 from __future__ import annotations
