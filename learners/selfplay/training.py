@@ -9,6 +9,7 @@ wall-clock ``seconds`` column is the only thing that differs.
 from __future__ import annotations
 
 import copy
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,12 +20,16 @@ from torch import nn
 
 from learners.nets import tensors_digest
 from learners.runs import (
+    STATE_FILE,
     RunFolder,
     StopFlag,
+    bad_state,
     load_module,
     load_optimizer,
     module_tensors,
     optimizer_state,
+    state_rows,
+    state_value,
 )
 from learners.selfplay.config import SelfPlayConfig, SelfPlayError
 from learners.selfplay.episodes import collect, make_env
@@ -121,13 +126,25 @@ class _Run:
                                          "best": self.best, "baseline": self.baseline, "optimizers": groups})
 
     def restore(self) -> None:
-        """Load the saved training state into the networks and optimisers."""
+        """Load the saved training state into the networks and optimisers; a state whose fields,
+        tensors or counters do not fit this run is one :class:`~learners.runs.RunDirError`."""
         tensors, state = self.folder.load_state()
+        src = self.folder.file(STATE_FILE)
+        k = state_value(src, state, "iteration", int, 0)
+        curve = state_rows(src, state, "curve", CURVE_FIELDS, k + 1)
+        if [r["iteration"] for r in curve] != list(range(k + 1)):
+            raise bad_state(src, f"field 'curve' does not hold iterations 0 to {k}")
+        best = state_value(src, state, "best", dict)
         for a in AGENTS:
-            load_module(self.nets[a], f"net/{a}", tensors)
-            load_optimizer(self.opts[a], f"opt/{a}", tensors, state["optimizers"][a])
-        self.curve, self.best, self.baseline = state["curve"], state["best"], state["baseline"]
-        self.seconds = state["seconds"]
+            state_value(src, best, a, dict, within="best.")
+            state_value(src, best[a], "iteration", int, 0, k, within=f"best.{a}.")
+            state_value(src, best[a], "mean_gap", float, within=f"best.{a}.")
+        groups = state_value(src, state, "optimizers", dict)
+        for a in AGENTS:
+            load_module(self.nets[a], f"net/{a}", tensors, src)
+            load_optimizer(self.opts[a], f"opt/{a}", tensors, state_value(src, groups, a, dict, within="optimizers."), src)
+        self.curve, self.best, self.baseline = curve, best, state_value(src, state, "baseline", dict)
+        self.seconds = state_value(src, state, "seconds", float, 0)
 
 
 #: The curve plot: both players' exploitability (mean gap) and their sum against training time.
@@ -176,6 +193,16 @@ def _open(cfg: SelfPlayConfig, out, resume: bool, overwrite: bool, init, progres
     return run
 
 
+def check_finite(run: _Run, losses: dict[str, float], k: int) -> None:
+    """:class:`SelfPlayError` (one line) when iteration ``k`` left a player's loss or weights NaN or
+    infinite; nothing of the iteration is saved, so ``best/`` and the training state stay finite."""
+    for a in AGENTS:
+        if not (math.isfinite(losses[a]) and all(bool(torch.isfinite(p).all()) for p in run.nets[a].parameters())):
+            b = run.best[a]
+            raise SelfPlayError(f"iteration {k}: the {a}'s loss or weights became NaN or infinite; training stopped, "
+                                f"best/ keeps its iteration {b['iteration']} (mean gap {b['mean_gap']:.4g}); lower lr")
+
+
 def _iteration(run: _Run, env, anchor: AnchorStates, k: int) -> tuple[dict, dict]:
     """Iteration ``k``: play, update both players, measure; appends and returns the curve row."""
     cfg, sol = run.cfg, run.sol
@@ -189,6 +216,7 @@ def _iteration(run: _Run, env, anchor: AnchorStates, k: int) -> tuple[dict, dict
     old = run.tables
     greedy = {"evader": old.greedy_e, "pursuer": old.greedy_p}
     losses = {a: update(run.nets[a], run.opts[a], decisions[a], a, cfg, rng, greedy[a], anchor) for a in AGENTS}
+    check_finite(run, losses, k)
     run.tables = new = measure(sol, run.nets["evader"], run.nets["pursuer"], cfg.horizon)
     run.seconds += time.perf_counter() - t0
     extra = {}

@@ -11,14 +11,22 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from learners.nets import NetPolicy, ThesisMLP, game_fields, greedy_actions, save_checkpoint
-from learners.runs import RunDirError
+from learners.nets import (
+    NetPolicy,
+    ThesisMLP,
+    game_fields,
+    greedy_actions,
+    load_checkpoint,
+    save_checkpoint,
+)
+from learners.runs import RunDirError, RunFolder
 from learners.selfplay import (
     Decisions,
     SelfPlayConfig,
@@ -30,6 +38,7 @@ from learners.selfplay import (
     selfplay_loss,
     train,
 )
+from learners.selfplay.folder import CHECKPOINT_KIND
 from pe_game.analysis.exploit import exploitability, policy_table, state_batch
 from pe_game.cli import main as cli_main
 from pe_game.game import Game
@@ -360,3 +369,47 @@ def test_presets_flags_and_set_build_the_config():
     assert cfg.episodes == preset["episodes"] == 16384 and cfg.iterations == 7
     assert (cfg.horizon, cfg.pursuer_stay, cfg.lr) == (50, False, 1e-3)
     assert SelfPlayConfig().episodes == 4096 and SelfPlayConfig().horizon == 100  # defaults untouched
+
+
+@pytest.mark.parametrize("change,message", [
+    (lambda t, s: s.__setitem__("iteration", 1e9), "field 'iteration' = 1000000000.0: expected int"),
+    (lambda t, s: s.__setitem__("iteration", 5), "field 'curve' holds 2 rows, expected 6"),
+    (lambda t, s: s.pop("best"), "field 'best' is missing"),
+    (lambda t, s: s["best"]["pursuer"].__setitem__("iteration", 9), "field 'best.pursuer.iteration' = 9: expected int in \\[0, 1\\]"),
+    (lambda t, s: t.__setitem__("net/evader/body.0.weight", torch.zeros(2, 4)), "tensor net/evader/body.0.weight has shape"),
+    (lambda t, s: s["optimizers"].pop("pursuer"), "field 'optimizers.pursuer' is missing"),
+])
+def test_a_tampered_state_is_refused_in_one_line(smp_dir, change, message):
+    cfg = SelfPlayConfig(map="env1", iterations=1, horizon=30, **TINY)
+    train(cfg, smp_dir / "t")
+    folder = RunFolder(smp_dir / "t", CHECKPOINT_KIND)
+    tensors, state = folder.load_state()
+    change(tensors, state)
+    folder.save_state(tensors, state)
+    with pytest.raises(RunDirError, match=message) as err:
+        train(replace(cfg, iterations=2), smp_dir / "t", resume=True)
+    assert "\n" not in str(err.value) and "--overwrite" in str(err.value)
+
+
+def test_a_diverging_update_stops_in_one_line_and_keeps_best(smp_dir, monkeypatch):
+    import learners.selfplay.training as training
+
+    real, calls = training.update, []
+
+    def diverge(net, *args):
+        calls.append(1)
+        loss = real(net, *args)
+        if len(calls) >= 3:  # iteration 2
+            with torch.no_grad():
+                net.body[0].weight.fill_(float("nan"))
+            return float("nan")
+        return loss
+
+    monkeypatch.setattr(training, "update", diverge)
+    with pytest.raises(SelfPlayError, match="iteration 2: the evader's loss or weights became NaN .*lower lr") as err:
+        train(SelfPlayConfig(map="env1", iterations=3, horizon=30, **TINY), smp_dir / "d")
+    assert "\n" not in str(err.value)
+    tensors, state = RunFolder(smp_dir / "d", CHECKPOINT_KIND).load_state()
+    assert state["iteration"] == 1 and all(torch.isfinite(t).all() for t in tensors.values() if t.is_floating_point())
+    for agent in AGENTS:
+        assert torch.isfinite(load_checkpoint(smp_dir / "d" / "best" / f"{agent}.safetensors")[0].body[0].weight).all()
