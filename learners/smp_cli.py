@@ -58,7 +58,9 @@ def add_arguments(parser) -> None:
     parser.add_argument(
         "--threads",
         type=int,
-        help="torch CPU threads (default: torch's choice; 1 is fastest on a busy machine)",
+        default=1,
+        help="torch CPU threads (default 1: these small networks gain little from more, and lose "
+        "much when other work shares the cores; see docs/experiments.md)",
     )
     parser.add_argument(
         "--json",
@@ -105,7 +107,7 @@ def _check_options(args) -> tuple[str, ...]:
         raise CLIError(f"--agent {args.agent!r}: must be evader, pursuer or both")
     agents = ("evader", "pursuer") if args.agent == "both" else (args.agent,)
     check_resolution(args.res)
-    if args.threads is not None and args.threads < 1:
+    if args.threads < 1:
         raise CLIError(f"--threads {args.threads}: must be >= 1")
     if args.data is not None and len(agents) > 1:
         raise CLIError("--data holds one agent's set: give --agent evader or --agent pursuer")
@@ -126,8 +128,7 @@ def run(args) -> int:
 
     agents = _check_options(args)
     cfg = config_from_args(TrainConfig, args).validated()
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    torch.set_num_threads(args.threads)
     progress = not args.json and sys.stderr.isatty()
     grid = Grid(args.map, args.res)
     # every set is loaded or built first: bad input fails before anything is written
