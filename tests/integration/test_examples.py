@@ -73,3 +73,14 @@ CHECKS = {
     "torchrl_env.py": _torchrl_env,
     "train_and_evaluate_smp.py": _train_and_evaluate_smp,
 }
+
+
+def test_the_smp_example_reproduces_the_thesis_setup_numbers(tmp_path, monkeypatch, capsys):
+    """With its defaults (the thesis set-up) the example gives the quick reproduction's numbers."""
+    monkeypatch.setattr(sys, "argv", ["train_and_evaluate_smp.py", "--out", str(tmp_path)])
+    monkeypatch.chdir(tmp_path)
+    runpy.run_path(str(EXAMPLES / "train_and_evaluate_smp.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    assert re.findall(r"validation accuracy ([\d.]+) %", out) == ["86.78", "95.44"]
+    confusions = [ast.literal_eval(c) for c in re.findall(r": (\{'X'.*?\})", out)]
+    assert [c["Y"] + c["Z"] for c in confusions] == [6, 110, 58, 104]
