@@ -31,12 +31,18 @@ def save_figure(fig, path: Path, dpi: int = 110) -> Path:
 
 def confusion_plot(path: Path, confusion: dict, title: str, thesis: list | None = None) -> Path:
     """Heat map(s) of the Table 4.6 confusion matrix: rows = DMPs, columns = evaluated policies."""
+    return save_figure(confusion_figure(confusion, title, thesis), path)
+
+
+def confusion_figure(confusion: dict, title: str, thesis: list | None = None):
+    """The figure of :func:`confusion_plot`: ours, and the thesis' matrix beside it when given."""
     plt = pyplot()
     panels = [("ours", [confusion["X"], confusion["Y"], confusion["Z"], confusion["W"]])]
     if thesis:
         panels.append(("thesis", list(thesis)))
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.2), squeeze=False)
-    for ax, (label, (x, y, z, w)) in zip(axes[0], panels, strict=True):
+    fig, axes = plt.subplots(1, len(panels), figsize=(1.2 + 3.2 * len(panels), 3.6), squeeze=False,
+                             sharey=True, layout="constrained")
+    for k, (ax, (label, (x, y, z, w))) in enumerate(zip(axes[0], panels, strict=True)):
         m = np.array([[x, y], [z, w]])
         ax.imshow(m, cmap="Blues", vmin=0, vmax=max(1, m.max()))
         for (i, j), v in np.ndenumerate(m):
@@ -45,10 +51,11 @@ def confusion_plot(path: Path, confusion: dict, title: str, thesis: list | None 
         ax.set_xticks([0, 1], ["escape", "no escape"])
         ax.set_yticks([0, 1], ["escape", "no escape"])
         ax.set_xlabel("evaluated policies")
-        ax.set_ylabel("DMPs (ground truth E)")
-        ax.set_title(label)
+        if k == 0:  # one y label for the shared rows
+            ax.set_ylabel("DMPs (ground truth E)")
+        ax.set_title(label, fontsize=10)
     fig.suptitle(title, fontsize=10)
-    return save_figure(fig, path)
+    return fig
 
 
 def difference_histogram(path: Path, diffs: np.ndarray, games: int, title: str) -> Path:

@@ -111,3 +111,25 @@ def test_json_summary_shape(tmp_path):
     data = json.loads((tmp_path / "report.json").read_text())
     assert data["confusion"] == summary["confusion"] and data["games"] == 292
     assert data["confusion"]["Y"] == data["confusion"]["Z"] == 0
+
+
+@pytest.mark.parametrize("thesis", [None, [132, 8, 78, 74]])
+def test_confusion_figure_labels_do_not_overlap(thesis):
+    """Titles, axis labels and tick labels of the confusion plot keep clear of each other."""
+    from itertools import combinations
+
+    from pe_game.analysis.plots import confusion_figure, pyplot
+
+    fig = confusion_figure({"X": 128, "Y": 5, "Z": 99, "W": 60}, "env1-res1-generalization: SMP-evader vs "
+                           "SMP-pursuer (292 games)", thesis)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    texts = [fig._suptitle] + [
+        t for ax in fig.axes
+        for t in [ax.title, ax.xaxis.label, ax.yaxis.label, *ax.get_xticklabels(), *ax.get_yticklabels()]
+        if t.get_text() and t.get_visible()
+    ]
+    boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in texts]
+    overlaps = [(a, b) for (a, ba), (b, bb) in combinations(boxes, 2) if ba.overlaps(bb)]
+    pyplot().close(fig)
+    assert not overlaps
