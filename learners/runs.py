@@ -48,6 +48,17 @@ _STATE_KEY = "pe_game_state"
 OLD_STATE_FILES = ("resume.pt", "latest.json")
 
 
+#: Where ``pe-game train smp`` writes its networks, relative to the working folder; the built-in
+#: SMP scenarios, ``train rl --algo irmp|mrmp``, ``train selfplay`` and ``reproduce`` (which
+#: publishes its SMPs there) use the same place.
+SMP_ROOT = Path("runs") / "smp"
+
+
+def smp_checkpoint(map_name: str, res: int, agent: str, root: str | Path = SMP_ROOT) -> Path:
+    """``ROOT/MAP/resR/AGENT.safetensors``: the SMP of one agent of one game."""
+    return Path(root) / map_name / f"res{res}" / f"{agent}.safetensors"
+
+
 class RunDirError(ValueError):
     """A run folder cannot be used (another run, nothing to resume, unreadable state, ...)."""
 

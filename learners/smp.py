@@ -41,7 +41,7 @@ from torch import nn
 
 from learners.datasets import Dataset
 from learners.nets import ThesisMLP, count_parameters, save_checkpoint
-from learners.runs import StopFlag, write_csv
+from learners.runs import StopFlag, smp_checkpoint, write_csv
 from pe_game.atomic import write_text_atomic
 
 #: Optimizers offered (thesis Table 4.5 / C.1 used all three), by name.
@@ -412,12 +412,6 @@ def _first_beating(history: Sequence[Mapping], thesis: Mapping | None) -> float 
 # -- outputs ---------------------------------------------------------------------------------
 
 
-def checkpoint_path(out_root: str | Path, map_name: str, res: int, agent: str) -> Path:
-    """``OUT/{map}/res{r}/{agent}.safetensors``: where the built-in scenarios look for SMPs (with
-    the default ``OUT = runs/smp``, relative to the working folder)."""
-    return Path(out_root) / map_name / f"res{res}" / f"{agent}.safetensors"
-
-
 def write_history(history: Sequence[Mapping], path: Path) -> Path:
     """The per-epoch history as CSV (columns :data:`HISTORY_FIELDS`, plus fit_* for fit=all;
     floats to 6 significant digits), written atomically."""
@@ -457,14 +451,14 @@ def checkpoint_metadata(result: TrainResult) -> dict:
 
 
 def write_outputs(result: TrainResult, out_root: str | Path) -> dict[str, Path]:
-    """Checkpoint, history CSV, curves PNG and summary JSON in the folder of :func:`checkpoint_path`.
+    """Checkpoint, history CSV, curves PNG and summary JSON in the folder of :func:`learners.runs.smp_checkpoint`.
 
     Names: ``{agent}.safetensors`` (the policy the scenarios use: the latest run of either fit),
     ``{agent}.{fit}.csv``, ``{agent}.{fit}.png``, ``{agent}.{fit}.json`` (so a model-selection run
     and the deployment run keep separate metrics). Every file is written atomically.
     """
     s = result.summary
-    checkpoint = checkpoint_path(out_root, s["map"], s["res"], s["agent"])
+    checkpoint = smp_checkpoint(s["map"], s["res"], s["agent"], out_root)
     folder, stem = checkpoint.parent, f"{s['agent']}.{s['fit']}"
     paths = {
         "checkpoint": checkpoint,

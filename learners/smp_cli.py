@@ -17,9 +17,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+from learners.runs import SMP_ROOT
 from pe_game.cli.base import add_game_arguments
 
-DEFAULT_OUT = Path("runs") / "smp"
+DEFAULT_OUT = SMP_ROOT
 PRESETS = Path(__file__).parent / "presets" / "smp.toml"
 #: The training options that get a flag of their own; the others are set with ``--set``.
 FLAGS = ("epochs", "fit", "seed")

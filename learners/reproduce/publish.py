@@ -14,10 +14,11 @@ import hashlib
 import json
 from pathlib import Path
 
+from learners.runs import SMP_ROOT, smp_checkpoint
 from pe_game.atomic import write_bytes_atomic, write_json_atomic
 
 #: where ``pe-game train smp`` writes, relative to the working folder
-PUBLISH_ROOT = Path("runs") / "smp"
+PUBLISH_ROOT = SMP_ROOT
 
 
 def _sha256(path: Path) -> str:
@@ -46,7 +47,7 @@ def publish_smps(results: dict, run: Path, root: Path = PUBLISH_ROOT) -> tuple[l
         if len(parts) != 4 or parts[0] != "smp" or not result.get("checkpoint"):
             continue
         source = Path(result["checkpoint"])
-        target = Path(root, *parts[1:3], f"{parts[3]}.safetensors")
+        target = smp_checkpoint(parts[1], int(parts[2].removeprefix("res")), parts[3], root)
         if target.exists() and not _was_published(target):
             skipped.append(target)
             continue

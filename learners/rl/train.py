@@ -93,6 +93,7 @@ from learners.runs import (
     optimizer_state,
     rng_state,
     set_rng_state,
+    smp_checkpoint,
     state_rows,
     state_value,
 )
@@ -146,11 +147,6 @@ class Learner:
 
 
 # -- set-up -----------------------------------------------------------------------------------------
-
-
-def default_smp_path(task: RLTask) -> Path:
-    """Where ``pe-game train smp`` writes the pursuer SMP of the task's map and resolution."""
-    return Path("runs") / "smp" / task.game.map.name / f"res{task.res}" / "pursuer.safetensors"
 
 
 def pursuer_fields(task: RLTask) -> dict:
@@ -414,7 +410,7 @@ def train(
     cfg = resolved(cfg, task)
     smp_meta = None
     if cfg.needs_smp and smp_net is None:
-        smp_net, smp_meta = load_smp(cfg.smp or default_smp_path(task), task)
+        smp_net, smp_meta = load_smp(cfg.smp or smp_checkpoint(task.game.map.name, task.res, "pursuer"), task)
     master = NetPolicy(smp_net, "pursuer", "SMP-pursuer", masked=False) if cfg.algo == "mrmp" else None
     train_states = task.training_states(cfg.states)
     test_states = selection_states(cfg, task)
@@ -497,7 +493,7 @@ def bench(args) -> dict:
     for name in ["env1"] if quick else ["env1", "env3"]:
         task = load_task(name)
         episodes = 120 if quick else task.hyperparameters.episodes
-        smp_path = default_smp_path(task)
+        smp_path = smp_checkpoint(task.game.map.name, task.res, "pursuer")
         if smp_path.exists():
             smp_net, smp_source = load_smp(smp_path, task)[0], str(smp_path)
         else:

@@ -38,7 +38,7 @@ initial networks' digests), ``state.safetensors`` (both networks, both Adam stat
 
 from learners.selfplay.config import SelfPlayConfig, SelfPlayError
 from learners.selfplay.episodes import Decisions, collect, make_env
-from learners.selfplay.folder import CHECKPOINT_KIND, default_smp_path, initial_networks
+from learners.selfplay.folder import CHECKPOINT_KIND, initial_networks
 from learners.selfplay.oracle import Tables, measure, unmasked_exploitability
 from learners.selfplay.training import CURVE_FIELDS, SelfPlayResult, train
 from learners.selfplay.update import AnchorStates, improved_table, selfplay_loss
@@ -53,7 +53,6 @@ __all__ = [
     "SelfPlayResult",
     "Tables",
     "collect",
-    "default_smp_path",
     "improved_table",
     "initial_networks",
     "make_env",

@@ -8,6 +8,7 @@ from pathlib import Path
 from torch import nn
 
 from learners.nets import game_fields, load_checkpoint, save_checkpoint
+from learners.runs import smp_checkpoint
 from learners.selfplay.config import SelfPlayConfig, SelfPlayError
 from pe_game.maps import load_map
 from pe_game.policies.base import AGENTS
@@ -21,11 +22,6 @@ ENCODING_NOTE = {
     "pursuer_observation": "[e'_y, e'_x, p_y, p_x] float32 unit coordinates (evader already moved)",
     "greedy": "argmax of the logits over the legal moves (lowest index on ties)",
 }
-
-
-def default_smp_path(map_name: str, res: int, agent: str) -> Path:
-    """Where ``pe-game train smp`` writes an SMP: ``runs/smp/MAP/resR/AGENT.safetensors``."""
-    return Path("runs") / "smp" / map_name / f"res{res}" / f"{agent}.safetensors"
 
 
 def player_file(path: Path, agent: str) -> Path:
@@ -52,7 +48,7 @@ def initial_networks(cfg: SelfPlayConfig) -> dict[str, tuple[nn.Module, str, dic
     out = {}
     for agent in AGENTS:
         given = getattr(cfg, f"{agent}_init")
-        path = Path(given) if given else default_smp_path(load_map(cfg.map).name, cfg.res, agent)
+        path = Path(given) if given else smp_checkpoint(load_map(cfg.map).name, cfg.res, agent)
         net, meta = load_player(path, cfg, agent)
         out[agent] = (net, str(player_file(path, agent)), meta)
     return out

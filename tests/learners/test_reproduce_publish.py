@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from learners.reproduce.publish import PUBLISH_ROOT, publish_message, publish_smps
-from learners.selfplay.folder import default_smp_path
+from learners.runs import smp_checkpoint
 
 
 def _results(tmp_path, tag: bytes) -> dict:
@@ -22,7 +22,7 @@ def _results(tmp_path, tag: bytes) -> dict:
 def test_publish_copies_the_thesis_smps_and_replaces_only_its_own_copies(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     published, skipped = publish_smps(_results(tmp_path, b"one "), tmp_path / "run")
-    ev, pu = default_smp_path("env1", 1, "evader"), default_smp_path("env1", 1, "pursuer")
+    ev, pu = smp_checkpoint("env1", 1, "evader"), smp_checkpoint("env1", 1, "pursuer")
     assert (published, skipped) == ([PUBLISH_ROOT / "env1/res1/evader.safetensors", ev.with_name("pursuer.safetensors")], [])
     assert published == [ev, pu]  # where train selfplay / rl / the scenarios look
     assert ev.read_bytes() == b"one smp/env1/res1/evader" and pu.read_bytes() == b"one smp/env1/res1/pursuer"
