@@ -37,6 +37,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
+from learners.nets import non_finite_tensor
 from pe_game.atomic import atomic_file, write_bytes_atomic, write_json_atomic
 
 FORMAT = "pe-game-run"
@@ -280,8 +281,9 @@ def load_module(module: torch.nn.Module, prefix: str, tensors: Mapping[str, torc
         if a.shape != b.shape or a.dtype != b.dtype:
             raise bad_state(source, f"tensor {prefix}/{name} has shape {list(a.shape)} {a.dtype}, "
                                     f"the network's is {list(b.shape)} {b.dtype}")
-        if a.is_floating_point() and not bool(torch.isfinite(a).all()):
-            raise bad_state(source, f"tensor {prefix}/{name} holds NaN or infinite values")
+    bad = non_finite_tensor(given)
+    if bad is not None:
+        raise bad_state(source, f"tensor {prefix}/{bad} holds NaN or infinite values")
     module.load_state_dict(given)
 
 
