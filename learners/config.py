@@ -237,11 +237,6 @@ def config_to_dict(cfg: Any) -> dict:
     return plain(cfg)
 
 
-def config_from_dict(cls: type, data: Mapping, source: str = "configuration") -> Any:
-    """Inverse of :func:`config_to_dict`; unknown keys and wrong types raise :class:`ConfigError`."""
-    return with_settings(cls(), data, source)
-
-
 # -- presets ----------------------------------------------------------------------------------------
 
 

@@ -29,7 +29,6 @@ import numpy as np
 from pe_game.grid import EVADER_DELTAS, PURSUER_DELTAS, Grid
 from pe_game.maps import GameMap
 from pe_game.solver import INF, Solution, solve
-from pe_game.spec import GameSpec
 from pe_game.visibility import ContinuousVisibility, check_rule
 
 #: Distance (unit coordinates) under which a point counts as sitting on a subcell centre.
@@ -61,11 +60,6 @@ class Game:
         self.continuous = ContinuousVisibility(self.map, rule)
         self.bounds = np.array([self.map.height, self.map.width], dtype=np.float64)
         self._blocked_cells = self.map.blocked_cells()
-
-    @property
-    def spec(self) -> GameSpec:
-        """The identity of this game (map, res, rule, pursuer_stay)."""
-        return GameSpec(self.map, self.res, self.rule, self.pursuer_stay)
 
     @cached_property
     def solution(self) -> Solution:

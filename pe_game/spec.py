@@ -7,12 +7,9 @@ is the same game.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import dataclass
 
-from pe_game.maps import GameMap, load_map
-from pe_game.visibility import check_rule
+from pe_game.maps import GameMap
 
 
 @dataclass(frozen=True)
@@ -26,15 +23,6 @@ class GameSpec:
     rule: str = "thesis"
     pursuer_stay: bool = True
 
-    @classmethod
-    def of(
-        cls, game_map: GameMap | str, res: int = 1, rule: str = "thesis", pursuer_stay: bool = True
-    ) -> GameSpec:
-        """A checked spec from a map (object, built-in name or file path) and the three options."""
-        if isinstance(res, bool) or not isinstance(res, int) or res < 1:
-            raise ValueError(f"res {res!r}: must be an integer >= 1")
-        return cls(load_map(game_map), res, check_rule(rule), bool(pursuer_stay))
-
     def identity(self) -> dict:
         """JSON-able fields that two artefacts of the same game share."""
         return {
@@ -44,8 +32,3 @@ class GameSpec:
             "rule": self.rule,
             "pursuer_stay": bool(self.pursuer_stay),
         }
-
-    def digest(self) -> str:
-        """SHA-256 of the identity without the map's name."""
-        fields = {k: v for k, v in self.identity().items() if k != "map"}
-        return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()

@@ -140,11 +140,9 @@ def test_game_spec_identity_names_the_map_by_its_geometry():
     from pe_game.spec import GameSpec
 
     game = Game("env1", 2, "interior", False)
-    spec = game.spec
+    spec = GameSpec(game.map, game.res, game.rule, game.pursuer_stay)
     assert spec.identity() == {"map": "env1", "map_digest": game.map.digest(), "res": 2,
                                "rule": "interior", "pursuer_stay": False}
-    renamed = GameSpec(replace(game.map, name="copy"), 2, "interior", False)
-    assert renamed.digest() == spec.digest() and renamed.identity()["map"] == "copy"
-    assert GameSpec.of("env1", 2, "interior").digest() != spec.digest()  # the stay move differs
-    with pytest.raises(ValueError, match="res 0"):
-        GameSpec.of("env1", 0)
+    renamed = GameSpec(replace(game.map, name="copy"), 2, "interior", False).identity()
+    assert renamed == spec.identity() | {"map": "copy"}  # a renamed copy of the map: the same game
+    assert GameSpec(game.map, 2, "interior").identity() != spec.identity()  # the stay move differs

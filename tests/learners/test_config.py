@@ -11,10 +11,10 @@ from learners.config import (
     ConfigError,
     add_config_arguments,
     config_from_args,
-    config_from_dict,
     config_to_dict,
     field_docs,
     settable_keys,
+    with_settings,
 )
 
 
@@ -129,6 +129,6 @@ def test_dict_round_trip():
     cfg = Outer("mrmp", 2, None, ("a", "b"), True, Inner(1.0, 5), {"hidden": 8})
     d = config_to_dict(cfg)
     assert d["variants"] == ["a", "b"] and d["inner"] == {"alpha": 1.0, "episodes": 5}
-    assert config_from_dict(Outer, d) == cfg
+    assert with_settings(Outer(), d) == cfg  # nested tables read back as nested configurations
     with pytest.raises(ConfigError, match="no setting 'inner.gamma'"):
-        config_from_dict(Outer, d | {"inner": {"gamma": 0.9}})
+        with_settings(Outer(), d | {"inner": {"gamma": 0.9}})
