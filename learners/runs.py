@@ -160,27 +160,11 @@ class RunFolder:
 
     def save_state(self, tensors: Mapping[str, torch.Tensor], state: Mapping) -> Path:
         """Write the training state (tensors + a JSON-able ``state``) atomically."""
-        flat = {k: v.detach().cpu().contiguous() for k, v in tensors.items()}
-        blob = st_save(flat, metadata={_STATE_KEY: json.dumps(state)})
-        return write_bytes_atomic(self.file(STATE_FILE), blob)
+        return write_state_file(self.file(STATE_FILE), tensors, state)
 
     def load_state(self) -> tuple[dict[str, torch.Tensor], dict]:
         """The saved ``(tensors, state)``; a missing or corrupt file is one :class:`RunDirError`."""
-        path = self.file(STATE_FILE)
-        try:
-            blob = path.read_bytes()
-            tensors = st_load(blob)
-            size = int.from_bytes(blob[:8], "little")
-            header = json.loads(blob[8 : 8 + size])
-            state = json.loads(header["__metadata__"][_STATE_KEY])
-        except FileNotFoundError:
-            raise RunDirError(f"{path}: no saved training state; pass --overwrite to start again") from None
-        except (OSError, SafetensorError, ValueError, KeyError, TypeError) as exc:
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise RunDirError(f"{path}: unreadable training state ({first}); pass --overwrite to start again") from None
-        if not isinstance(state, dict):
-            raise RunDirError(f"{path}: training state is not a JSON object; pass --overwrite to start again")
-        return tensors, state
+        return read_state_file(self.file(STATE_FILE))
 
     # -- curve ---------------------------------------------------------------------------------
 
@@ -206,6 +190,31 @@ class RunFolder:
         lines = {label: [r[f] for r in rows] for label, f in series.items()}
         png = curve_plot(self.file("curve.png"), xs, lines, x, ylabel, title, dict(styles or {}))
         return csv_path, png
+
+
+def write_state_file(path: Path, tensors: Mapping[str, torch.Tensor], state: Mapping) -> Path:
+    """A training state as one safetensors file (the JSON ``state`` in its header), written atomically."""
+    flat = {k: v.detach().cpu().contiguous() for k, v in tensors.items()}
+    blob = st_save(flat, metadata={_STATE_KEY: json.dumps(state)})
+    return write_bytes_atomic(path, blob)
+
+
+def read_state_file(path: Path) -> tuple[dict[str, torch.Tensor], dict]:
+    """Inverse of :func:`write_state_file`; a missing or corrupt file is one :class:`RunDirError`."""
+    try:
+        blob = path.read_bytes()
+        tensors = st_load(blob)
+        size = int.from_bytes(blob[:8], "little")
+        header = json.loads(blob[8 : 8 + size])
+        state = json.loads(header["__metadata__"][_STATE_KEY])
+    except FileNotFoundError:
+        raise RunDirError(f"{path}: no saved training state; pass --overwrite to start again") from None
+    except (OSError, SafetensorError, ValueError, KeyError, TypeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise RunDirError(f"{path}: unreadable training state ({first}); pass --overwrite to start again") from None
+    if not isinstance(state, dict):
+        raise RunDirError(f"{path}: training state is not a JSON object; pass --overwrite to start again")
+    return tensors, state
 
 
 def write_csv(path: Path, rows: Sequence[Mapping], fields: Sequence[str]) -> None:

@@ -28,6 +28,7 @@ epoch budget (the deployment SMPs use it).
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import math
 import time
@@ -41,7 +42,22 @@ from torch import nn
 
 from learners.datasets import Dataset
 from learners.nets import ThesisMLP, count_parameters, save_checkpoint
-from learners.runs import StopFlag, smp_checkpoint, write_csv
+from learners.runs import (
+    RunDirError,
+    StopFlag,
+    bad_state,
+    identity_diff,
+    load_module,
+    load_optimizer,
+    module_tensors,
+    optimizer_state,
+    read_state_file,
+    smp_checkpoint,
+    state_rows,
+    state_value,
+    write_csv,
+    write_state_file,
+)
 from pe_game.atomic import write_text_atomic
 
 #: Optimizers offered (thesis Table 4.5 / C.1 used all three), by name.
@@ -287,21 +303,87 @@ def _show(bar, row: dict, fit: str) -> None:
     bar.update(1)
 
 
-def train_smp(
-    ds: Dataset,
-    cfg: TrainConfig | None = None,
-    progress: bool = False,
-    on_epoch: Callable[[dict], None] | None = None,
-) -> TrainResult:
-    """Train one SMP network on a data set (see the module docstring for the rules).
+@dataclass
+class _Loop:
+    """What changes from epoch to epoch: everything a resumed run needs to continue exactly."""
 
-    ``on_epoch(row)`` is called with each epoch's history row. A first Ctrl-C stops training after
-    the current epoch and returns the best weights so far (``stop_reason = "interrupted"``); a
-    second one aborts.
-    Raises :class:`TrainError` on invalid options. Uses torch's current thread setting.
+    model: ThesisMLP
+    opt: torch.optim.Optimizer
+    schedule: torch.optim.lr_scheduler.LRScheduler | None
+    gen: torch.Generator
+    history: list[dict] = field(default_factory=list)
+    best: _Best = field(default_factory=_Best)
+    elapsed: float = 0.0
+
+    def snapshot(self, identity: Mapping) -> tuple[dict[str, torch.Tensor], dict]:
+        tensors = module_tensors("model", self.model) | {"rng": self.gen.get_state()}
+        opt_tensors, groups = optimizer_state("opt", self.opt)
+        tensors |= opt_tensors
+        if self.best.state is not None:
+            tensors |= {f"best/{k}": v for k, v in self.best.state.items()}
+        state = {
+            "identity": dict(identity), "optimizer": groups, "history": self.history, "elapsed": self.elapsed,
+            "schedule": None if self.schedule is None else self.schedule.state_dict(),
+            "best": {"key": list(self.best.key or ()), "epoch": self.best.epoch, "since": self.best.since},
+        }
+        return tensors, state
+
+    def restore(self, path: Path, tensors: Mapping[str, torch.Tensor], state: Mapping, identity: Mapping, cfg) -> None:
+        diffs = identity_diff(dict(identity), state_value(path, state, "identity", dict))
+        if diffs:
+            raise RunDirError(f"{path}: the saved run differs (in: {'; '.join(diffs[:4])}); "
+                              "resume with its settings, or pass --overwrite to start again")
+        load_module(self.model, "model", tensors, path)
+        load_optimizer(self.opt, "opt", tensors, state_value(path, state, "optimizer", dict), path)
+        if "rng" not in tensors:
+            raise bad_state(path, "tensor 'rng' is missing")
+        try:
+            self.gen.set_state(tensors["rng"])
+            if self.schedule is not None:
+                self.schedule.load_state_dict(state_value(path, state, "schedule", dict))
+        except (RuntimeError, TypeError, ValueError, KeyError) as exc:
+            raise bad_state(path, f"random or schedule state unusable ({str(exc)[:80]})") from None
+        self.history = state_rows(path, state, "history", HISTORY_FIELDS)
+        if len(self.history) >= cfg.epochs:
+            raise bad_state(path, f"field 'history' holds {len(self.history)} epochs, the budget is {cfg.epochs}")
+        self.elapsed = state_value(path, state, "elapsed", float, low=0)
+        best = state_value(path, state, "best", dict)
+        self.best.epoch = state_value(path, best, "epoch", int, 0, len(self.history), within="best.")
+        self.best.since = state_value(path, best, "since", int, 0, len(self.history), within="best.")
+        key = state_value(path, best, "key", list, within="best.")
+        if self.best.epoch:
+            if len(key) != 2 or not all(isinstance(k, float | int) and math.isfinite(k) for k in key):
+                raise bad_state(path, "field 'best.key' is not two finite numbers")
+            shadow = copy.deepcopy(self.model)
+            load_module(shadow, "best", tensors, path)
+            self.best.key, self.best.state = tuple(key), copy.deepcopy(shadow.state_dict())
+
+
+@dataclass(frozen=True)
+class Saving:
+    """Where and how often :func:`train_smp` saves its state so that a killed run can resume.
+
+    The state is written atomically every ``every_s`` seconds (after the epoch that passes it)
+    and on Ctrl-C; with ``resume`` the run continues from ``path`` exactly (same weights, same
+    history, same shuffles as an uninterrupted run). Removing the file once the outputs are
+    written is the caller's task.
     """
-    cfg = (cfg or TrainConfig()).validated()
-    data = split_dataset(ds, cfg)
+
+    path: Path
+    resume: bool = False
+    every_s: float = 30.0
+
+
+def data_identity(ds: Dataset, cfg: TrainConfig) -> dict:
+    """What a saved SMP state belongs to: the options and the digest of the data set's rows."""
+    h = hashlib.sha256()
+    for array in (ds.features, ds.labels):
+        h.update(np.ascontiguousarray(array).tobytes())
+    return {"agent": ds.agent, "config": cfg.to_dict(), "data_sha256": h.hexdigest()}
+
+
+def _start(ds: Dataset, cfg: TrainConfig, data: TrainSplit, saving: Saving | None) -> _Loop:
+    """A fresh loop (seeded network, optimiser, schedule, shuffle generator), or the saved one."""
     with torch.random.fork_rng():
         torch.manual_seed(cfg.seed)
         model = build_network(ds)
@@ -310,40 +392,66 @@ def train_smp(
     schedule = None
     if cfg.lr_schedule == "cosine":
         schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs * steps_per_epoch)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    patience = auto_patience(steps_per_epoch) if cfg.patience == "auto" else cfg.patience
+    loop = _Loop(model, opt, schedule, torch.Generator().manual_seed(cfg.seed))
+    if saving is not None and saving.resume:
+        tensors, state = read_state_file(saving.path)
+        loop.restore(saving.path, tensors, state, data_identity(ds, cfg), cfg)
+    return loop
 
-    history: list[dict] = []
-    best = _Best()
+
+def train_smp(
+    ds: Dataset,
+    cfg: TrainConfig | None = None,
+    progress: bool = False,
+    on_epoch: Callable[[dict], None] | None = None,
+    saving: Saving | None = None,
+) -> TrainResult:
+    """Train one SMP network on a data set (see the module docstring for the rules).
+
+    ``on_epoch(row)`` is called with each epoch's history row. A first Ctrl-C stops training after
+    the current epoch and returns the best weights so far (``stop_reason = "interrupted"``); a
+    second one aborts. With ``saving`` the state is saved as :class:`Saving` says.
+    Raises :class:`TrainError` on invalid options, :class:`~learners.runs.RunDirError` on a saved
+    state that does not fit. Uses torch's current thread setting.
+    """
+    cfg = (cfg or TrainConfig()).validated()
+    data = split_dataset(ds, cfg)
+    loop = _start(ds, cfg, data, saving)
+    identity = data_identity(ds, cfg)
+    patience = auto_patience(math.ceil(len(data.train) / cfg.batch_size)) if cfg.patience == "auto" else cfg.patience
     reason = "epochs"
     bar = _progress(progress, cfg.epochs, f"{ds.meta['map']} res{ds.meta['res']} {ds.agent}")
-    t0 = time.perf_counter()
+    bar.update(len(loop.history))
+    t0, last_save = time.perf_counter() - loop.elapsed, time.perf_counter()
     with StopFlag("epoch") as interrupt:
-        for epoch in range(1, cfg.epochs + 1):
+        for epoch in range(len(loop.history) + 1, cfg.epochs + 1):
             row = {"epoch": epoch} | train_epoch(
-                model, opt, schedule, data.x_train, data.y_train, cfg.batch_size, gen
+                loop.model, loop.opt, loop.schedule, data.x_train, data.y_train, cfg.batch_size, loop.gen
             )
             if not math.isfinite(row["train_loss"]):
-                reason = diverged(epoch, best)
+                reason = diverged(epoch, loop.best)
                 break
-            key = score_epoch(model, data, cfg, row)
-            row["seconds"] = time.perf_counter() - t0
-            history.append(row)
-            best.update(key, epoch, model)
+            key = score_epoch(loop.model, data, cfg, row)
+            row["seconds"] = loop.elapsed = time.perf_counter() - t0
+            loop.history.append(row)
+            loop.best.update(key, epoch, loop.model)
             _show(bar, row, cfg.fit)
             if on_epoch is not None:
                 on_epoch(row)
-            stop = "interrupted" if interrupt.stop else stop_reason(cfg, best, key, patience, row)
+            stop = "interrupted" if interrupt.stop else stop_reason(cfg, loop.best, key, patience, row)
+            if saving is not None and (stop == "interrupted" or time.perf_counter() - last_save >= saving.every_s):
+                write_state_file(saving.path, *loop.snapshot(identity))
+                last_save = time.perf_counter()
             if stop is not None:
                 reason = stop
                 break
     bar.close()
-    seconds = time.perf_counter() - t0
 
-    model.load_state_dict(best.state)
+    model = loop.model
+    model.load_state_dict(loop.best.state)
     model.eval()
-    run = {"patience": patience, "best_epoch": best.epoch, "stop_reason": reason, "seconds": seconds}
-    return TrainResult(model, history, summarize(ds, cfg, data, model, history, run), cfg)
+    run = {"patience": patience, "best_epoch": loop.best.epoch, "stop_reason": reason, "seconds": loop.elapsed}
+    return TrainResult(model, loop.history, summarize(ds, cfg, data, model, loop.history, run), cfg)
 
 
 def summarize(ds: Dataset, cfg: TrainConfig, data: TrainSplit, model: nn.Module, history: list[dict], run: dict) -> dict:

@@ -6,7 +6,9 @@ the fields of :class:`learners.smp.TrainConfig`: ``--epochs``, ``--fit`` and ``-
 every other one through ``--set KEY=VALUE``, and named sets of them through ``--preset``
 (``learners/presets/smp.toml``). Writes, under ``OUT/{map}/res{r}/`` (default ``OUT =
 runs/smp``, where the built-in scenarios look), ``{agent}.safetensors`` and the per-epoch metrics
-``{agent}.{fit}.csv`` / ``.png`` (thesis Figs. 4.6, 4.7) / ``.json`` (summary).
+``{agent}.{fit}.csv`` / ``.png`` (thesis Figs. 4.6, 4.7) / ``.json`` (summary). While a run
+trains, ``{agent}.{fit}.state.safetensors`` holds its state (every 30 s and on Ctrl-C);
+``--resume`` continues a killed or interrupted run exactly, and the file goes once the run ends.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from learners.runs import SMP_ROOT
+from learners.runs import SMP_ROOT, smp_checkpoint
 from pe_game.cli.base import add_game_arguments
 
 DEFAULT_OUT = SMP_ROOT
@@ -68,6 +70,15 @@ def add_arguments(parser) -> None:
         action="store_true",
         help="print the summaries as one JSON object (no progress bar; the bar shows on a terminal)",
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted run from its saved state (AGENT.FIT.state.safetensors, written "
+        "every 30 s and on Ctrl-C) with the same settings; it ends as the uninterrupted run would",
+    )
+    parser.add_argument(
+        "--overwrite", action="store_true", help="start again, discarding an interrupted run's saved state"
+    )
     add_config_arguments(parser, TrainConfig, flags=FLAGS, presets=PRESETS)
 
 
@@ -117,13 +128,32 @@ def _check_options(args) -> tuple[str, ...]:
     return agents
 
 
+def state_path(out: Path, map_name: str, res: int, agent: str, fit: str) -> Path:
+    """Where an unfinished run of one agent keeps its training state."""
+    return smp_checkpoint(map_name, res, agent, out).with_name(f"{agent}.{fit}.state.safetensors")
+
+
+def check_states(paths: list[Path], resume: bool, overwrite: bool) -> None:
+    """``--resume`` needs every saved state; without it, a saved state needs ``--overwrite``."""
+    if resume and overwrite:
+        raise CLIError("--resume and --overwrite exclude each other")
+    for path in paths:
+        if resume and not path.exists():
+            raise CLIError(f"{path}: nothing to resume (no interrupted run); run without --resume")
+        if not resume and not overwrite and path.exists():
+            raise CLIError(
+                f"{path}: an interrupted run left its state here; pass --resume to continue it "
+                "or --overwrite to start again"
+            )
+
+
 def run(args) -> int:
     import torch
 
     from learners.config import config_from_args
     from learners.datasets import load_dataset, training_dataset
     from learners.nets import game_fields
-    from learners.smp import TrainConfig, train_smp, write_outputs
+    from learners.smp import Saving, TrainConfig, train_smp, write_outputs
     from pe_game.grid import Grid
     from pe_game.solver import solve
 
@@ -140,16 +170,25 @@ def run(args) -> int:
         sol = solve(grid, rule=args.rule, pursuer_stay=args.pursuer_stay, progress=progress)
         datasets = [training_dataset(sol, agent, args.offset_games) for agent in agents]
     check_writable(args.out / grid.map.name / f"res{grid.res}", "--out")
+    states = [state_path(args.out, grid.map.name, grid.res, ds.agent, cfg.fit) for ds in datasets]
+    check_states(states, args.resume, args.overwrite)
     summaries = []
-    for ds in datasets:
-        result = train_smp(ds, cfg, progress=progress)
+    for ds, state in zip(datasets, states, strict=True):
+        result = train_smp(ds, cfg, progress=progress, saving=Saving(state, resume=args.resume))
         paths = write_outputs(result, args.out)
         summaries.append(result.summary | {"files": {k: str(v) for k, v in paths.items()}})
+        interrupted = result.summary["stop_reason"] == "interrupted"
+        if not interrupted:
+            state.unlink(missing_ok=True)
         if not args.json:
             print(format_summary(result.summary))
             print(
                 f"  wrote {paths['checkpoint']}, {paths['csv'].name}, {paths['png'].name}, {paths['summary'].name}"
             )
+            if interrupted:
+                print(f"  interrupted: the state is in {state.name}; continue with --resume")
+        if interrupted:
+            break
     if args.json:
         print(json.dumps({"runs": summaries}, default=float))
     return 0
