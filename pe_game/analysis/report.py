@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pe_game.atomic import write_json_atomic, write_text_atomic
+from pe_game.atomic import atomic_folder, write_json_atomic, write_text_atomic
 
 
 def environment_info(deterministic: bool = False) -> dict:
@@ -76,18 +76,18 @@ def scenario_summary(result) -> dict:
 
 
 def write_scenario_report(result, out_dir: str | Path, plots: bool = True) -> dict:
-    """``report.json``, ``report.md`` and (with ``plots``) PNG plots of one scenario into ``out_dir``."""
-    out_dir = Path(out_dir)
+    """``report.json``, ``report.md`` and (with ``plots``) PNG plots of one scenario: the folder
+    ``out_dir`` is written whole and then renamed into place (:func:`pe_game.atomic.atomic_folder`)."""
     summary = scenario_summary(result)
-    if plots:
-        _scenario_plots(result, summary, out_dir)
-    if result.trajectory is not None:
-        from pe_game.cache import atomic_savez
+    with atomic_folder(out_dir) as stage:
+        if plots:
+            _scenario_plots(result, summary, stage)
+        if result.trajectory is not None:
+            from pe_game.cache import atomic_savez
 
-        out_dir.mkdir(parents=True, exist_ok=True)
-        atomic_savez(out_dir / "trajectories.npz", trajectory=result.trajectory, initial=result.initial)
-    write_json_atomic(out_dir / "report.json", summary)
-    write_text_atomic(out_dir / "report.md", scenario_markdown(summary, result.seconds))
+            atomic_savez(stage / "trajectories.npz", trajectory=result.trajectory, initial=result.initial)
+        write_json_atomic(stage / "report.json", summary)
+        write_text_atomic(stage / "report.md", scenario_markdown(summary, result.seconds))
     return summary
 
 

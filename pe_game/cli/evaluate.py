@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from contextlib import nullcontext
 from pathlib import Path
 
 from pe_game.cli.base import add_allow_python_argument, add_parser
@@ -31,10 +32,14 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from pe_game.analysis.evaluate import run_scenario
-    from pe_game.analysis.report import comparison_markdown, write_scenario_report
+    from pe_game.analysis.report import comparison_markdown
     from pe_game.analysis.scenario import load_scenario, parse_overrides
-    from pe_game.atomic import write_json_atomic, write_text_atomic
+    from pe_game.atomic import (
+        atomic_folder,
+        check_replaceable,
+        write_json_atomic,
+        write_text_atomic,
+    )
 
     overrides = parse_overrides(args.overrides)
     if args.exact_truth:
@@ -45,33 +50,42 @@ def run(args) -> int:
         raise ValueError(f"scenario names repeat ({names}); give each scenario file a distinct 'name'")
     several = len(scenarios) > 1
     root = Path(args.out) if args.out else Path("runs/evaluate") / ("comparison" if several else scenarios[0].name)
-    summaries = []
-    for scn in scenarios:
-        result = run_scenario(scn, progress=not args.json)
-        out_dir = root / scn.name if several else root
-        summary = write_scenario_report(result, out_dir, plots=args.plots)
-        summaries.append(summary)
-        if not args.json:
-            c = summary["confusion"]
-            line = (f"{scn.name}: {summary['evader']} vs {summary['pursuer']}, {summary['games']} games: "
-                    f"X={c['X']} Y={c['Y']} Z={c['Z']} W={c['W']}, mean escape {summary['mean_escape']:.2f} "
-                    f"(DMPs {summary['mean_escape_dmp']:.2f}) in {result.seconds:.2f} s -> {out_dir}/report.md")
-            if "thesis" in summary:
-                t = summary["thesis"]["confusion"]
-                line += f"\n    thesis: X={t['X']} Y={t['Y']} Z={t['Z']} W={t['W']}"
-            if "exact_truth" in summary:
-                e = summary["exact_truth"]["confusion"]
-                line += f"\n    against the exact value of each start: X={e['X']} Y={e['Y']} Z={e['Z']} W={e['W']}"
-            print(line)
-    if several:
-        write_text_atomic(root / "comparison.md", comparison_markdown(summaries))
-        write_json_atomic(root / "comparison.json", [_brief(s) for s in summaries])
-        if not args.json:
-            print(f"comparison of {len(summaries)} scenarios -> {root}/comparison.md")
+    check_replaceable(root)  # before the games are played
+    with atomic_folder(root) if several else nullcontext(root) as stage:
+        summaries = [_evaluate(scn, stage / scn.name if several else stage, root / scn.name if several else root, args)
+                     for scn in scenarios]
+        if several:
+            write_text_atomic(stage / "comparison.md", comparison_markdown(summaries))
+            write_json_atomic(stage / "comparison.json", [_brief(s) for s in summaries])
+    if several and not args.json:
+        print(f"comparison of {len(summaries)} scenarios -> {root}/comparison.md")
     if args.json:
         briefs = [_brief(s) for s in summaries]
         print(json.dumps(briefs if several else briefs[0]))
     return 0
+
+
+def _evaluate(scn, out_dir: Path, shown_dir: Path, args) -> dict:
+    """Play one scenario, write its report folder ``out_dir`` (``shown_dir`` once in place),
+    print its line; its summary."""
+    from pe_game.analysis.evaluate import run_scenario
+    from pe_game.analysis.report import write_scenario_report
+
+    result = run_scenario(scn, progress=not args.json)
+    summary = write_scenario_report(result, out_dir, plots=args.plots)
+    if not args.json:
+        c = summary["confusion"]
+        line = (f"{scn.name}: {summary['evader']} vs {summary['pursuer']}, {summary['games']} games: "
+                f"X={c['X']} Y={c['Y']} Z={c['Z']} W={c['W']}, mean escape {summary['mean_escape']:.2f} "
+                f"(DMPs {summary['mean_escape_dmp']:.2f}) in {result.seconds:.2f} s -> {shown_dir}/report.md")
+        if "thesis" in summary:
+            t = summary["thesis"]["confusion"]
+            line += f"\n    thesis: X={t['X']} Y={t['Y']} Z={t['Z']} W={t['W']}"
+        if "exact_truth" in summary:
+            e = summary["exact_truth"]["confusion"]
+            line += f"\n    against the exact value of each start: X={e['X']} Y={e['Y']} Z={e['Z']} W={e['W']}"
+        print(line)
+    return summary
 
 
 def _brief(s: dict) -> dict:

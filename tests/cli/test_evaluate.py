@@ -31,3 +31,17 @@ def test_evaluate_several_side_by_side(tmp_path, capsys):
 def test_evaluate_missing_file(capsys):
     assert main(["evaluate", "nowhere.toml"]) == 2
     assert "scenario file not found" in capsys.readouterr().err
+
+
+def test_evaluate_replaces_its_own_report_but_never_a_folder_of_other_files(tmp_path, capsys):
+    path = str(scenarios_dir() / "env1/res1/dmp.toml")
+    out = tmp_path / "report"
+    assert main(["evaluate", path, "--out", str(out), "--no-plots"]) == 0
+    assert main(["evaluate", path, "--out", str(out), "--no-plots", "--set", "games=5"]) == 0
+    assert json.loads((out / "report.json").read_text())["games"] == 5
+    capsys.readouterr()
+    (tmp_path / "mine.txt").write_text("a user's file")
+    assert main(["evaluate", path, "--out", str(tmp_path), "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert "holds files pe-game did not write (mine.txt, report)" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt", "report"]
