@@ -39,6 +39,7 @@ from safetensors.torch import save as st_save
 
 from learners.nets import non_finite_tensor
 from pe_game.atomic import atomic_file, write_bytes_atomic, write_json_atomic
+from pe_game.resources import RUNS_ROOT
 
 FORMAT = "pe-game-run"
 #: Bump when the layout of a run folder or of its state changes.
@@ -52,7 +53,7 @@ OLD_STATE_FILES = ("resume.pt", "latest.json")
 #: Where ``pe-game train smp`` writes its networks, relative to the working folder; the built-in
 #: SMP scenarios, ``train rl --algo irmp|mrmp``, ``train selfplay`` and ``reproduce`` (which
 #: publishes its SMPs there) use the same place.
-SMP_ROOT = Path("runs") / "smp"
+SMP_ROOT = RUNS_ROOT / "smp"
 
 
 def smp_checkpoint(map_name: str, res: int, agent: str, root: str | Path = SMP_ROOT) -> Path:

@@ -29,6 +29,12 @@ def builtin_maps_dir() -> Path:
     return scenarios_dir() / "maps"
 
 
+#: Where every command writes its runs, relative to the folder it is run from; a spec path
+#: ``{runs}/...`` (e.g. the built-in SMP scenarios' checkpoints) starts there.
+RUNS_ROOT = Path("runs")
+RUNS_PLACEHOLDER = "{runs}"
+
+
 def cache_dir() -> Path:
     """Where solved tables are cached: ``$PE_GAME_CACHE`` or ``~/.cache/pe-game``."""
     env = os.environ.get("PE_GAME_CACHE")

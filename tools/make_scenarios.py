@@ -30,7 +30,7 @@ KINDS = {
 
 def policy_table(agent: str, kind: str, name: str, res: int) -> str:
     if kind == "smp":
-        return f'[{agent}]\nkind = "smp"\ncheckpoint = "../../../runs/smp/{name}/res{res}/{agent}.safetensors"\n'
+        return f'[{agent}]\nkind = "smp"\ncheckpoint = "{{runs}}/smp/{name}/res{res}/{agent}.safetensors"\n'
     return f'[{agent}]\nkind = "{kind}"\n'
 
 

@@ -1,6 +1,7 @@
 """Scenario files: pair an evader policy with a pursuer policy on a map, and say which games.
 
-A scenario is TOML (relative paths resolve against the scenario file's folder)::
+A scenario is TOML (relative paths resolve against the scenario file's folder; a path
+``{runs}/...`` starts at ``runs/`` in the working folder, where the trainers write)::
 
     name = "env1-res1-evader"            # optional, defaults to the file stem
     description = "SMP evader vs DMP pursuer (thesis 4.3, scenario 1)"
@@ -14,7 +15,7 @@ A scenario is TOML (relative paths resolve against the scenario file's folder)::
 
     [evader]                              # a policy spec: kind + parameters
     kind = "smp"
-    checkpoint = "../../../runs/smp/env1/res1/evader.safetensors"
+    checkpoint = "{runs}/smp/env1/res1/evader.safetensors"
 
     [pursuer]
     kind = "dmp"

@@ -27,6 +27,7 @@ import numpy as np
 
 from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS, Grid
 from pe_game.maps import GameMap
+from pe_game.resources import RUNS_PLACEHOLDER, RUNS_ROOT
 
 if TYPE_CHECKING:
     from pe_game.game import Game
@@ -79,6 +80,11 @@ class PolicyContext:
         return solve(self.grid, rule=self.rule, pursuer_stay=self.pursuer_stay, progress=True)
 
     def resolve(self, path: str | Path) -> Path:
-        """A path from a spec, relative to the spec's folder."""
+        """A path from a spec: ``{runs}/...`` starts at the working folder's ``runs/`` (where the
+        trainers write, so a scenario shipped inside an installed package finds them), any other
+        relative path at the spec's folder."""
+        text = str(path)
+        if text == RUNS_PLACEHOLDER or text.startswith(RUNS_PLACEHOLDER + "/"):
+            return RUNS_ROOT / text[len(RUNS_PLACEHOLDER) + 1 :]
         p = Path(path).expanduser()
         return p if p.is_absolute() else (self.base_dir / p)

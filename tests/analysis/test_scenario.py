@@ -158,3 +158,18 @@ def test_a_callable_that_is_no_policy_factory_is_one_line(tmp_path):
         run_scenario(load_scenario(_python_scenario(tmp_path, "os:system"), allow_python=True))
     assert "field 'callable' = 'os:system': calling it as factory(params, ctx) failed" in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_a_runs_path_starts_at_the_working_folder_wherever_the_scenario_lives(tmp_path, monkeypatch):
+    """The built-in SMP scenarios find the trainers' ``runs/`` in the folder a command runs from,
+    also when the scenario files sit inside an installed package."""
+    from pe_game.policies import PolicyError, make_policy
+
+    monkeypatch.chdir(tmp_path)
+    scn = load_scenario(scenarios_dir() / "env1/res1/evader.toml")
+    ctx = scn.context("evader")
+    assert ctx.resolve("{runs}/smp/env1/res1/evader.safetensors") == Path("runs/smp/env1/res1/evader.safetensors")
+    assert ctx.resolve("runs/x.safetensors") == scn.path.parent / "runs/x.safetensors"
+    with pytest.raises(PolicyError, match=r"'\{runs\}/smp/env1/res1/evader.safetensors': runs/smp/env1/res1/evader"
+                                          r".safetensors not found; train it with 'pe-game train smp env1"):
+        make_policy(scn.evader, ctx)
