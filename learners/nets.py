@@ -103,7 +103,7 @@ class ThesisMLP(nn.Module):
         if (ext <= 0).any():
             raise ValueError(f"extent {list(extent)!r}: must be positive")
         self.register_buffer("extent", ext)
-        first = in_features + (2 if inputs == "relative" else 0)
+        first = body_inputs(in_features, inputs)
         layers: list[nn.Module] = []
         for w in widths:
             layers += [nn.Linear(first, w), nn.ReLU()]
@@ -162,6 +162,11 @@ class ThesisMLP(nn.Module):
             "extent": [float(v) for v in self.extent[:2].tolist()],
         }
         return arch
+
+
+def body_inputs(in_features: int, inputs: str) -> int:
+    """Width of the first linear layer's input: the ``relative`` inputs add the evader-pursuer offset."""
+    return in_features + (2 if inputs == "relative" else 0)
 
 
 def build_model(arch: Mapping) -> ThesisMLP:
@@ -399,6 +404,23 @@ def read_metadata(path: str | Path) -> dict:
     return _metadata_from_header(path, _parse_header(path, _read_bytes(path)))
 
 
+def _check_size(path: Path, arch, stored: int) -> None:
+    """The architecture a header describes must have as many parameters as the file stores, so
+    an edited header cannot make the loader allocate a network the weights do not fill."""
+    try:
+        hidden = arch["hidden"]
+        widths = [int(hidden)] * int(arch.get("depth", 4)) if isinstance(hidden, int) else [int(w) for w in hidden]
+        first = body_inputs(int(arch.get("in_features", 4)), arch.get("inputs", "raw"))
+        wanted = mlp_parameters(first, widths, int(arch["n_actions"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: field 'architecture' = {arch!r} is not a network description ({exc})") from None
+    if wanted != stored:
+        raise CheckpointError(
+            f"{path}: field 'architecture' describes {wanted:,} parameters, the file stores {stored:,}; "
+            "the header was edited or belongs to other weights"
+        )
+
+
 def load_checkpoint(path: str | Path, expect: Mapping | None = None) -> tuple[ThesisMLP, dict]:
     """Load a checkpoint as ``(model, metadata)``: the model is a :class:`ThesisMLP` rebuilt
     from ``metadata["architecture"]`` with the saved weights, in eval mode (call ``.train()`` to
@@ -421,6 +443,7 @@ def load_checkpoint(path: str | Path, expect: Mapping | None = None) -> tuple[Th
     bad = non_finite_tensor(tensors)
     if bad is not None:
         raise CheckpointError(f"{path}: tensor {bad!r} holds NaN or infinite values; retrain the network")
+    _check_size(path, meta["architecture"], sum(t.numel() for name, t in tensors.items() if name.startswith("body.")))
     try:
         model = build_model(meta["architecture"])
         model.load_state_dict(tensors, strict=True)

@@ -164,7 +164,7 @@ def test_newer_version_and_wrong_shapes_refused(tmp_path):
     meta = json.loads(header["__metadata__"]["pe_game"])
     for change, message in (
         ({"version": "99"}, "field 'version' = '99'"),
-        ({"architecture": meta["architecture"] | {"hidden": 128}}, "do not fit"),
+        ({"architecture": meta["architecture"] | {"hidden": 128}}, r"describes 50,\d{3} parameters, the file stores 199,\d{3}"),
     ):
         header["__metadata__"]["pe_game"] = json.dumps(meta | change)
         text = json.dumps(header).encode()
@@ -290,3 +290,21 @@ def test_rl_kind_plays_the_pursuer_only_and_refuses_removed_training_options(tmp
     save_checkpoint(tmp_path / "all.safetensors", _net(5), old)
     with pytest.raises(PolicyError, match="removed option actions = 'all'; retrain"):
         make_policy({"kind": "rl", "checkpoint": "all.safetensors"}, _ctx("pursuer", tmp_path))
+
+
+def test_a_header_describing_a_huge_network_is_refused_before_anything_is_built(tmp_path, monkeypatch):
+    import learners.nets as nets
+
+    path = save_checkpoint(tmp_path / "e.safetensors", _net(), _meta())
+    blob = path.read_bytes()
+    (size,) = struct.unpack("<Q", blob[:8])
+    header = json.loads(blob[8 : 8 + size])
+    meta = json.loads(header["__metadata__"]["pe_game"])
+    header["__metadata__"]["pe_game"] = json.dumps(meta | {"architecture": meta["architecture"] | {"hidden": 100_000}})
+    text = json.dumps(header).encode()
+    text += b" " * (-len(text) % 8)
+    edited = tmp_path / "edited.safetensors"
+    edited.write_bytes(struct.pack("<Q", len(text)) + text + blob[8 + size :])
+    monkeypatch.setattr(nets, "build_model", lambda arch: pytest.fail("a network was built"))
+    with pytest.raises(CheckpointError, match=r"describes 30,000,\d{3},\d{3} parameters, the file stores 199,\d{3}"):
+        load_checkpoint(edited)
