@@ -306,5 +306,5 @@ def test_a_header_describing_a_huge_network_is_refused_before_anything_is_built(
     edited = tmp_path / "edited.safetensors"
     edited.write_bytes(struct.pack("<Q", len(text)) + text + blob[8 + size :])
     monkeypatch.setattr(nets, "build_model", lambda arch: pytest.fail("a network was built"))
-    with pytest.raises(CheckpointError, match=r"describes 30,000,\d{3},\d{3} parameters, the file stores 199,\d{3}"):
+    with pytest.raises(CheckpointError, match=r"describes 30,001,\d{3},\d{3} parameters, the file stores 199,\d{3}"):
         load_checkpoint(edited)
