@@ -29,6 +29,7 @@ from pe_game.analysis.exploit import (
 )
 from pe_game.limits import MAX_GAMES
 from pe_game.solver import INF, Solution
+from pe_game.states import default_sd
 
 #: A pursuer "holds" an offset game when it keeps at least this share of its infinite-E states.
 HELD_ENOUGH = 0.99
@@ -166,7 +167,7 @@ class OffsetExploitability:
             "horizon": self.horizon,
             "seed": self.seed,
             "offset_games": len(self.games),
-            "perturbation_sd": 0.25 / sol.grid.res if self.starts is not None else None,
+            "perturbation_sd": default_sd(sol.grid.res) if self.starts is not None else None,
             "held_enough": HELD_ENOUGH,
             "held_enough_share": self.held_enough_share,
             "aggregate": self.aggregate(),
