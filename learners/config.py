@@ -329,9 +329,10 @@ def config_from_args(cls: type, args: argparse.Namespace, base: Any | None = Non
 
 def add_run_arguments(parser: argparse.ArgumentParser, out_help: str) -> None:
     """The options of a trainer that writes a run folder (:class:`learners.runs.RunFolder`):
-    ``--out``, ``--resume``, ``--overwrite``, ``--no-progress``, ``--json``."""
+    ``--out``, ``--resume`` or ``--overwrite`` (not both), ``--no-progress``, ``--json``."""
     parser.add_argument("--out", type=Path, help=out_help)
-    parser.add_argument("--resume", action="store_true", help="continue the run held by --out (same settings)")
-    parser.add_argument("--overwrite", action="store_true", help="replace the run held by --out")
+    either = parser.add_mutually_exclusive_group()
+    either.add_argument("--resume", action="store_true", help="continue the run held by --out (same settings)")
+    either.add_argument("--overwrite", action="store_true", help="replace the run held by --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")

@@ -106,12 +106,18 @@ def load_map(spec: str | Path | GameMap) -> GameMap:
         return spec
     text = str(spec)
     path = Path(text)
-    if path.suffix == ".toml" or path.is_file() or "/" in text or "\\" in text:
-        if not path.exists():
-            raise MapError(f"{text}: map file not found")
-        return read_map_file(path)
-    builtin = builtin_maps_dir() / f"{text}.toml"
-    if builtin.exists():
+    shown = text if len(text) <= 80 else text[:77] + "..."
+    try:
+        is_file = path.is_file()
+        if path.suffix == ".toml" or is_file or "/" in text or "\\" in text:
+            if not path.exists():
+                raise MapError(f"{text}: map file not found")
+            return read_map_file(path)
+        builtin = builtin_maps_dir() / f"{text}.toml"
+        found = builtin.exists()
+    except OSError as exc:  # e.g. a name longer than the file system allows
+        raise MapError(f"map {shown!r}: not a usable map name or path ({exc.strerror or exc})") from None
+    if found:
         return read_map_file(builtin)
     known = ", ".join(builtin_map_names())
     raise MapError(f"unknown map {text!r}: built-in maps are {known}; or give a path to a .toml file")

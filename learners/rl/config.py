@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, fields, replace
 from learners.nets import check_network_size
 from learners.rl.episodes import ALGORITHMS
 from learners.rl.task import (
+    MAX_STATES,
     POSITION_KINDS,
     STATE_KINDS,
     Hyperparameters,
@@ -139,7 +140,11 @@ def validate_config(cfg: RLConfig) -> RLConfig:
         ("ppo_minibatches", cfg.ppo_minibatches >= 1, ">= 1"),
         ("gae_lambda", 0 <= cfg.gae_lambda <= 1, "in [0, 1]"),
         ("clip_epsilon", cfg.clip_epsilon > 0, "> 0"),
-        ("select_states", cfg.select_states >= 0, ">= 0"),
+        ("select_states", 0 <= cfg.select_states <= MAX_STATES, f"between 0 and {MAX_STATES}"),
+        ("train_states", cfg.train_states is None or 1 <= cfg.train_states <= MAX_STATES,
+         f"none or between 1 and {MAX_STATES}"),
+        ("states_seed", cfg.states_seed is None or cfg.states_seed >= 0, "none or >= 0"),
+        ("seed", cfg.seed >= 0, ">= 0"),
         ("hidden", cfg.hidden >= 1, ">= 1"),
         ("depth", cfg.depth >= 1, ">= 1"),
     ]

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from learners.rl.ceiling import loop_ceiling
-from learners.rl.task import RLConfigError, RLTask, evaluation_states, load_task
+from learners.rl.task import MAX_STATES, RLConfigError, RLTask, evaluation_states, load_task
 from pe_game import thesis
 from pe_game.analysis.plots import pyplot, save_figure
 from pe_game.atomic import write_text_atomic
@@ -281,6 +281,8 @@ def run(args: argparse.Namespace) -> int:
     """``pe-game rl-eval``: write the reports, print the tables."""
     task = load_task(args.task)
     if args.states is not None:
+        if not 1 <= args.states <= MAX_STATES:
+            raise RLConfigError(f"--states {args.states}: must be between 1 and {MAX_STATES}")
         task = replace(task, evaluation_count=args.states)
     ckpts: dict[str, tuple[str, str]] = {}
     for item in args.policy:

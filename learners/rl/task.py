@@ -43,7 +43,10 @@ from pathlib import Path
 
 import numpy as np
 
+from pe_game.analysis.scenario import MAX_DISTANCE
 from pe_game.game import Game
+from pe_game.grid import MAX_RESOLUTION
+from pe_game.limits import MAX_GAMES, MAX_HORIZON
 from pe_game.maps import MapError, check_name, load_map, name_from_stem
 from pe_game.policies.base import PolicyError
 from pe_game.policies.builtin import validate_loop
@@ -86,7 +89,7 @@ class Hyperparameters:
             if not math.isfinite(value):
                 raise RLConfigError(f"{source}: field {name!r} = {value!r}: must be a finite number")
         checks = [
-            ("episodes", self.episodes >= 1, "must be >= 1"),
+            ("episodes", 1 <= self.episodes <= MAX_EPISODES, f"must be between 1 and {MAX_EPISODES}"),
             ("batch_size", self.batch_size >= 1, "must be >= 1"),
             ("alpha", self.alpha > 0, "must be > 0"),
             ("gamma", 0 <= self.gamma <= 1, "must be in [0, 1]"),
@@ -190,7 +193,10 @@ class RLTask:
         )
 
 
-def _get(data: dict, key: str, kind, source: str, default=None):
+def _get(data: dict, key: str, kind, source: str, default=None, low=None, high=None, table: str = ""):
+    """``data[key]`` as ``kind`` (int, float or str; a float finite), inside ``[low, high]``; errors
+    name the field ``table.key``."""
+    where = f"{source}: field {table + key!r}"
     if key not in data:
         if default is not None:
             return default
@@ -199,19 +205,65 @@ def _get(data: dict, key: str, kind, source: str, default=None):
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if not isinstance(value, kind) or isinstance(value, bool):
-        raise RLConfigError(f"{source}: field {key!r} = {value!r}: must be {kind.__name__}")
+        raise RLConfigError(f"{where} = {value!r}: must be {kind.__name__}")
+    if kind is float and not math.isfinite(value):
+        raise RLConfigError(f"{where} = {value!r}: must be a finite number")
+    if (low is not None and value < low) or (high is not None and value > high):
+        bound = f"between {low} and {high}" if low is not None and high is not None else f">= {low}"
+        raise RLConfigError(f"{where} = {value!r}: must be {bound}")
     return value
+
+
+#: The fields of a task file, and of its tables.
+TASK_FIELDS = ("name", "map", "res", "cap", "loop", "s0", "test_states", "handpicked_states", "generalized",
+               "evaluation", "hyperparameters")
+TABLE_FIELDS = {"generalized": ("states", "positions", "seed"), "evaluation": ("states", "max_distance", "seed")}
+#: Most training or evaluation states a task (or a run's override) may ask for.
+MAX_STATES = MAX_GAMES
+#: Most training episodes a task (or a run's override) may ask for.
+MAX_EPISODES = 100_000_000
+
+
+def _table(data: dict, key: str, source: str, known) -> dict:
+    """The table ``data[key]`` (empty if absent), with only ``known`` keys."""
+    table = data.get(key, {})
+    if not isinstance(table, dict):
+        raise RLConfigError(f"{source}: field {key!r} = {table!r}: must be a table ([{key}] with keys)")
+    extra = sorted(set(table) - set(known))
+    if extra:
+        raise RLConfigError(f"{source}: field '{key}.{extra[0]}': unknown (known: {', '.join(sorted(known))})")
+    return table
+
+
+def _states(data: dict, key: str, source: str, default) -> np.ndarray:
+    """``data[key]`` as float64 ``(N, 4)`` states (a flat list of 4 numbers for ``s0``)."""
+    value = data.get(key, default)
+    ok = isinstance(value, list) and all(
+        isinstance(v, int | float) and not isinstance(v, bool) for row in value
+        for v in (row if isinstance(row, list) and key != "s0" else [row])
+    )
+    rows = [value] if key == "s0" else value
+    if not ok or not all(isinstance(row, list) and len(row) == 4 for row in rows):
+        shown = repr(value) if len(repr(value)) <= 80 else repr(value)[:77] + "..."
+        raise RLConfigError(f"{source}: field {key!r} = {shown}: must be {'a list' if key == 's0' else 'lists'} "
+                            "[e_y, e_x, p_y, p_x] of numbers")
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 4)
 
 
 def resolve_task_path(spec: str | Path) -> Path:
     """Task file of a name (``env1`` -> ``scenarios/rl/env1.toml``) or a path."""
     p = Path(spec)
-    if p.suffix == ".toml" or p.exists():
-        if not p.exists():
-            raise RLConfigError(f"{spec}: task file not found")
-        return p
-    builtin = scenarios_dir() / "rl" / f"{spec}.toml"
-    if not builtin.exists():
+    try:
+        if p.suffix == ".toml" or p.exists():
+            if not p.exists():
+                raise RLConfigError(f"{spec}: task file not found")
+            return p
+        builtin = scenarios_dir() / "rl" / f"{spec}.toml"
+        found = builtin.exists()
+    except OSError as exc:  # e.g. a name longer than the file system allows
+        shown = str(spec) if len(str(spec)) <= 80 else str(spec)[:77] + "..."
+        raise RLConfigError(f"RL task {shown!r}: not a usable task name or path ({exc.strerror or exc})") from None
+    if not found:
         known = ", ".join(sorted(q.stem for q in (scenarios_dir() / "rl").glob("*.toml")))
         raise RLConfigError(
             f"unknown RL task {str(spec)!r}: built-in tasks are {known}; or give a path to a .toml file"
@@ -231,6 +283,9 @@ def parse_task(
     data: dict, source: str = "<task>", default_name: str = "task", base_dir: Path | None = None
 ) -> RLTask:
     """Validate a task given as a dict (the parsed TOML); see the module docstring."""
+    extra = sorted(set(data) - set(TASK_FIELDS))
+    if extra:
+        raise RLConfigError(f"{source}: field {extra[0]!r}: unknown (known: {', '.join(sorted(TASK_FIELDS))})")
     map_spec = _get(data, "map", str, source)
     if base_dir is not None and map_spec.endswith(".toml") and not Path(map_spec).is_absolute():
         map_spec = str(base_dir / map_spec)
@@ -238,46 +293,35 @@ def parse_task(
         load_map(map_spec)
     except MapError as exc:
         raise RLConfigError(f"{source}: field 'map' = {map_spec!r}: {exc}") from None
-    res = _get(data, "res", int, source, default=1)
-    cap = _get(data, "cap", int, source)
-    if cap < 1:
-        raise RLConfigError(f"{source}: field 'cap' = {cap!r}: must be >= 1")
-    gen = data.get("generalized", {})
-    ev = data.get("evaluation", {})
-    hp_data = dict(data.get("hyperparameters", {}))
-    known = [f.name for f in fields(Hyperparameters)]
-    extra = sorted(set(hp_data) - set(known))
-    if extra:
-        raise RLConfigError(
-            f"{source}: field 'hyperparameters.{extra[0]}': unknown (known: {', '.join(sorted(known))})"
-        )
+    gen = _table(data, "generalized", source, TABLE_FIELDS["generalized"])
+    ev = _table(data, "evaluation", source, TABLE_FIELDS["evaluation"])
+    hp_data = _table(data, "hyperparameters", source, [f.name for f in fields(Hyperparameters)])
     hp = Hyperparameters(
-        **{k: _get(hp_data, k, float if k in _FLOAT_HYPER else int, f"{source}: hyperparameters") for k in known}
+        **{k: _get(hp_data, k, float if k in _FLOAT_HYPER else int, f"{source}: hyperparameters")
+           for k in (f.name for f in fields(Hyperparameters))}
     ).validate(source)
-    positions = _get(gen, "positions", str, source, default="continuous")
+    positions = _get(gen, "positions", str, source, default="continuous", table="generalized.")
     if positions not in POSITION_KINDS:
         raise RLConfigError(
             f"{source}: field 'generalized.positions' = {positions!r}: must be one of {', '.join(POSITION_KINDS)}"
         )
-    loop = data.get("loop")
     task = RLTask(
         name=check_name(data["name"], source) if "name" in data else name_from_stem(default_name),
         source=source,
         map_spec=map_spec,
-        res=res,
-        cap=cap,
-        loop=loop,
-        s0=np.asarray(data.get("s0", []), dtype=np.float64).reshape(-1),
-        test_states=np.asarray(data.get("test_states", []), dtype=np.float64).reshape(-1, 4),
-        handpicked_states=np.asarray(data.get("handpicked_states", []), dtype=np.float64).reshape(
-            -1, 4
-        ),
-        generalized_count=_get(gen, "states", int, source, default=100),
+        res=_get(data, "res", int, source, default=1, low=1, high=MAX_RESOLUTION),
+        cap=_get(data, "cap", int, source, low=1, high=MAX_HORIZON),
+        loop=data.get("loop"),
+        s0=_states(data, "s0", source, []).reshape(-1) if "s0" in data else np.zeros(0),
+        test_states=_states(data, "test_states", source, []),
+        handpicked_states=_states(data, "handpicked_states", source, []),
+        generalized_count=_get(gen, "states", int, source, default=100, low=1, high=MAX_STATES,
+                               table="generalized."),
         generalized_positions=positions,
-        generalized_seed=_get(gen, "seed", int, source, default=0),
-        evaluation_count=_get(ev, "states", int, source, default=100),
-        evaluation_distance=_get(ev, "max_distance", float, source, default=1.0),
-        evaluation_seed=_get(ev, "seed", int, source, default=0),
+        generalized_seed=_get(gen, "seed", int, source, default=0, low=0, table="generalized."),
+        evaluation_count=_get(ev, "states", int, source, default=100, low=1, high=MAX_STATES, table="evaluation."),
+        evaluation_distance=_get(ev, "max_distance", float, source, default=1.0, table="evaluation."),
+        evaluation_seed=_get(ev, "seed", int, source, default=0, low=0, table="evaluation."),
         hyperparameters=hp,
     )
     return validate_task(task)
@@ -303,11 +347,11 @@ def validate_task(task: RLTask) -> RLTask:
         ("generalized.states", task.generalized_count),
         ("evaluation.states", task.evaluation_count),
     ):
-        if value < 1:
-            raise RLConfigError(f"{task.source}: field {key!r} = {value}: must be >= 1")
-    if task.evaluation_distance <= 0:
+        if not 1 <= value <= MAX_STATES:
+            raise RLConfigError(f"{task.source}: field {key!r} = {value}: must be between 1 and {MAX_STATES}")
+    if not 0 < task.evaluation_distance <= MAX_DISTANCE:
         raise RLConfigError(
-            f"{task.source}: field 'evaluation.max_distance' = {task.evaluation_distance}: must be > 0"
+            f"{task.source}: field 'evaluation.max_distance' = {task.evaluation_distance}: must be > 0 and <= {MAX_DISTANCE}"
         )
     return task
 

@@ -288,11 +288,11 @@ def _validate_initial(initial: dict, fail, base: Path) -> None:
             fail(f"initial.{key}", initial[key], f"unknown key (known: {', '.join(sorted(allowed))})")
     if not isinstance(initial.get("replace", False), bool):
         fail("initial.replace", initial["replace"], "must be true or false")
-    if "sd" in initial and (not isinstance(initial["sd"], int | float) or initial["sd"] < 0):
-        fail("initial.sd", initial["sd"], "must be a non-negative number (unit cells)")
+    if "sd" in initial and not _finite_number(initial["sd"], 0):
+        fail("initial.sd", initial["sd"], "must be a finite non-negative number (unit cells)")
     if mode == "distance":
         d = initial.get("distance")
-        if not isinstance(d, int | float) or isinstance(d, bool) or not 0 <= d <= MAX_DISTANCE:
+        if not _finite_number(d, 0, MAX_DISTANCE):
             fail("initial.distance", d,
                  f"mode 'distance' needs distance = a number between 0 and {MAX_DISTANCE} (unit cells)")
     if mode == "list":
@@ -300,14 +300,21 @@ def _validate_initial(initial: dict, fail, base: Path) -> None:
         if not isinstance(states, list) or not states:
             fail("initial.states", states, "mode 'list' needs states = [[e_y, e_x, p_y, p_x], ...]")
         for i, s in enumerate(states):
-            if not (isinstance(s, list) and len(s) == 4 and all(isinstance(v, int | float) for v in s)):
-                fail(f"initial.states[{i}]", s, "a state is [e_y, e_x, p_y, p_x] (numbers)")
+            if not (isinstance(s, list) and len(s) == 4 and all(_finite_number(v) for v in s)):
+                fail(f"initial.states[{i}]", s, "a state is [e_y, e_x, p_y, p_x] (finite numbers)")
     if mode == "file":
         f = initial.get("file")
-        if not isinstance(f, str):
+        if not isinstance(f, str) or Path(f).suffix not in (".csv", ".npy"):
             fail("initial.file", f, "mode 'file' needs file = \"path.csv\" or \"path.npy\"")
-        if not (base / f).exists():
+        if not (base / f).is_file():
             fail("initial.file", f, f"file {base / f} not found")
+
+
+def _finite_number(value, low: float | None = None, high: float | None = None) -> bool:
+    """Whether ``value`` is an int or float (not a bool), finite, and inside ``[low, high]``."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        return False
+    return (low is None or value >= low) and (high is None or value <= high)
 
 
 def read_states_file(path: Path) -> np.ndarray:

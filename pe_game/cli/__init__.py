@@ -47,6 +47,15 @@ EPILOG = """examples:
 run 'pe-game COMMAND --help' for the options and examples of each command."""
 
 
+def check_no_nul(argv: list[str]) -> None:
+    """Refuse a command-line argument holding a NUL byte (no file name or value can hold one)."""
+    for i, arg in enumerate(argv):
+        if "\x00" in arg:
+            shown = arg.replace("\x00", "\\0")
+            shown = shown if len(shown) <= 80 else shown[:77] + "..."
+            raise UsageError(f"argument {i + 1} {shown!r}: holds a NUL byte, which no file name or value may hold")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pe-game",
@@ -75,12 +84,13 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     debug = "--debug" in argv
     try:
+        check_no_nul(argv)
         parser = build_parser()
         args = parser.parse_args(argv)
         if not getattr(args, "func", None):
             parser.print_help()
             return 2
-        if getattr(args, "max_memory", None):
+        if getattr(args, "max_memory", None) is not None:
             limits.set_memory_limit(limits.parse_bytes(args.max_memory, "--max-memory"))
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

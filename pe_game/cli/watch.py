@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
 import numpy as np
 
-from pe_game.analysis.scenario import scenario_from_argument
+from pe_game.analysis.scenario import MAX_DISTANCE, scenario_from_argument
 from pe_game.cli.base import add_allow_python_argument, add_game_arguments, add_parser
+from pe_game.limits import MAX_HORIZON
 from pe_game.policies.registry import parse_policy_spec
 
 EXAMPLES = """  pe-game watch env1                                   DMP vs DMP from a random visible cell state
@@ -81,15 +83,29 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+#: Largest ``--size`` (pixels of the longer board side) and ``--fps`` accepted.
+MAX_SIZE, MAX_FPS = 8192, 1000
+
+
+def check_options(args) -> None:
+    """Refuse option values outside their range, naming the option and the value."""
+    for name, value, low, high in (("--horizon", args.horizon, 1, MAX_HORIZON), ("--size", args.size, 16, MAX_SIZE),
+                                   ("--seed", args.seed, 0, None)):
+        if value < low or (high is not None and value > high):
+            raise ValueError(f"{name} {value}: must be >= {low}" + (f" and <= {high}" if high is not None else ""))
+    if not 0 < args.fps <= MAX_FPS:
+        raise ValueError(f"--fps {args.fps}: must be > 0 and <= {MAX_FPS}")
+    if args.distance is not None and not 0 <= args.distance <= MAX_DISTANCE:
+        raise ValueError(f"--distance {args.distance}: must be between 0 and {MAX_DISTANCE} (unit cells)")
+    if args.state is not None and not all(math.isfinite(v) for v in args.state):
+        raise ValueError(f"--state {' '.join(map(str, args.state))}: every coordinate must be a finite number")
+
+
 def run(args) -> int:
     from pe_game.game import Game
     from pe_game.states import check_states, draw_states
 
-    for name, value, low in (("--horizon", args.horizon, 1), ("--size", args.size, 16)):
-        if value < low:
-            raise ValueError(f"{name} {value}: must be >= {low}")
-    if not args.fps > 0:
-        raise ValueError(f"--fps {args.fps}: must be > 0")
+    check_options(args)
     if args.save:
         from pe_game.render import check_save_path
 

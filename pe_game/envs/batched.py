@@ -47,7 +47,7 @@ from torchrl.envs import EnvBase
 from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, check_int, make_game
 from pe_game.game import Game
 from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS
-from pe_game.limits import MAX_HORIZON, check_count
+from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
 from pe_game.maps import GameMap
 from pe_game.states import check_states, draw_states
 
@@ -81,7 +81,7 @@ class BatchedTrackingEnv(EnvBase):
         pursuer_stay: bool = True,
         device: str | torch.device = "cpu",
     ):
-        n = check_int(num_envs, "num_envs")
+        n = check_count(check_int(num_envs, "num_envs"), MAX_GAMES, "num_envs")
         super().__init__(batch_size=torch.Size([n]), device=device)
         self.game = make_game(map, res, rule, pursuer_stay)
         self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")

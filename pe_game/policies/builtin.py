@@ -198,7 +198,10 @@ def make_dmp(params: dict, ctx: PolicyContext):
 def make_random(params: dict, ctx: PolicyContext):
     """Uniform random over legal actions; parameter ``seed`` (optional)."""
     _reject_unknown(params, {"seed"}, ctx, "random")
-    return RandomPolicy(ctx, params.get("seed"))
+    seed = params.get("seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise PolicyError(f"{ctx.source}: field 'seed' = {seed!r}: policy kind 'random' needs a non-negative integer seed")
+    return RandomPolicy(ctx, seed)
 
 
 def make_loop(params: dict, ctx: PolicyContext):
