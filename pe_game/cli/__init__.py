@@ -18,6 +18,7 @@ import sys
 from importlib.metadata import entry_points
 
 from pe_game import __version__, limits
+from pe_game.grid import MAX_RESOLUTION
 
 COMMAND_MODULES = [
     "pe_game.cli.solve",
@@ -56,6 +57,12 @@ def check_no_nul(argv: list[str]) -> None:
             raise UsageError(f"argument {i + 1} {shown!r}: holds a NUL byte, which no file name or value may hold")
 
 
+def check_resolution(res: int | None) -> None:
+    """Refuse a ``--res`` outside ``[1, MAX_RESOLUTION]`` before any command runs, naming the option."""
+    if res is not None and not 1 <= res <= MAX_RESOLUTION:
+        raise UsageError(f"--res {res}: resolution {res} is not between 1 and {MAX_RESOLUTION}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pe-game",
@@ -90,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         if not getattr(args, "func", None):
             parser.print_help()
             return 2
+        check_resolution(getattr(args, "res", None))
         if getattr(args, "max_memory", None) is not None:
             limits.set_memory_limit(limits.parse_bytes(args.max_memory, "--max-memory"))
         return int(args.func(args) or 0)

@@ -2,19 +2,7 @@
 
 import argparse
 
-from pe_game.grid import MAX_RESOLUTION
 from pe_game.visibility import RULES
-
-
-def resolution(text: str) -> int:
-    """``--res`` as an integer between 1 and :data:`pe_game.grid.MAX_RESOLUTION` (argparse type)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 1 <= value <= MAX_RESOLUTION:
-        raise argparse.ArgumentTypeError(f"{value}: must be between 1 and {MAX_RESOLUTION}")
-    return value
 
 
 def add_parser(subparsers, name: str, help_text: str, examples: str) -> argparse.ArgumentParser:
@@ -36,7 +24,7 @@ def add_game_arguments(parser: argparse.ArgumentParser, stay_help: str) -> None:
     for this command.
     """
     parser.add_argument(
-        "--res", type=resolution, default=1, help=f"resolution r: subcells per unit side, 1-{MAX_RESOLUTION} (default 1)"
+        "--res", type=int, default=1, help="resolution r: subcells per unit side (default 1)"
     )
     parser.add_argument(
         "--rule", choices=RULES, default="thesis", help="visibility rule (default thesis)"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from pe_game.cli.base import add_parser, resolution
+from pe_game.cli.base import add_parser
 
 EXAMPLES = """  pe-game maps
   pe-game maps --json
@@ -14,7 +14,7 @@ EXAMPLES = """  pe-game maps
 def register(subparsers) -> None:
     p = add_parser(subparsers, "maps", "list built-in maps (or check given map files)", EXAMPLES)
     p.add_argument("maps", nargs="*", metavar="MAP", help="map names or .toml paths (default: all built-in)")
-    p.add_argument("--res", type=resolution, default=1, help="resolution for the free-cell count (default 1)")
+    p.add_argument("--res", type=int, default=1, help="resolution for the free-cell count (default 1)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
 
