@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -85,6 +86,9 @@ def register(subparsers) -> None:
 
 #: Largest ``--size`` (pixels of the longer board side) and ``--fps`` accepted.
 MAX_SIZE, MAX_FPS = 8192, 1000
+#: Longest file or folder name of ``--save`` (bytes; the usual file-system limit). A longer one is
+#: refused before the game is played (the GIF writer would fail only when it closes).
+NAME_MAX = 255
 
 
 def check_options(args) -> None:
@@ -97,6 +101,9 @@ def check_options(args) -> None:
         raise ValueError(f"--fps {args.fps}: must be > 0 and <= {MAX_FPS}")
     if args.distance is not None and not 0 <= args.distance <= MAX_DISTANCE:
         raise ValueError(f"--distance {args.distance}: must be between 0 and {MAX_DISTANCE} (unit cells)")
+    if args.save and any(len(part.encode()) > NAME_MAX for part in Path(args.save).parts):
+        shown = args.save if len(args.save) <= 80 else args.save[:77] + "..."
+        raise ValueError(f"--save {shown!r}: a file or folder name is longer than {NAME_MAX} bytes")
     if args.state is not None and not all(math.isfinite(v) for v in args.state):
         raise ValueError(f"--state {' '.join(map(str, args.state))}: every coordinate must be a finite number")
 
