@@ -512,6 +512,11 @@ def number_cases() -> list[dict]:
                              ("res-0", "res=0", "res"),
                              ("iterations-0", "iterations=0", "iterations"), ("episodes-bool", "episodes=true", "episodes")):
         cases.append(err(f"num-selfplay-set-{key}", SELFPLAY + ["--set", value], want, binary=INITS))
+    return cases + _number_file_cases() + _number_option_cases()
+
+
+def _number_file_cases() -> list[dict]:
+    cases = []
     for key, text, want in (("seed-string", 'seed = "abc"\n', "'seed' = 'abc'"), ("seed-neg", "seed = -1\n", "'seed'"),
                             ("seed-float", "seed = 1.5\n", "'seed'"), ("seed-bool", "seed = true\n", "'seed'"),
                             ("res-bool", "res = true\n", "'res'"), ("res-zero", "res = 0\n", "'res'"),
@@ -567,6 +572,11 @@ def number_cases() -> list[dict]:
                                                                        'file = "s.npy"\n'), binary={"s.npy": b64(b"garbage")}))
     cases.append(err("num-states-wrong-suffix", EVAL, "initial", files={**scen(extra_end='[initial]\nmode = "file"\n'
                                                                                  'file = "s.txt"\n'), "s.txt": "1,2,3,4\n"}))
+    return cases
+
+
+def _number_option_cases() -> list[dict]:
+    cases = []
     for key, argv, want in (
         ("watch-state-nan", ["watch", "env1", "--state", "nan", "1.5", "0.5", "0.5", "--save", "g.gif"], "--state"),
         ("watch-state-inf", ["watch", "env1", "--state", "1.5", "inf", "0.5", "0.5", "--save", "g.gif"], "--state"),
@@ -619,6 +629,11 @@ def malformed_cases() -> list[dict]:
         cases.append(err(f"bad-{what}-latin1", argv, name, "UTF-8", binary={name: b64(b'name = "\xff\xfe"\n')}))
         cases.append(err(f"bad-{what}-utf16", argv, name, binary={name: b64('a = 1\n'.encode("utf-16"))}))
         cases.append(err(f"bad-{what}-is-folder", argv, name, files={f"{name}/x": ""}))
+    return cases + _malformed_map_cases() + _malformed_scenario_cases() + _malformed_task_cases()
+
+
+def _malformed_map_cases() -> list[dict]:
+    cases = []
     fields = {
         "height-string": ('height = "3"\nwidth = 4\n', "'height'"), "height-float": ("height = 3.0\nwidth = 4\n", "'height'"),
         "height-bool": ("height = true\nwidth = 4\n", "'height'"), "height-zero": ("height = 0\nwidth = 4\n", "'height'"),
@@ -654,6 +669,11 @@ def malformed_cases() -> list[dict]:
         cases.append(err(f"bad-map-{key}", ["maps", "m.toml"], "m.toml", want, files={"m.toml": text}))
     cases.append(err("bad-map-via-scenario", EVAL, "s.toml", "'height'",
                      files={**scen(base=SCEN.replace('"env1"', '"m.toml"')), "m.toml": 'height = "x"\nwidth = 3\n'}))
+    return cases
+
+
+def _malformed_scenario_cases() -> list[dict]:
+    cases = []
     sfields = {
         "unknown-key": ("colour = 1\n", "'colour'"), "map-missing": ("", "'map'"),
         "evader-int": ("", "'evader'"), "evader-list": ("", "'evader'"), "evader-no-kind": ("", "'evader'"),
@@ -687,6 +707,11 @@ def malformed_cases() -> list[dict]:
     }
     for key, (top, want) in sfields.items():
         cases.append(err(f"bad-scenario-{key}", EVAL, "s.toml", want, files={"s.toml": top + body.get(key, SCEN)}))
+    return cases
+
+
+def _malformed_task_cases() -> list[dict]:
+    cases = []
     tfields = {
         "unknown-key": ({}, "colour = 1\n", "'colour'"),
         "map-missing": ({'map = "env1"\n': ""}, "", "'map'"),
