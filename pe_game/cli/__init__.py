@@ -18,6 +18,7 @@ import sys
 from importlib.metadata import entry_points
 
 from pe_game import __version__, limits
+from pe_game.grid import MAX_RESOLUTION
 
 COMMAND_MODULES = [
     "pe_game.cli.solve",
@@ -45,6 +46,21 @@ EPILOG = """examples:
   pe-game bench solver --json           solver benchmark (ours vs thesis vs literal Algorithm 2)
 
 run 'pe-game COMMAND --help' for the options and examples of each command."""
+
+
+def check_no_nul(argv: list[str]) -> None:
+    """Refuse a command-line argument holding a NUL byte (no file name or value can hold one)."""
+    for i, arg in enumerate(argv):
+        if "\x00" in arg:
+            shown = arg.replace("\x00", "\\0")
+            shown = shown if len(shown) <= 80 else shown[:77] + "..."
+            raise UsageError(f"argument {i + 1} {shown!r}: holds a NUL byte, which no file name or value may hold")
+
+
+def check_resolution(res: int | None) -> None:
+    """Refuse a ``--res`` outside ``[1, MAX_RESOLUTION]`` before any command runs, naming the option."""
+    if res is not None and not 1 <= res <= MAX_RESOLUTION:
+        raise UsageError(f"--res {res}: resolution {res} is not between 1 and {MAX_RESOLUTION}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,12 +91,14 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     debug = "--debug" in argv
     try:
+        check_no_nul(argv)
         parser = build_parser()
         args = parser.parse_args(argv)
         if not getattr(args, "func", None):
             parser.print_help()
             return 2
-        if getattr(args, "max_memory", None):
+        check_resolution(getattr(args, "res", None))
+        if getattr(args, "max_memory", None) is not None:
             limits.set_memory_limit(limits.parse_bytes(args.max_memory, "--max-memory"))
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
