@@ -38,7 +38,7 @@ def register(subparsers) -> None:
         make_lazy(add_parser(subparsers, name, help_text, examples), _loader(module))
     if not TRAIN:
         return
-    train = subparsers.add_parser("train", help="train a policy (smp, rl, selfplay)", description="Train a policy.")
-    train_sub = train.add_subparsers(dest="learner", metavar="LEARNER")
+    train = subparsers.add_parser("train", help=f"train a policy ({', '.join(TRAIN)})", description="Train a policy.")
+    train_sub = train.add_subparsers(dest="learner", metavar="LEARNER", required=True)
     for name, (module, help_text, examples) in TRAIN.items():
         make_lazy(add_parser(train_sub, name, help_text, examples), _loader(module))

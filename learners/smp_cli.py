@@ -24,6 +24,8 @@ from pe_game.cli.base import add_game_arguments
 
 DEFAULT_OUT = SMP_ROOT
 PRESETS = Path(__file__).parent / "presets" / "smp.toml"
+#: Bytes a data-set row costs while training: the row (4 float32, 3 int64) and its tensor copies.
+ROW_BYTES = 120
 #: The training options that get a flag of their own; the others are set with ``--set``.
 FLAGS = ("epochs", "fit", "seed")
 AGENT_CHOICES = ("evader", "pursuer", "both")
@@ -121,6 +123,8 @@ def _check_options(args) -> tuple[str, ...]:
     check_resolution(args.res)
     if args.threads < 1:
         raise CLIError(f"--threads {args.threads}: must be >= 1")
+    if args.offset_games < 0:
+        raise CLIError(f"--offset-games {args.offset_games}: must be >= 0 (0 = the thesis' cell set)")
     if args.data is not None and len(agents) > 1:
         raise CLIError("--data holds one agent's set: give --agent evader or --agent pursuer")
     if args.data is not None and args.offset_games:
@@ -155,6 +159,7 @@ def run(args) -> int:
     from learners.nets import game_fields
     from learners.smp import Saving, TrainConfig, train_smp, write_outputs
     from pe_game.grid import Grid
+    from pe_game.limits import check_memory
     from pe_game.solver import solve
 
     agents = _check_options(args)
@@ -168,6 +173,9 @@ def run(args) -> int:
         datasets = [load_dataset(args.data, expect=expect)]
     else:
         sol = solve(grid, rule=args.rule, pursuer_stay=args.pursuer_stay, progress=progress)
+        rows = (args.offset_games + 1) * int(sol.pursuer_set.sum())
+        check_memory(rows * ROW_BYTES, f"--offset-games {args.offset_games} ({rows:,} training rows)",
+                     "give fewer --offset-games")
         datasets = [training_dataset(sol, agent, args.offset_games) for agent in agents]
     check_writable(args.out / grid.map.name / f"res{grid.res}", "--out")
     states = [state_path(args.out, grid.map.name, grid.res, ds.agent, cfg.fit) for ds in datasets]

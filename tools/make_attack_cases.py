@@ -368,8 +368,8 @@ def checkpoint_cases(ck: dict[str, bytes]) -> list[dict]:
         case("ck-inf-weights", with_tensor(good, "body.2.bias", float("inf"), True), "NaN or infinite"),
         case("ck-nan-unsigned", with_tensor(good, "body.0.weight", float("nan"), False), "checksum mismatch"),
         case("ck-arch-class", with_meta(good, architecture={**arch, "class": "Evil"}), "architecture"),
-        case("ck-arch-wider", with_meta(good, architecture={**arch, "hidden": 8}), "do not fit"),
-        {**case("ck-arch-huge", with_meta(good, architecture={**arch, "hidden": 10**9}), "needs about"),
+        case("ck-arch-wider", with_meta(good, architecture={**arch, "hidden": 8}), "describes 85 parameters, the file stores 45"),
+        {**case("ck-arch-huge", with_meta(good, architecture={**arch, "hidden": 10**9}), "describes", "parameters, the file stores"),
          "address_space": 2},
         case("ck-arch-string", with_meta(good, architecture={**arch, "hidden": "x"}), "c.safetensors"),
         case("ck-arch-negative", with_meta(good, architecture={**arch, "depth": -1}), "c.safetensors"),
@@ -889,27 +889,14 @@ def edge_cases() -> list[dict]:
 
 #: Cases that fail on files outside this corpus' fixes: case id -> the file and what it lacks.
 XFAIL = {
-    "ck-arch-huge": "learners/nets.py: build_model allocates the architecture a checkpoint names before any size "
-                    "check (hidden = 10**9 takes 36 GB; it exhausts the machine without the corpus' address-space cap)",
-    "ck-arch-not-object": "learners/nets.py: build_model calls .get on a non-dict 'architecture' (AttributeError traceback)",
-    "cli-no-command-train": "learners/cli.py: 'pe-game train' without a trainer prints the help and exits 2 with no "
-                            "error line",
     "size-selfplay-iterations-1e12": "learners/selfplay/config.py: iterations has no upper limit (10**12 "
                                      "iterations run for ever)",
-    "num-cli-exploit-seed-neg": "pe_game/cli/exploit.py: --seed accepts negative values",
-    "size-smp-offset-games-1e9": "learners/smp_cli.py: --offset-games has no upper limit (10**9 shifted-lattice solves run "
-                                 "for days)",
 }
 #: Known failures that crash the process running them (not run).
 SKIP = {
     "num-selfplay-set-threads-1e6": "learners/selfplay/config.py: threads has no upper limit; "
                                     "torch.set_num_threads(1000000) kills the process (segmentation fault)",
 }
-for _key in ("os-system", "subprocess", "builtins-exec", "file", "outside", "absolute", "shutil"):
-    XFAIL[f"code-python-exploit-no-optin-{_key}"] = (
-        "pe_game/cli/exploit.py: 'pe-game exploit SCENARIO.toml' builds the scenario's python policies without "
-        "--allow-python (the scenario file's code runs)")
-
 
 def main() -> None:
     ck = checkpoints()
