@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from learners.executors import add_executor_arguments, executor_from_args, run_failures
+
 
 def add_arguments(parser) -> None:
     mode = parser.add_mutually_exclusive_group()
@@ -11,7 +13,7 @@ def add_arguments(parser) -> None:
     mode.add_argument("--full", action="store_true", help="every thesis map and resolution, thesis budgets")
     parser.add_argument("--maps", metavar="LIST", help="comma-separated maps to include, e.g. env1,env3")
     parser.add_argument("--out", metavar="DIR", default=None, help="output folder (default runs/reproduce-quick|full)")
-    parser.add_argument("--jobs", type=int, default=1, help="steps run in parallel processes (default 1)")
+    add_executor_arguments(parser)
     parser.add_argument("--force", metavar="STEP", action="append", default=[],
                         help="redo a step (or every step under a prefix, e.g. smp); repeatable")
 
@@ -28,9 +30,12 @@ def run(args) -> int:
         if unknown:
             raise ValueError(f"--maps {args.maps!r}: {unknown[0]!r} is not in the --{budget.name} plan "
                              f"(maps: {', '.join(sorted(known))})")
-    if args.jobs < 1:
-        raise ValueError(f"--jobs {args.jobs}: must be >= 1")
+    executor = executor_from_args(args)
     check_force(tuple(args.force), budget, maps)
     out = Path(args.out or f"runs/reproduce-{budget.name}")
-    reproduce(budget, out, maps, tuple(args.force), args.jobs)
+    with run_failures():
+        try:
+            reproduce(budget, out, maps, tuple(args.force), executor)
+        finally:
+            executor.close()
     return 0
