@@ -280,12 +280,12 @@ class RayExecutor(Executor):
     def start(self):
         if self._ray is not None:
             return
+        if self.address not in (None, "auto", "local"):
+            _check_reachable(self.address)
         try:
             import ray
         except ImportError:
             raise ExecutorError(RAY_MISSING) from None
-        if self.address not in (None, "auto", "local"):
-            _check_reachable(self.address)
         local = self.address in (None, "local")
         extra = {"include_dashboard": False} if local else {}
         try:

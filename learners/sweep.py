@@ -26,7 +26,7 @@ from __future__ import annotations
 import csv
 import io
 import itertools
-import math
+import statistics
 import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -218,9 +218,8 @@ def sweep_steps(sweep: Sweep) -> list:
 
 def _stats(values: list[float]) -> dict:
     n = len(values)
-    mean = sum(values) / n
-    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else 0.0
-    return {"n": n, "mean": mean, "sd": sd, "min": min(values), "max": max(values)}
+    sd = statistics.stdev(values) if n > 1 else 0.0
+    return {"n": n, "mean": statistics.fmean(values), "sd": sd, "min": min(values), "max": max(values)}
 
 
 def build_report(sweep: Sweep, results: dict) -> dict:
