@@ -29,6 +29,7 @@ import importlib
 import os
 import shutil
 import socket
+import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -91,6 +92,9 @@ class Executor:
 
     def check_step(self, name: str, cpus: int) -> None:
         """Refuse (:class:`ExecutorError`) a step that no worker could ever run."""
+
+    def bind(self, root: Path) -> None:
+        """The driver's run folder (an executor whose steps run elsewhere maps its paths)."""
 
     def submit(self, name: str, func: str, folder: Path, kwargs: dict, cpus: int, deps: dict[str, Path]):
         raise NotImplementedError
@@ -224,6 +228,14 @@ def rewrite_paths(value, old: str, new: str):
     return value
 
 
+def _node_name() -> str:
+    """``HOST node ID8`` inside a Ray task (several nodes may share a host), else the host name."""
+    ray = sys.modules.get("ray")
+    if ray is not None and ray.is_initialized():  # never starts or joins Ray itself
+        return f"{socket.gethostname()} node {ray.get_runtime_context().get_node_id()[:8]}"
+    return socket.gethostname()
+
+
 def run_packed_step(spec: dict, *dep_files: dict[str, bytes]) -> dict:
     """The body of a Ray step task (see the module docstring): unpack the dependencies into a
     scratch run folder, run the step there, and return ``{"result", "files", "seconds", "node"}``."""
@@ -244,7 +256,7 @@ def run_packed_step(spec: dict, *dep_files: dict[str, bytes]) -> dict:
             pass
         result, seconds = _timed_call(spec["func"], str(folder), kwargs)
         return {"result": rewrite_paths(result, str(scratch), spec["root"]), "files": pack_folder(folder),
-                "seconds": seconds, "node": socket.gethostname()}
+                "seconds": seconds, "node": _node_name()}
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 

@@ -129,7 +129,9 @@ class Pipeline:
         self.run_lock.release()
 
     def __del__(self):
-        self.run_lock.release()
+        lock = getattr(self, "run_lock", None)
+        if lock is not None:
+            lock.release()
 
     def log(self, message: str) -> None:
         self.run_lock.acquire()
@@ -189,8 +191,7 @@ class Pipeline:
         ok = False
         try:
             self.executor.start()
-            if hasattr(self.executor, "bind"):
-                self.executor.bind(self.root)
+            self.executor.bind(self.root)
             for s in pending:
                 self.executor.check_step(s.name, s.cpus)
             beat.start()
