@@ -73,19 +73,23 @@ TRAINERS: dict[str, Trainer] = {
 COMMON = ("trainer", "maps", "presets", "seeds", "set")
 
 
-def _config(trainer: Trainer, preset: str, settings: dict, source: str):
-    """The trainer's configuration: defaults, then the preset, then ``settings``."""
+def _config(trainer: Trainer, preset: str, settings: dict, source: str, preset_settings: dict | None = None):
+    """The trainer's configuration: defaults, then the preset (``preset_settings``, else read from
+    the presets file), then ``settings``."""
     import importlib
 
     from learners.config import load_presets, with_settings
 
     module, _, name = trainer.config.partition(":")
     cls = getattr(importlib.import_module(module), name)
-    cfg = with_settings(cls(), load_presets(trainer.presets)[preset], f"{source}: preset {preset}:")
+    if preset_settings is None:
+        preset_settings = load_presets(trainer.presets)[preset]
+    cfg = with_settings(cls(), preset_settings, f"{source}: preset {preset}:")
     return with_settings(cfg, settings, f"{source}: [set]")
 
 
-def sweep_smp(out: Path, map: str, res: int, agent: str, preset: str, seed: int, settings: dict) -> dict:
+def sweep_smp(out: Path, map: str, res: int, agent: str, preset: str, seed: int, settings: dict,
+              preset_settings: dict | None = None) -> dict:
     """One SMP network (:func:`learners.smp.train_smp`) written under ``out``; its metrics."""
     import torch
 
@@ -94,7 +98,7 @@ def sweep_smp(out: Path, map: str, res: int, agent: str, preset: str, seed: int,
     from pe_game.solver import solve
 
     torch.set_num_threads(1)
-    cfg = replace(_config(TRAINERS["smp"], preset, settings, "sweep"), seed=seed).validated()
+    cfg = replace(_config(TRAINERS["smp"], preset, settings, "sweep", preset_settings), seed=seed).validated()
     result = train_smp(training_dataset(solve(map, res), agent), cfg)
     write_outputs(result, out)
     s = result.summary
@@ -102,7 +106,8 @@ def sweep_smp(out: Path, map: str, res: int, agent: str, preset: str, seed: int,
             "seconds": round(s["seconds"], 3)}
 
 
-def sweep_rl(out: Path, map: str, algo: str, preset: str, seed: int, settings: dict) -> dict:
+def sweep_rl(out: Path, map: str, algo: str, preset: str, seed: int, settings: dict,
+             preset_settings: dict | None = None) -> dict:
     """One pursuer-RL run (:func:`learners.rl.train.train`) in ``out/run``, then its mean time in
     view from the continuous evaluation states (as ``pe-game rl-eval``); its metrics."""
     import torch
@@ -112,7 +117,7 @@ def sweep_rl(out: Path, map: str, algo: str, preset: str, seed: int, settings: d
     from learners.rl.train import train
 
     torch.set_num_threads(1)
-    cfg = replace(_config(TRAINERS["rl"], preset, settings, "sweep"), algo=algo, seed=seed)
+    cfg = replace(_config(TRAINERS["rl"], preset, settings, "sweep", preset_settings), algo=algo, seed=seed)
     task = load_task(map)
     result = train(task, cfg, out / "run", overwrite=True, progress=False)
     pursuer = pursuer_from_checkpoint(task, out / "run" / "best.safetensors", "rl", algo.upper())
@@ -203,13 +208,17 @@ def _label(sweep: Sweep, cell: dict) -> tuple[str, ...]:
 
 
 def sweep_steps(sweep: Sweep) -> list:
-    """One pipeline step per grid point, named ``TRAINER/MAP/.../PRESET/sSEED``."""
+    """One pipeline step per grid point, named ``TRAINER/MAP/.../PRESET/sSEED``; the preset's
+    settings are in its keyword arguments, so editing a preset redoes the runs that use it."""
+    from learners.config import load_presets
     from learners.reproduce.pipeline import Step
 
     trainer = TRAINERS[sweep.trainer]
+    presets = load_presets(trainer.presets)
     steps = []
     for cell in sweep.cells():
-        kwargs = {"map": cell["maps"], "preset": cell["presets"], "seed": cell["seeds"], "settings": sweep.settings}
+        kwargs = {"map": cell["maps"], "preset": cell["presets"], "seed": cell["seeds"], "settings": sweep.settings,
+                  "preset_settings": presets[cell["presets"]]}
         kwargs |= {trainer.axes[key][0]: cell[key] for key in trainer.axes}
         name = "/".join((sweep.trainer, *_label(sweep, cell), f"s{cell['seeds']}"))
         steps.append(Step(name, trainer.step, kwargs))

@@ -177,8 +177,9 @@ class Pipeline:
         return saved["result"]
 
     def run(self, steps: list[Step]) -> dict[str, dict]:
-        """Run (or skip) every step; returns the results by step name. Raises :class:`StepFailed`
-        (after the running steps finished) when a step raised."""
+        """Run (or skip) every step; returns the results by step name, in the order of ``steps``
+        (then those of earlier runs). Raises :class:`StepFailed` (after the running steps
+        finished) when a step raised."""
         by_name = {s.name: s for s in steps}
         for s in steps:
             for d in s.deps:
@@ -197,6 +198,9 @@ class Pipeline:
             beat.start()
             self._loop(steps, pending)
             ok = True
+            # in the order of ``steps``, whichever executor finished them in whichever order
+            order = [s.name for s in steps] + list(self.results)
+            self.results = {n: self.results[n] for n in dict.fromkeys(order) if n in self.results}
         finally:
             stop.set()
             if beat.is_alive():

@@ -101,3 +101,22 @@ def test_ray_flags_without_ray_or_a_cluster_are_one_line(tmp_path, monkeypatch, 
     assert "not allowed with argument" in capsys.readouterr().err
     assert main(["reproduce", "--quick", "--ray", "nohost", "--out", str(tmp_path / "r")]) == 2
     assert "--ray 'nohost': expected auto, HOST:PORT or ray://HOST:PORT" in capsys.readouterr().err
+
+
+def nap(out: Path, seconds: float) -> dict:
+    import time
+
+    time.sleep(seconds)
+    return {"slept": seconds}
+
+
+def test_results_come_in_plan_order_whatever_order_the_steps_finish_in(tmp_path):
+    steps = [Step("slow", f"{HERE}:nap", {"seconds": 0.5}), Step("quick", f"{HERE}:nap", {"seconds": 0.0})]
+    executor = ProcessExecutor(2)
+    logs: list[str] = []
+    try:
+        results = Pipeline(tmp_path, jobs=executor, log=logs.append).run(steps)
+    finally:
+        executor.close()
+    done = [line.split(":")[0] for line in logs if ": done in " in line]
+    assert done == ["step quick", "step slow"] and list(results) == ["slow", "quick"]

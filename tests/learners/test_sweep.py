@@ -49,7 +49,7 @@ def test_the_grid_is_one_step_per_point_with_the_settings():
     steps = sweep_steps(sweep)
     assert len(steps) == 8 and steps[0].name == "rl/env1/rmp/thesis/s0" and steps[-1].name == "rl/env3/mrmp/thesis/s4"
     assert steps[-1].kwargs == {"map": "env3", "algo": "mrmp", "preset": "thesis", "seed": 4,
-                                "settings": {"hyper.episodes": 64}}
+                                "settings": {"hyper.episodes": 64}, "preset_settings": {}}
 
 
 def load_sweep_text(text: str):
