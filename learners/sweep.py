@@ -320,6 +320,7 @@ def run(args) -> int:
     out = args.out or Path("runs") / "sweep" / args.sweep.stem
     with run_failures():
         try:
+            executor.start()  # a cluster that cannot be joined fails before anything is written
             report = run_sweep(sweep, out, executor, tuple(args.force))
         finally:
             executor.close()

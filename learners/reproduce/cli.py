@@ -35,6 +35,8 @@ def run(args) -> int:
     out = Path(args.out or f"runs/reproduce-{budget.name}")
     with run_failures():
         try:
+            if args.ray is not None:
+                executor.start()  # a cluster that cannot be joined fails before anything is written
             # a number of local jobs stays a number (the pipeline makes and closes their processes)
             reproduce(budget, out, maps, tuple(args.force), executor if args.ray is not None else args.jobs)
         finally:

@@ -101,6 +101,12 @@ def test_ray_flags_without_ray_or_a_cluster_are_one_line(tmp_path, monkeypatch, 
     assert "not allowed with argument" in capsys.readouterr().err
     assert main(["reproduce", "--quick", "--ray", "nohost", "--out", str(tmp_path / "r")]) == 2
     assert "--ray 'nohost': expected auto, HOST:PORT or ray://HOST:PORT" in capsys.readouterr().err
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('trainer = "smp"\nmaps = ["env1"]\n')
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:9")  # --ray alone joins $RAY_ADDRESS
+    assert main(["sweep", str(sweep), "--ray", "--out", str(tmp_path / "sw")]) == 2
+    assert "--ray '127.0.0.1:9': no Ray cluster answers there" in capsys.readouterr().err
+    assert not (tmp_path / "sw").exists() and not (tmp_path / "r").exists()
 
 
 def nap(out: Path, seconds: float) -> dict:
