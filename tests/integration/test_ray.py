@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from learners.executors import ExecutorError, InlineExecutor, RayExecutor
-from learners.reproduce.pipeline import Pipeline, Step
+from learners.reproduce.pipeline import Pipeline, Step, StepFailed
 from learners.sweep import load_sweep, run_sweep
 
 ray = pytest.importorskip("ray")
@@ -135,7 +135,7 @@ def _repath(results: dict, old: Path, new: Path) -> dict:
     return rewrite_paths(results, str(old.resolve()), str(new.resolve()))
 
 
-def test_bad_addresses_and_too_few_cpus_are_one_line_errors(cluster, tmp_path):
+def test_bad_address_too_few_cpus_and_a_failing_step_are_named(cluster, tmp_path):
     c, _ = cluster
     with pytest.raises(ExecutorError, match=r"--ray '127.0.0.1:1': no Ray cluster answers there"):
         RayExecutor("127.0.0.1:1").start()
@@ -145,8 +145,23 @@ def test_bad_addresses_and_too_few_cpus_are_one_line_errors(cluster, tmp_path):
         with pytest.raises(ExecutorError, match=r"step big: needs num_cpus=4, but the largest node .* has 1 CPUs"):
             pipe.run([Step("big", f"{HERE}:sleeper", {"seconds": 0, "marker": ""}, cpus=4)])
         assert not (tmp_path / "steps").exists()
+        # a step that raises is not retried: the run fails naming it, the finished step stays cached
+        steps = [Step("fine", f"{HERE}:sleeper", {"seconds": 0, "marker": ""}),
+                 Step("broken", f"{HERE}:broken", {"counter": str(tmp_path / "calls")})]
+        with pytest.raises(StepFailed, match=r"^step broken failed: KeyError: 'no such key'$"):
+            Pipeline(tmp_path / "run", jobs=executor, log=lambda _: None).run(steps)
+        run = tmp_path / "run/steps"
+        assert (run / "fine/result.json").exists() and not (run / "broken/result.json").exists()
+        assert (tmp_path / "calls").read_text() == "x"
     finally:
         executor.close()
+
+
+def broken(out: Path, counter: str) -> dict:
+    """A toy step that counts its calls in ``counter`` (outside the run folder) and raises."""
+    with open(counter, "a") as fh:
+        fh.write("x")
+    raise KeyError("no such key")
 
 
 def test_a_sweep_of_two_maps_and_two_seeds_gives_the_inline_table(cluster, tmp_path):
