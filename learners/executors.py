@@ -373,11 +373,12 @@ class RayExecutor(Executor):
 def add_executor_arguments(parser) -> None:
     """``--jobs N`` and ``--ray [ADDRESS]`` (they exclude each other)."""
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--jobs", type=int, default=1, help="steps run in parallel local processes (default 1)")
+    group.add_argument("--jobs", type=int, default=1, metavar="N",
+                       help="steps run in N parallel local processes (default 1: one after the other)")
     group.add_argument("--ray", metavar="ADDRESS", nargs="?", const="", default=None,
-                       help="run each step as a Ray task: alone, on $RAY_ADDRESS or a Ray instance started "
-                       "on this machine; 'auto' joins the cluster running here; HOST:PORT joins that one "
-                       "(needs the [ray] extra)")
+                       help="run each step as a Ray task. Alone: on the cluster in $RAY_ADDRESS, else on a "
+                       "Ray instance started on this machine for the run; 'auto': the cluster running "
+                       "here; HOST:PORT: that cluster (needs the [ray] extra)")
 
 
 def executor_from_args(args) -> Executor:

@@ -307,7 +307,9 @@ def run_sweep(sweep: Sweep, out: Path, executor=1, force: tuple[str, ...] = (), 
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("sweep", metavar="SWEEP.toml", type=Path, help="the sweep file (see 'pe-game sweep --help')")
+    parser.add_argument("sweep", metavar="SWEEP.toml", type=Path,
+                        help="the sweep file: trainer, maps and the values of each axis, [set] settings "
+                        "(examples/sweeps/*.toml; README, Running on a Ray cluster)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/sweep/NAME of the file)")
     add_executor_arguments(parser)
     parser.add_argument("--force", metavar="STEP", action="append", default=[],
@@ -316,6 +318,11 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     sweep = load_sweep(args.sweep)
+    names = [s.name for s in sweep_steps(sweep)]
+    for f in args.force:
+        if not any(n == f or n.startswith(f.rstrip("/") + "/") for n in names):
+            raise SweepError(f"--force {f!r}: no run of {args.sweep} is named so or lies under it "
+                             f"(runs are named like {names[0]})")
     executor = executor_from_args(args)
     out = args.out or Path("runs") / "sweep" / args.sweep.stem
     with run_failures():

@@ -87,3 +87,7 @@ def test_a_tiny_sweep_runs_and_comes_from_the_cache_again(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(out)]) == 0
     assert capsys.readouterr().out.count("cached (skipped)") == 2
     assert json.loads((out / "report.json").read_text()) == first
+    assert main(["sweep", str(path), "--out", str(out), "--force", "smp/env2"]) == 2
+    assert "--force 'smp/env2': no run of" in capsys.readouterr().err
+    assert main(["sweep", str(path), "--out", str(out), "--force", "smp/env1/res1/evader/thesis/s1"]) == 0
+    assert capsys.readouterr().out.count("cached (skipped)") == 1
