@@ -126,3 +126,13 @@ def test_results_come_in_plan_order_whatever_order_the_steps_finish_in(tmp_path)
         executor.close()
     done = [line.split(":")[0] for line in logs if ": done in " in line]
     assert done == ["step quick", "step slow"] and list(results) == ["slow", "quick"]
+
+
+def test_a_failed_step_reaches_the_command_line_as_one_line():
+    from learners.executors import RunFailed, run_failures
+
+    with pytest.raises(RunFailed, match=r"^step rl/env1/rmp failed: KeyError: 'k'; the finished steps are "
+                       r"cached: run the same command again to resume$") as info:
+        with run_failures():
+            raise StepFailed("rl/env1/rmp", KeyError("k"))
+    assert isinstance(info.value, ValueError) and isinstance(info.value.__cause__, StepFailed)
