@@ -1,0 +1,104 @@
+"""The settings of a distillation run: one frozen dataclass, checked field by field."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from pe_game.analysis.exploit import DEFAULT_HORIZON
+
+
+class DistillError(ValueError):
+    """Bad distillation settings, checkpoint or run folder; the message says what to fix."""
+
+
+@dataclass(frozen=True)
+class DistillConfig:
+    """Settings of a distillation run (the defaults are the reported ones).
+
+    Attributes:
+        map: built-in map name or map TOML path (the command's MAP argument).
+        res: grid resolution of the solved game.
+        rule: visibility rule of the solved game (thesis or interior).
+        pursuer_stay: the solved game lets the pursuer stay in place.
+        epochs: most passes over the training states; the run stops earlier once the selection score is 0.
+        offset_games: shifted-lattice games added to the cell game as training data (0 = cells only).
+        val_games: shifted-lattice validation games of the checkpoint selection (disjoint draws from training and test).
+        dagger_games: fresh shifted-lattice games drawn each epoch whose wrongly played states join the data (0 = off).
+        growth: factor applied each epoch to the weight of every training state the networks play wrongly (1 = off).
+        max_weight: cap on a state's weight (its base weight is 1).
+        offset_sd: sd of the offsets in subcells (normal, clipped inside the subcell); 0.25 = the generalization scenario's 1/(4r).
+        hidden: width of the 4 hidden layers (thesis: 256).
+        inputs: network input transform: raw (thesis) or relative (scaled, plus e - p).
+        lr: Adam learning rate of both networks at epoch 1; epoch k uses lr * (1 + cos(pi (k - 1) / epochs)) / 2.
+        minibatch: states per Adam step, drawn with probability proportional to their weights.
+        steps: Adam steps per epoch and network.
+        horizon: H in time steps of the exact exploitability (H-step game).
+        seed: seed of every random number (epoch k draws from numpy default_rng([seed, k])).
+        threads: torch CPU threads during the run (1 is fastest for these small batches).
+    """
+
+    map: str = "env1"
+    res: int = 1
+    rule: str = "thesis"
+    pursuer_stay: bool = True
+    epochs: int = 60
+    offset_games: int = 32
+    val_games: int = 8
+    dagger_games: int = 2
+    growth: float = 2.0
+    max_weight: float = 64.0
+    offset_sd: float = 0.25
+    hidden: int = 256
+    inputs: str = "relative"
+    lr: float = 1e-3
+    minibatch: int = 512
+    steps: int = 200
+    horizon: int = DEFAULT_HORIZON
+    seed: int = 0
+    threads: int = 1
+
+    def validate(self) -> DistillConfig:
+        """Check every field; raises :class:`DistillError` naming the field and its value."""
+        for name in ("res", "epochs", "val_games", "hidden", "minibatch", "steps", "horizon", "threads"):
+            _integer(self, name, 1)
+        for name in ("offset_games", "dagger_games", "seed"):
+            _integer(self, name, 0)
+        _number(self, "growth", 1.0, None)
+        _number(self, "max_weight", 1.0, None)
+        _number(self, "lr", 0.0, None, strict=True)
+        _number(self, "offset_sd", 0.0, 0.5, strict=True,
+                note=" (subcells; an offset of half a subcell or more leaves the subcell)")
+        if self.inputs not in ("raw", "relative"):
+            raise DistillError(f"inputs {self.inputs!r}: must be raw or relative")
+        return self
+
+    def learning_rate(self, k: int) -> float:
+        """The learning rate of epoch ``k >= 1`` (cosine from ``lr`` towards 0 over ``epochs``)."""
+        return self.lr * (1.0 + math.cos(math.pi * (k - 1) / self.epochs)) / 2.0
+
+    def identity(self) -> dict:
+        """The settings a resumed run must share: all but ``epochs`` and ``threads``."""
+        d = asdict(self)
+        for k in ("epochs", "threads"):
+            d.pop(k)
+        return d
+
+
+def _integer(cfg: DistillConfig, name: str, low: int) -> None:
+    v = getattr(cfg, name)
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
+        raise DistillError(f"{name} {v!r}: must be an integer >= {low}")
+
+
+def _number(cfg: DistillConfig, name: str, low: float, high: float | None, strict: bool = False,
+            note: str = "") -> None:
+    v = getattr(cfg, name)
+    ok = not isinstance(v, bool) and isinstance(v, int | float) and np.isfinite(v)
+    ok = ok and (v > low if strict else v >= low) and (high is None or v < high)
+    if not ok:
+        where = f"> {low}" if strict else f">= {low}"
+        where += "" if high is None else f" and < {high}"
+        raise DistillError(f"{name} {v!r}: must be a number {where}{note}")
