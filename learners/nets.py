@@ -498,6 +498,11 @@ KINDS = {
         "masked": True,
         "train": "pe-game train rl {map} --algo rmp",
     },
+    "distill": {
+        "agents": AGENTS,
+        "masked": True,
+        "train": "pe-game train distill {map} --res {res}",
+    },
     "selfplay": {
         "agents": AGENTS,
         "masked": True,
@@ -566,6 +571,11 @@ def make_smp_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
 def make_rl_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
     """A pursuer trained by deep RL (``checkpoint``, ``mask_illegal`` = true, ``name``)."""
     return network_policy("rl", params, ctx)
+
+
+def make_distill_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
+    """A player distilled from the exact solution: a file or a run's ``best/`` folder (``checkpoint``, ``name``)."""
+    return network_policy("distill", params, ctx)
 
 
 def make_selfplay_policy(params: dict, ctx: PolicyContext) -> NetPolicy:

@@ -18,7 +18,14 @@ from torch import nn
 
 from learners.distill.config import DistillConfig, DistillError
 from learners.distill.measure import mean_figures, measure
-from learners.distill.targets import Targets, cell_game, draw_offsets, set_loss, shifted_games, targets
+from learners.distill.targets import (
+    Targets,
+    cell_game,
+    draw_offsets,
+    set_loss,
+    shifted_games,
+    targets,
+)
 from learners.nets import ThesisMLP, game_fields, greedy_actions, save_checkpoint
 from learners.runs import (
     STATE_FILE,
