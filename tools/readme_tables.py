@@ -14,7 +14,7 @@ from collections import defaultdict
 
 from learners.reproduce.report import fixed
 
-SECTIONS = ("datasets_and_E", "smp", "scenarios", "rl", "selfplay")
+SECTIONS = ("datasets_and_E", "smp", "scenarios", "rl", "two_sided")
 
 
 def fmt(v, digits=2) -> str:
@@ -108,13 +108,15 @@ def main(path: str) -> None:
             print(f"| {r['map']} | {r['algo']} | {' / '.join(fmt(x) for x in r['per_seed'])} | "
                   f"{fmt(r['mean'])} ± {fmt(r['sd'])} | {fmt(r['thesis_mean'])} | {r['thesis_vs_seeds']} |")
 
-    print("\nSelf-play (exact mean exploitability gaps, time steps):\n")
-    print("| map | iterations | time (s) | evader gap: SMP -> self-play | pursuer gap: SMP -> self-play |")
-    print("|---|---|---|---|---|")
-    for r in sec["selfplay"]:
-        print(f"| {r['map']} | {r['iterations']} | {fixed(r['seconds'], 0)} | {fmt(r['start evader_mean_gap'], 3)} -> "
-              f"{fmt(r['final evader_mean_gap'], 3)} | {fmt(r['start pursuer_mean_gap'], 3)} -> "
-              f"{fmt(r['final pursuer_mean_gap'], 3)} |")
+    print("\nBoth players (exact NashConv, time steps; offsets: mean ± sd over the held-out offset games):\n")
+    print("| trainer | map, res | train (s) | cell game: SMP -> trained | offsets: SMP -> trained | "
+          "pursuer held: SMP -> trained | games held >= 99 %: SMP -> trained |")
+    print("|---|---|---|---|---|---|---|")
+    for r in sec["two_sided"]:
+        print(f"| {r['trainer']} | {r['map']}, {r['res']} | {fixed(r['seconds'], 0)} | {fmt(r['smp_nash_conv'], 3)} -> "
+              f"{fmt(r['nash_conv'], 3)} | {fmt(r['smp_offsets_nash_conv'])} ± {fmt(r['smp_offsets_sd'])} -> "
+              f"{fmt(r['offsets_nash_conv'])} ± {fmt(r['offsets_sd'])} | {fmt(r['smp_held_share'], 3)} -> "
+              f"{fmt(r['held_share'], 3)} | {fmt(r['smp_held_enough_share'])} -> {fmt(r['held_enough_share'])} |")
 
 
 if __name__ == "__main__":

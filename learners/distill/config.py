@@ -44,7 +44,7 @@ class DistillConfig:
     res: int = 1
     rule: str = "thesis"
     pursuer_stay: bool = True
-    epochs: int = 60
+    epochs: int = 15
     offset_games: int = 32
     val_games: int = 8
     dagger_games: int = 2

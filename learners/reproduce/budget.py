@@ -45,8 +45,11 @@ class Budget:
         smp_offset_pursuers: (map, res) -> (offset games, epochs, optimizer): pursuer SMPs trained on
             exactly labelled shifted-lattice data, evaluated with the deployment evader (needs the
             pair in ``smp_deploy_pairs``).
-        selfplay_iterations: self-play iterations (0: no self-play).
-        selfplay_maps: maps with self-play (resolution 1).
+        distill_pairs: (map, res) pairs whose two players are distilled from the exact solution
+            (the two-sided section), each beside its SMP pair.
+        distill_preset: the ``learners/presets/distill.toml`` preset of those runs (None: the defaults).
+        distill_settings: further settings of those runs (``DistillConfig`` keys), applied after the preset.
+        two_sided_games: held-out shifted-lattice games of the two-sided section.
         note: the budget in words, printed at the top of the report.
     """
 
@@ -65,8 +68,10 @@ class Budget:
     smp_deploy_pairs: tuple[tuple[str, int], ...] = ()
     optimal_pair_max_cells: int = 0
     smp_offset_pursuers: dict = field(default_factory=dict)
-    selfplay_iterations: int = 0
-    selfplay_maps: tuple[str, ...] = ()
+    distill_pairs: tuple[tuple[str, int], ...] = ()
+    distill_preset: str | None = None
+    distill_settings: dict = field(default_factory=dict)
+    two_sided_games: int = 32
     note: str = ""
 
 
@@ -81,15 +86,16 @@ QUICK = Budget(
     smp_deploy_pairs=(("env1", 1),),
     optimal_pair_max_cells=250,
     smp_offset_pursuers={("env1", 1): (64, 60, "adam")},
-    selfplay_iterations=20,
-    selfplay_maps=("env1",),
+    distill_pairs=(("env1", 1),),
+    distill_preset="quick",
     note="env1 at resolution 1 only (the other maps and resolutions are --full); SMPs: thesis "
     "architecture and optimiser (Adam, lr 1e-3, batch 256), up to 1000 epochs with early stopping after "
     "100 epochs without a better validation accuracy; pursuer RL on env1: thesis episodes (12000) and "
     "hyperparameters (Table 5.1), generalized training states, one seed; deployment SMPs (fit on every "
     "state, cosine learning rate, until every DMP decision is reproduced, at most 1000 epochs) and a "
     "pursuer SMP trained on the cell set plus 64 exactly labelled shifted-lattice games (60 epochs, cosine); "
-    "self-play: 20 iterations (the default run is 40).",
+    "both players distilled from the exact solution (preset quick: 4 epochs, 16 training offset games), "
+    "measured on 32 held-out offset games.",
 )
 FULL = Budget(
     name="full",
@@ -109,8 +115,7 @@ FULL = Budget(
     smp_offset_pursuers={("env1", 1): (64, 60, "adam"), ("env2", 1): (32, 40, "adamw"),
                          ("env3", 1): (32, 15, "adamw"), ("env4", 1): (96, 60, "adam"),
                          ("env1", 2): (32, 15, "adam")},
-    selfplay_iterations=20,
-    selfplay_maps=("env1", "env3"),
+    distill_pairs=tuple((m, r) for m, r in THESIS_PAIRS if r <= 2),
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
     "network's thesis optimiser (Table 4.5 / C.1; Adam where the thesis gives none), up to 1000 epochs "
     "and at most 15000 gradient steps at resolution 1 (about 2 minutes on one core), all of them run "
@@ -120,6 +125,7 @@ FULL = Budget(
     "pursuer RL: thesis episodes and hyperparameters (Tables 5.1, 5.5), ten training seeds (seed 0 in "
     "the main table), plus our best "
     "variant (PPO + entropy, 32000 episodes); deployment SMPs (fit all, cosine) and pursuer SMPs "
-    "trained with exactly labelled shifted-lattice games on env1-4 res 1 and env1 res 2; self-play: 20 "
-    "iterations on env1 and env3.",
+    "trained with exactly labelled shifted-lattice games on env1-4 res 1 and env1 res 2; both players "
+    "distilled from the exact solution (default settings) on every thesis map at res 1 and 2, measured on 32 "
+    "held-out offset games.",
 )

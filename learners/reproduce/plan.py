@@ -10,7 +10,8 @@ Steps (each cached by a content digest, see :mod:`learners.reproduce.pipeline`):
    ``scenarios-all/...`` and ``scenarios-offsets/...`` with the other SMPs;
 4. ``exploit/{map}/res{r}`` -- exact exploitability of the DMPs and the SMPs (beyond the thesis);
 5. ``rl/{map}/{algo}`` -- pursuer deep RL, Algorithms 3-5 (Tables 5.2-5.6, Figs. 5.15, 5.25);
-6. ``selfplay/{map}`` -- a short min-max self-play run with exact exploitability (beyond the thesis).
+6. ``distill/{map}/res{r}`` -- both players distilled from the exact solution, measured on the cell
+   game and on held-out offset games beside the SMP pair (the two-sided section, beyond the thesis).
 
 Steps 1-2 are planned up front (:func:`plan`); steps 3-6 take the SMP checkpoints' paths from the
 results of step 2 (:func:`checkpoint_steps`), so they are planned once those ran.
@@ -107,7 +108,7 @@ def _scenario_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step]
 
 
 def _policy_steps(results: dict, budget: Budget, m: str) -> list[Step]:
-    """The resolution-1 steps that start from the thesis SMPs: exploitability, pursuer RL, self-play."""
+    """The resolution-1 steps that start from the thesis SMPs: exploitability, pursuer RL."""
     ev = results[f"smp/{m}/res1/evader"]["checkpoint"]
     pu = results[f"smp/{m}/res1/pursuer"]["checkpoint"]
     deps = (f"smp/{m}/res1/evader", f"smp/{m}/res1/pursuer")
@@ -125,11 +126,20 @@ def _policy_steps(results: dict, budget: Budget, m: str) -> list[Step]:
             steps.append(Step(f"rl/{m}/best", f"{STEPS}:step_rl",
                               {"map": m, "algo": "rmp", "episodes": None, "smp_checkpoint": pu, "preset": "best"},
                               (f"smp/{m}/res1/pursuer",)))
-    if m in budget.selfplay_maps and budget.selfplay_iterations:
-        steps.append(Step(f"selfplay/{m}", f"{STEPS}:step_selfplay",
-                          {"map": m, "iterations": budget.selfplay_iterations,
-                           "evader_checkpoint": ev, "pursuer_checkpoint": pu}, deps))
     return steps
+
+
+def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step]:
+    """The two-sided section's steps of one (map, res): each trainer of both players beside the SMP pair."""
+    if (m, r) not in budget.distill_pairs:
+        return []
+    kwargs = {"map": m, "res": r, "evader_checkpoint": results[f"smp/{m}/res{r}/evader"]["checkpoint"],
+              "pursuer_checkpoint": results[f"smp/{m}/res{r}/pursuer"]["checkpoint"],
+              "preset": budget.distill_preset, "test_games": budget.two_sided_games}
+    if budget.distill_settings:
+        kwargs["settings"] = dict(budget.distill_settings)
+    return [Step(f"distill/{m}/res{r}", f"{STEPS}:step_distill", kwargs,
+                 (f"smp/{m}/res{r}/evader", f"smp/{m}/res{r}/pursuer"))]
 
 
 def checkpoint_steps(results: dict, budget: Budget, maps: list[str] | None) -> list[Step]:
@@ -139,6 +149,7 @@ def checkpoint_steps(results: dict, budget: Budget, maps: list[str] | None) -> l
         out += _scenario_steps(results, budget, m, r)
         if r == 1:
             out += _policy_steps(results, budget, m)
+        out += _two_sided_steps(results, budget, m, r)
     return out
 
 

@@ -204,16 +204,32 @@ def rl_sections(results: dict) -> tuple[list[dict], list[dict]]:
     return sorted(rows, key=_by_map_then_algo), sorted(rl_seed_rows(by_algo), key=_by_map_then_algo)
 
 
-def selfplay_rows(results: dict) -> list[dict]:
-    """Exploitability at the start (the SMPs) and at the end of each self-play run."""
+#: Step prefixes of the two-sided section: one per trainer of both players; each step returns
+#: ``map``, ``res``, ``trainer``, ``seconds``, ``test_games`` and ``policy`` / ``smp`` as
+#: :func:`learners.distill.pair_figures` gives them (a minimax trainer's step adds its prefix here).
+TWO_SIDED_STEPS = ("distill/",)
+
+
+def _pair_cells(prefix: str, fig: dict) -> dict:
+    c, o = fig["centre"], fig["offsets"]
+    return {f"{prefix}nash_conv": rounded(c["nash_conv"], 4), f"{prefix}offsets_nash_conv": rounded(o["nash_conv"], 4),
+            f"{prefix}offsets_sd": rounded(o["nash_conv_sd"], 4), f"{prefix}held_share": rounded(o["held_share"], 4),
+            f"{prefix}held_enough_share": rounded(o["held_enough_share"], 4), f"{prefix}leaks": rounded(o["leaks"], 2),
+            f"{prefix}centre_held_share": rounded(c["pursuer_held_share"], 4)}
+
+
+def two_sided_rows(results: dict) -> list[dict]:
+    """One row per (trainer, map, res): the trained pair's exact figures beside the SMP pair's on
+    the same games (centre NashConv; mean / sd of NashConv, mean held share, share of games held
+    >= 99 %, mean leaks over the held-out offset games)."""
     rows = []
-    for r in _of(results, "selfplay/"):
-        row = {"map": r["map"], "iterations": r["iterations"], "seconds": r["seconds"]}
-        for when in ("start", "final"):
-            for k, v in r[when].items():
-                row[f"{when} {k}"] = rounded(v, 4) if isinstance(v, float) else v
-        row["curves_png"] = r.get("curve_png")
-        rows.append(row)
+    for prefix in TWO_SIDED_STEPS:
+        for r in _of(results, prefix):
+            row = {"trainer": r["trainer"], "map": r["map"], "res": r["res"], "seconds": r["seconds"],
+                   "test_games": r["test_games"]}
+            row |= _pair_cells("", r["policy"]) | _pair_cells("smp_", r["smp"])
+            row["figures"] = dict(r.get("figures") or {})
+            rows.append(row)
     return rows
 
 
@@ -222,8 +238,7 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
     rl, rl_seeds = rl_sections(results)
     sections = {"datasets_and_E": solve_rows(results), "smp": smp_rows(results),
                 "scenarios": scenario_rows(results), "exploitability": exploit_rows(results),
-                "rl": rl, "rl_seeds": rl_seeds, "selfplay": selfplay_rows(results)}
-    _one_smp_nash_conv(sections)
+                "rl": rl, "rl_seeds": rl_seeds, "two_sided": two_sided_rows(results)}
     step_seconds = sum(r.get("step_seconds", 0.0) for r in results.values())
     return {
         "title": "pe-game reproduction of the thesis 'Game based deep reinforcement learning for target tracking'",
@@ -240,26 +255,13 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
     }
 
 
-def _one_smp_nash_conv(sections: dict) -> None:
-    """The exploitability table's SMP row plays the argmax over every move (as the ``smp`` policy kind
-    does in the scenarios); where a self-play run starts from the same SMPs, the SMP pair's NashConv is
-    shown once, in the self-play section (masked argmax: legal moves only). ``nash_conv`` stays in
-    report.json; ``nash_conv_shown`` is what the table prints."""
-    selfplay = {r["map"] for r in sections["selfplay"]}
-    for r in sections["exploitability"]:
-        shown = r["nash_conv"]
-        if r["policies"] == "SMP" and r["res"] == 1 and r["map"] in selfplay:
-            shown = "see self-play (masked)"
-        r["nash_conv_shown"] = shown
-
-
 def _slash(values) -> str:
     return " / ".join(_cell(v) for v in values)
 
 
 def summary_rows(sections: dict) -> list[dict]:
     """The headline numbers against the thesis: SMP validation accuracy, the thesis SMPs' Y+Z per
-    scenario, the RL means and the self-play NashConv (every number as the sections print it)."""
+    scenario, the RL means and the two-sided NashConv (every number as the sections print it)."""
     rows = []
     smp: dict = {}
     for r in sections["smp"]:
@@ -287,9 +289,11 @@ def summary_rows(sections: dict) -> list[dict]:
         rows.append({"what": f"{m}: pursuer RL mean time in view ({' / '.join(r['algo'] for r in rs)}; "
                              f"cap {rs[0]['cap']})",
                      "ours": _slash(r["mean"] for r in rs), "thesis": _slash(r["thesis_mean"] for r in rs)})
-    for r in sections["selfplay"]:
-        rows.append({"what": f"{r['map']}: NashConv, SMP pair -> after {r['iterations']} self-play iterations",
-                     "ours": f"{_cell(r.get('start nash_conv'))} -> {_cell(r.get('final nash_conv'))}",
+    for r in sections["two_sided"]:
+        rows.append({"what": f"{r['map']} res {r['res']}: NashConv of both players, SMP pair -> {r['trainer']} "
+                             f"(cell game; mean over {r['test_games']} held-out offset games)",
+                     "ours": f"{_cell(r['smp_nash_conv'])} -> {_cell(r['nash_conv'])}; "
+                             f"{_cell(r['smp_offsets_nash_conv'])} -> {_cell(r['offsets_nash_conv'])}",
                      "thesis": "(not measured)"})
     return rows
 
@@ -351,13 +355,18 @@ SECTION_TITLES = {
     "exploitability": "Exact exploitability (beyond the thesis)",
     "rl": "Pursuer deep RL (Tables 5.2-5.6, Figs. 5.15, 5.25)",
     "rl_seeds": "Pursuer deep RL over training seeds (the thesis reports one run)",
-    "selfplay": "Min-max self-play (beyond the thesis)",
+    "two_sided": "Both players: trained against the exact solution, beside the SMP pair (beyond the thesis)",
 }
 #: A paragraph under a section's title: what its less obvious columns mean.
 SECTION_NOTES = {
-    "exploitability": "The SMP row plays the unmasked argmax (as the `smp` policy kind acts in the scenarios). "
-                      "Where self-play starts from the same SMPs, the SMP pair's NashConv is given once, in the "
-                      "self-play section (masked); report.json keeps the unmasked value too (`nash_conv`).",
+    "exploitability": "The SMP row plays the unmasked argmax (as the `smp` policy kind acts in the scenarios).",
+    "two_sided": "Each row: a trainer of both players (`distill`: `pe-game train distill`) and the SMP pair of the "
+                 "same game, measured exactly on the cell game and on held-out shifted-lattice games from perturbed "
+                 "starts (`pe-game exploit --offsets`). *Held*: share of the infinite-E states the pursuer keeps "
+                 "in sight forever against the evader's best response; *>= 99 % games*: share of the offset games "
+                 "where it holds at least 99 % of them; *leaks*: pursuer decisions that leave the infinite-E "
+                 "region where a reply stays in it. The figures show the held region before (SMP pursuer) and "
+                 "after.",
     "scenarios": "Ground truth is `E` of the cells each start was drawn from (thesis 4.3). For the "
                  "generalization scenario on maps with few free cells, *exact-DMP pair Y+Z* is how often "
                  "optimal play from the perturbed starts itself disagrees with that reference, and "
@@ -382,7 +391,7 @@ LEGEND = [
      "evaluation states (an exact dynamic programme, `learners.rl.ceiling`)"),
     ("cap", "the longest a chapter-5 game lasts; a game kept in view to the cap scores the cap"),
     ("NashConv", "evader mean gap + pursuer mean gap to the exact best responses (0: both play optimally). "
-     "*Masked*: the networks act by the argmax over legal moves (as in self-play); *unmasked*: over every "
+     "*Masked*: the networks act by the argmax over legal moves (as the distilled players do); *unmasked*: over every "
      "move, an illegal argmax leaving the mover in place (as the `smp` policy kind acts in the scenarios)"),
     ("vs thesis", "*exact match*, *better* or *worse* than the thesis' number (times: lower is better; "
      "Y+Z: lower is better)"),
@@ -409,14 +418,17 @@ SECTION_COLUMNS = {
     "rl_seeds": [("map", "map"), ("algo", "algorithm"), ("seeds", "seeds"), ("per_seed", "per seed"),
                  ("mean", "mean"), ("sd", "sd"), ("min", "min"), ("max", "max"), ("train_s_mean", "train (s)"),
                  ("thesis_mean", "thesis"), ("thesis_vs_seeds", "thesis vs our seeds")],
-    "selfplay": [("map", "map"), ("iterations", "iterations"), ("seconds", "time (s)"),
-                 ("start evader_mean_gap", "SMP evader gap"), ("final evader_mean_gap", "self-play evader gap"),
-                 ("start pursuer_mean_gap", "SMP pursuer gap"), ("final pursuer_mean_gap", "self-play pursuer gap"),
-                 ("start nash_conv", "SMP NashConv (masked)"), ("final nash_conv", "self-play NashConv")],
+    "two_sided": [("trainer", "trainer"), ("map", "map"), ("res", "res"), ("seconds", "train (s)"),
+                  ("smp_nash_conv", "SMP NashConv"), ("nash_conv", "NashConv"),
+                  ("smp_offsets_nash_conv", "SMP offsets mean"), ("smp_offsets_sd", "sd"),
+                  ("offsets_nash_conv", "offsets mean"), ("offsets_sd", "sd"),
+                  ("smp_held_share", "SMP held"), ("held_share", "held"),
+                  ("smp_held_enough_share", "SMP >= 99 % games"), ("held_enough_share", ">= 99 % games"),
+                  ("smp_leaks", "SMP leaks"), ("leaks", "leaks"), ("test_games", "offset games")],
     "exploitability": [("map", "map"), ("res", "res"), ("policies", "policies"),
                        ("evader_mean_gap", "evader mean gap"), ("evader_exploitable_share", "evader exploitable"),
                        ("pursuer_mean_gap", "pursuer mean gap"),
-                       ("pursuer_exploitable_share", "pursuer exploitable"), ("nash_conv_shown", "NashConv")],
+                       ("pursuer_exploitable_share", "pursuer exploitable"), ("nash_conv", "NashConv")],
 }
 
 

@@ -153,16 +153,40 @@ def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint
             "curve_png": str((out / "run" / "curve.png").resolve())}
 
 
-def step_selfplay(out: Path, map: str, iterations: int, evader_checkpoint: str, pursuer_checkpoint: str,
-                  seed: int = 0) -> dict:
-    """A short min-max self-play run from the SMPs, exploitability measured exactly per iteration."""
-    from learners.selfplay import SelfPlayConfig, train
+def step_distill(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str,
+                 preset: str | None = None, test_games: int = 32, settings: dict | None = None) -> dict:
+    """Both players distilled from the exact solution (``pe-game train distill``, settings of
+    ``preset`` in ``learners/presets/distill.toml``, None = the defaults, then ``settings``), then the two-sided
+    figures of the distilled pair beside the SMP pair of the same game: centre NashConv, and over
+    ``test_games`` held-out offset games NashConv mean / sd, held share, leaks; the held region
+    before (SMP pursuer) and after (distilled pursuer) as ``held_region.png``."""
+    import torch
 
-    cfg = SelfPlayConfig(map=map, iterations=iterations, seed=seed, evader_init=evader_checkpoint,
-                         pursuer_init=pursuer_checkpoint)
+    from learners.config import load_presets, with_settings
+    from learners.distill import DistillConfig, pair_figures, train
+    from learners.distill.cli import PRESETS
+    from learners.nets import NetPolicy
+    from pe_game.analysis.exploit import exploitability
+    from pe_game.analysis.exploit_plots import plot_held_region
+    from pe_game.analysis.plots import save_figure
+    from pe_game.maps import load_map
+    from pe_game.policies import PolicyContext, make_policy
+
+    torch.set_num_threads(1)
+    cfg = DistillConfig(map=map, res=res)
+    if preset is not None:
+        cfg = with_settings(cfg, load_presets(PRESETS)[preset], f"preset {preset}:")
+    cfg = with_settings(cfg, settings or {}, "settings:")
     result = train(cfg, out / "run", overwrite=True, progress=False)
-    first, last = result.curve[0], result.curve[-1]
-    return {"map": map, "iterations": iterations, "seconds": round(result.seconds, 1),
-            "start": {k: v for k, v in first.items() if "gap" in k or k == "nash_conv"},
-            "final": {k: v for k, v in last.items() if "gap" in k or k == "nash_conv"},
-            "curve_png": str((out / "run" / "curve.png").resolve())}
+    sol, game_map = result.solution, load_map(map)
+    pairs = {"distill": {a: NetPolicy(net, a, f"distilled-{a}") for a, net in result.nets.items()},
+             "smp": {a: make_policy({"kind": "smp", "checkpoint": ck}, PolicyContext(a, game_map, res))
+                     for a, ck in (("evader", evader_checkpoint), ("pursuer", pursuer_checkpoint))}}
+    figures = {k: pair_figures(sol, p["evader"], p["pursuer"], test_games, cfg.horizon) for k, p in pairs.items()}
+    held = [exploitability(sol, pairs[k]["evader"], pairs[k]["pursuer"], horizon=cfg.horizon) for k in ("smp", "distill")]
+    png = save_figure(plot_held_region(held, ["SMP pursuer", "distilled pursuer"]), out / "held_region.png")
+    write_json_atomic(out / "figures.json", figures)
+    return {"map": map, "res": res, "trainer": "distill", "preset": preset, "seconds": round(result.seconds, 1),
+            "epochs": result.summary["epochs"], "best_epoch": result.best["epoch"], "test_games": test_games,
+            "policy": figures["distill"], "smp": figures["smp"],
+            "figures": {"held_region": str(png.resolve()), "curve": str((out / "run" / "curve.png").resolve())}}

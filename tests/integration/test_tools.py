@@ -25,6 +25,12 @@ def _load(name: str):
     return module
 
 
+def _pair(centre: float, offsets: float) -> dict:
+    return {"centre": {"nash_conv": centre, "pursuer_held_share": 1.0},
+            "offsets": {"nash_conv": offsets, "nash_conv_sd": 0.25, "held_share": 0.9876, "held_enough_share": 0.5,
+                        "leaks": 1.5}}
+
+
 def _report(tmp_path: Path) -> Path:
     smp = {"map": "env1", "res": 1, "fit": "train", "offset_games": 0, "optimizer": "adam", "epochs_run": 180,
            "best_epoch": 80, "seconds": 4.5, "train_acc": 0.9328}
@@ -40,9 +46,8 @@ def _report(tmp_path: Path) -> Path:
         "rl/env1/rmp": {"map": "env1", "algo": "rmp", "name": "RMP", "seed": 0, "episodes": 12000,
                         "train_seconds": 27.5, "cap": 33, "means": {"RMP": 5.675, "SMP": 4.925, "DMP": 6.5625,
                                                                     "ceiling": 32.29375}},
-        "selfplay/env1": {"map": "env1", "iterations": 20, "seconds": 14.4,
-                          "start": {"evader_mean_gap": 2.98594, "pursuer_mean_gap": 49.2266},
-                          "final": {"evader_mean_gap": 0.0, "pursuer_mean_gap": 3.0372}},
+        "distill/env1/res1": {"map": "env1", "res": 1, "trainer": "distill", "seconds": 14.4, "test_games": 32,
+                              "policy": _pair(0.0, 0.5), "smp": _pair(49.2266, 40.0)},
     }
     path = tmp_path / "report.json"
     path.write_text(json.dumps(build_report(QUICK, results, {}, 300.0)))
@@ -55,7 +60,7 @@ def test_readme_tables_prints_the_report_by_its_rounding_rule(tmp_path, capsys):
     assert "| env1, 1 | 45 | 1209 / 1425 | equal | 0.019 | 0.17 | 9x |" in out
     assert "| env1, 1 | 86.78 | 85.89 | 95.44 | 86.62 | 4 / 4 | 99 / 136 |" in out  # 4.5 s: a tie, to even
     assert "| env1 | RMP | 5.67 of 33 | 13.51 | 28 | 9.21 | 4.92 | 6.56 | 32.29 |" in out
-    assert "| env1 | 20 | 14 | 2.986 -> 0.000 | 49.227 -> 3.037 |" in out
+    assert "| distill | env1, 1 | 14 | 49.227 -> 0.000 | 40.00 ± 0.25 -> 0.50 ± 0.25 | 0.988 -> 0.988 | 0.50 -> 0.50 |" in out
     assert "| env1, 1 | 6 /  /  /  |" in out and "5 min end to end" in out
 
 

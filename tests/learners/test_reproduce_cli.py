@@ -14,7 +14,7 @@ from pe_game.cli import main
     (["--jobs", "0"], "--jobs 0: must be >= 1"),
     (["--force", "smpx"], "--force 'smpx': no step of the --quick plan is named so or lies under it "
                           "(step prefixes: solve, smp, smp-all, smp-offsets, scenarios, scenarios-all, "
-                          "scenarios-offsets, exploit, rl, selfplay;"),
+                          "scenarios-offsets, exploit, rl, distill;"),
     (["--force", "smp", "--force", "rl/env3"], "--force 'rl/env3': no step of the --quick plan"),
     (["--full", "--maps", "env1", "--force", "smp/env2"], "--force 'smp/env2': no step of the --full plan"),
 ])
@@ -48,7 +48,7 @@ def test_arguments_reach_the_pipeline(tmp_path, monkeypatch):
 def test_force_accepts_whole_step_names_and_prefixes(tmp_path, monkeypatch):
     ran = []
     monkeypatch.setattr(learners.reproduce.plan, "reproduce", lambda *a, **k: ran.append(a))
-    forces = ["solve", "smp/", "scenarios-offsets/env1", "rl/env1/irmp", "selfplay/env1", "exploit/env1/res1"]
+    forces = ["solve", "smp/", "scenarios-offsets/env1", "rl/env1/irmp", "distill/env1", "exploit/env1/res1"]
     argv = [x for f in forces for x in ("--force", f)]
     assert main(["reproduce", *argv, "--out", str(tmp_path / "rep")]) == 0
     assert ran[0][3] == tuple(forces)

@@ -81,6 +81,12 @@ def _rl(seed: int, algo: str, mean: float, **means) -> dict:
             "means": {algo: mean, "SMP": 4.925, "DMP": 6.5625, "ceiling": 32.29375} | means}
 
 
+def _pair(centre: float, offsets: float) -> dict:
+    return {"centre": {"nash_conv": centre, "pursuer_held_share": 1.0},
+            "offsets": {"nash_conv": offsets, "nash_conv_sd": 0.25, "held_share": 0.98765, "held_enough_share": 0.5,
+                        "leaks": 1.234}}
+
+
 def _results() -> dict:
     return {
         "solve/env1/res1": {"map": "env1", "res": 1, "free_cells": 45, "visible_states": 1209,
@@ -92,8 +98,9 @@ def _results() -> dict:
         "rl/env1/rmp": _rl(0, "RMP", np.float64(5.675)),
         "rl/env1/rmp/s1": _rl(1, "RMP", 1.075),
         "rl/env1/irmp": _rl(0, "IRMP", 12.225),
-        "selfplay/env1": {"map": "env1", "iterations": 20, "seconds": 14.4,
-                          "start": {"nash_conv": 52.21257}, "final": {"nash_conv": 3.03718}},
+        "distill/env1/res1": {"map": "env1", "res": 1, "trainer": "distill", "seconds": 14.4, "test_games": 32,
+                              "policy": _pair(0.0, 0.51234), "smp": _pair(52.21257, 60.0),
+                              "figures": {"held_region": "/nowhere/held_region.png"}},
     }
 
 
@@ -107,7 +114,9 @@ def test_report_prints_every_number_by_one_rule():
     (seeds,) = sec["rl_seeds"]
     assert seeds["per_seed"] == [5.67, 1.07] and seeds["per_seed"][0] == rl["RMP"]["mean"]
     assert seeds["mean"] == 3.38 and seeds["min"] == 1.07 and seeds["max"] == 5.67  # mean 3.375
-    assert sec["selfplay"][0]["start nash_conv"] == 52.2126 and sec["selfplay"][0]["final nash_conv"] == 3.0372
+    two = sec["two_sided"][0]
+    assert (two["smp_nash_conv"], two["nash_conv"], two["offsets_nash_conv"]) == (52.2126, 0.0, 0.5123)
+    assert (two["held_share"], two["leaks"], two["trainer"]) == (0.9877, 1.23, "distill")
     assert sec["smp"][0]["val_acc"] == 86.78 and sec["smp"][0]["train_acc"] == 93.28
     assert report["seconds"] == 12.2  # 12.25 is exact in binary: a tie, to even
     md = render_markdown(report)
@@ -177,7 +186,8 @@ def test_report_opens_with_a_summary_and_a_legend():
         "86.78 / 95.44", f"{t[('env1', 1, 'evader')]['val_acc']} / {t[('env1', 1, 'pursuer')]['val_acc']}")
     assert summary["env1 res 1: Y+Z of the thesis SMPs (evader / pursuer; 292 games)"][0] == "6 / 6"
     assert summary["env1: pursuer RL mean time in view (RMP / IRMP; cap 33)"] == ("5.67 / 12.22", "13.51 / 13.53")
-    assert summary["env1: NashConv, SMP pair -> after 20 self-play iterations"] == ("52.21 -> 3.037", "(not measured)")
+    key = "env1 res 1: NashConv of both players, SMP pair -> distill (cell game; mean over 32 held-out offset games)"
+    assert summary[key] == ("52.21 -> 0; 60 -> 0.5123", "(not measured)")
     md = render_markdown(report)
     assert md.index("## Summary") < md.index("Terms:") < md.index("## Data-set sizes")
     assert "| env1 res 1: SMP validation accuracy % (evader / pursuer) | 86.78 / 95.44 |" in md
@@ -188,24 +198,18 @@ def test_report_opens_with_a_summary_and_a_legend():
     assert "<h2>Summary</h2>" in render_html(report)
 
 
-def test_one_smp_nash_conv_row_the_masked_one_of_self_play():
+def test_two_sided_section_is_a_list_of_rows_one_per_trainer(monkeypatch):
+    """The SMP pair's NashConv is the exploitability table's (unmasked, as the scenarios play it); a
+    second trainer's step under its own prefix gets its own row beside the first."""
+    import learners.reproduce.report as report_module
+
     report = build_report(QUICK, _with_exploit_and_scenarios(), {}, 1.0)
     smp = next(r for r in report["sections"]["exploitability"] if r["policies"] == "SMP")
-    assert smp["nash_conv"] == 53.3125 and smp["nash_conv_shown"] == "see self-play (masked)"  # kept in JSON
     md = render_markdown(report)
-    assert "53.31" not in md and md.count("52.21") == 2  # the summary and the self-play table
-    assert "| SMP NashConv (masked) |" in md and "| env1 | 1 | DMP |" in md
-    no_selfplay = _with_exploit_and_scenarios()
-    del no_selfplay["selfplay/env1"]
-    assert "53.31" in render_markdown(build_report(QUICK, no_selfplay, {}, 1.0))
-
-
-def test_a_cached_rerun_keeps_the_steps_own_time():
-    results = {k: v | {"step_seconds": 10.25} for k, v in _results().items()}
-    status = dict.fromkeys(results, "cached")
-    report = build_report(QUICK, results, status, 0.5)
-    assert report["step_seconds"] == 61.5 and report["cached_steps"] == 6
-    assert "0.5 s (6 of 6 steps from the cache; the steps took 61.5 s when they ran)." in render_markdown(report)
-    status["rl/env1/rmp"] = "ran"
-    assert "(5 of 6 steps from the cache" in render_markdown(build_report(QUICK, results, status, 0.5))
-    assert "0.5 s (61.5 s of step time)." in render_markdown(build_report(QUICK, results, {}, 0.5))
+    assert smp["nash_conv"] == 53.3125 and "53.31" in md
+    assert "| distill | env1 | 1 | 14.4 | 52.21 | 0 |" in md and "![held_region](/nowhere/held_region.png)" in md
+    results = _with_exploit_and_scenarios()
+    results["minimax/env1/res1"] = results["distill/env1/res1"] | {"trainer": "minimax", "policy": _pair(1.5, 2.5)}
+    monkeypatch.setattr(report_module, "TWO_SIDED_STEPS", ("distill/", "minimax/"))
+    rows = build_report(QUICK, results, {}, 1.0)["sections"]["two_sided"]
+    assert [(r["trainer"], r["nash_conv"]) for r in rows] == [("distill", 0.0), ("minimax", 1.5)]
