@@ -1,4 +1,4 @@
-"""``pe-game`` commands contributed by the learners: ``dataset`` and ``train {smp,rl,distill,selfplay}``.
+"""``pe-game`` commands contributed by the learners: ``dataset`` and ``train {smp,rl,distill}``.
 
 Each learner command module exposes ``add_arguments(parser)`` and ``run(args) -> int``; the
 table below wires them into the CLI (``pe_game`` finds this module through the
@@ -21,7 +21,6 @@ TRAIN: dict[str, tuple[str, str, str]] = {}
 TRAIN["smp"] = ("learners.smp_cli", "train a supervised motion policy (thesis chapter 4) on the DMP data set", "  pe-game train smp env1 --agent evader                  thesis set-up: runs/smp/env1/res1/evader.*\n  pe-game train smp env1 --agent both --fit all          every state, until all DMP decisions are reproduced\n  pe-game train smp env1 --agent both --preset deployment   fit all with a cosine learning rate\n  pe-game train smp env2 --agent pursuer --res 3 --set optimizer=adamw --set patience=none\n  pe-game train smp env1 --agent pursuer --offset-games 8 --set lr_schedule=cosine\n  pe-game train smp env1 --agent pursuer --data runs/datasets/env1/res1/pursuer.npz\n")
 TRAIN["rl"] = ("learners.rl.cli", "pursuer deep RL against the loop evader (thesis Algorithms 3, 4, 5: RMP, IRMP, MRMP)", "  pe-game train rl env1 --algo rmp                       Algorithm 3, generalized states, thesis Table 5.1\n  pe-game train rl env1 --algo mrmp --states handpicked   Algorithm 5 from the hand-picked states\n  pe-game train rl env3 --algo irmp --smp runs/smp/env3/res1/pursuer.safetensors\n  pe-game train rl env1 --preset best                     our best variant (PPO + entropy, relative inputs)\n  pe-game train rl env1 --algo rmp --set 'variants=[\"entropy\"]' --set entropy_coef=0.05\n  pe-game train rl env1 --algo rmp --resume               continue an interrupted run (same options)\n")
 TRAIN["distill"] = ("learners.distill.cli", "both players' networks trained on the exact solution (optimal action sets, shifted-lattice games), exact NashConv per epoch", "  pe-game train distill env1                             runs/distill/env1/res1: best/{evader,pursuer}.safetensors, curve\n  pe-game train distill env3 --res 2 --epochs 30\n  pe-game train distill env1 --set offset_games=64 --set growth=1   any setting by name (listed in --help)\n  pe-game train distill env1 --epochs 80 --resume        continue the run in runs/distill/env1/res1 up to 80 epochs\n")
-TRAIN["selfplay"] = ("learners.selfplay.cli", "min-max self-play of both players from their SMPs, exact exploitability per iteration", "  pe-game train selfplay env1                            40 iterations from runs/smp/env1/res1/{evader,pursuer}.safetensors\n  pe-game train selfplay env3 --preset env3-report      the reported env3 run (60 iterations, 16384 games)\n  pe-game train selfplay env1 --set horizon=50 --set lr=1e-3   any setting by name (listed in --help)\n  pe-game train selfplay env1 --iterations 60 --resume   continue the run in runs/selfplay/env1/res1 up to 60\n  pe-game train selfplay env1 --evader-init runs/selfplay/env1/res1/best --out runs/sp2\n")
 
 
 def _loader(module: str):
@@ -39,7 +38,7 @@ def register(subparsers) -> None:
         make_lazy(add_parser(subparsers, name, help_text, examples), _loader(module))
     if not TRAIN:
         return
-    train = subparsers.add_parser("train", help="train a policy (smp, rl, distill, selfplay)", description="Train a policy.")
+    train = subparsers.add_parser("train", help="train a policy (smp, rl, distill)", description="Train a policy.")
     train_sub = train.add_subparsers(dest="learner", metavar="LEARNER")
     for name, (module, help_text, examples) in TRAIN.items():
         make_lazy(add_parser(train_sub, name, help_text, examples), _loader(module))

@@ -25,7 +25,7 @@
   deserialised. Files are written to a temporary name and renamed.
 * Whether a checkpoint belongs to a game is one check: every field of :func:`game_fields` must
   equal the checkpoint's (``pursuer_stay`` only where the checkpoint records it).
-* :class:`NetPolicy` plays a network greedily; the policy kinds ``smp``, ``rl`` and ``selfplay``
+* :class:`NetPolicy` plays a network greedily; the policy kinds ``smp``, ``rl`` and ``distill``
   are all built by :func:`network_policy`.
 """
 
@@ -503,11 +503,6 @@ KINDS = {
         "masked": True,
         "train": "pe-game train distill {map} --res {res}",
     },
-    "selfplay": {
-        "agents": AGENTS,
-        "masked": True,
-        "train": "pe-game train selfplay {map}",
-    },
 }
 PARAMS = ("checkpoint", "mask_illegal", "name")
 
@@ -515,8 +510,6 @@ PARAMS = ("checkpoint", "mask_illegal", "name")
 def _default_name(kind: str, agent: str, meta: Mapping, masked: bool) -> str:
     if kind == "rl":
         return f"{str(meta.get('algo', 'rl')).upper()}-pursuer"
-    if kind == "selfplay" and meta.get("iteration") is not None:
-        return f"SP{meta['iteration']}-{agent}"
     return f"SMP-{agent}" + ("-masked" if masked else "") if kind == "smp" else f"{kind}-{agent}"
 
 
@@ -524,8 +517,8 @@ def network_policy(kind: str, params: Mapping, ctx: PolicyContext) -> NetPolicy:
     """The policy kind ``kind`` (:data:`KINDS`) from a spec's ``params``.
 
     ``checkpoint``: a ``.safetensors`` file, or a folder holding ``AGENT.safetensors`` (e.g. a
-    self-play run's ``best/``); ``mask_illegal``: argmax over the legal moves only (default: true
-    for ``rl`` and ``selfplay``, false for ``smp``, as the thesis plays its SMPs); ``name``.
+    distillation run's ``best/``); ``mask_illegal``: argmax over the legal moves only (default: true
+    for ``rl`` and ``distill``, false for ``smp``, as the thesis plays its SMPs); ``name``.
     The checkpoint must belong to the context's game (:func:`game_fields`).
     """
     spec = KINDS[kind]
@@ -578,6 +571,9 @@ def make_distill_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
     return network_policy("distill", params, ctx)
 
 
-def make_selfplay_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
-    """A self-play player: a file or a run's ``best/`` folder (``checkpoint``, ``name``)."""
-    return network_policy("selfplay", params, ctx)
+def removed_selfplay_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
+    """The removed ``selfplay`` kind: a one-line :class:`PolicyError` naming what replaces it."""
+    raise PolicyError(
+        f"{ctx.source}: policy kind 'selfplay' was removed (min-max self-play is gone); its replacement is "
+        f"kind = \"distill\" with a checkpoint of 'pe-game train distill {ctx.game_map.name} --res {ctx.res}'"
+    )

@@ -50,7 +50,7 @@ OLD_STATE_FILES = ("resume.pt", "latest.json")
 
 
 #: Where ``pe-game train smp`` writes its networks, relative to the working folder; the built-in
-#: SMP scenarios, ``train rl --algo irmp|mrmp``, ``train selfplay`` and ``reproduce`` (which
+#: SMP scenarios, ``train rl --algo irmp|mrmp`` and ``reproduce`` (which
 #: publishes its SMPs there) use the same place.
 SMP_ROOT = Path("runs") / "smp"
 

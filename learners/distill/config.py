@@ -28,7 +28,8 @@ class DistillConfig:
         val_games: shifted-lattice validation games of the checkpoint selection (disjoint draws from training and test).
         dagger_games: fresh shifted-lattice games drawn each epoch whose wrongly played states join the data (0 = off).
         growth: factor applied each epoch to the weight of every training state the networks play wrongly (1 = off).
-        max_weight: cap on a state's weight (its base weight is 1).
+        max_weight: cap on the growth factor of a state's weight (it starts at 1).
+        regret_weight: a state's weight is (1 + regret_weight * regret / H) times its growth factor; regret = the H-step value its worst legal action loses (0 = uniform).
         offset_sd: sd of the offsets in subcells (normal, clipped inside the subcell); 0.25 = the generalization scenario's 1/(4r).
         hidden: width of the 4 hidden layers (thesis: 256).
         inputs: network input transform: raw (thesis) or relative (scaled, plus e - p).
@@ -50,6 +51,7 @@ class DistillConfig:
     dagger_games: int = 2
     growth: float = 2.0
     max_weight: float = 64.0
+    regret_weight: float = 10.0
     offset_sd: float = 0.25
     hidden: int = 256
     inputs: str = "relative"
@@ -68,6 +70,7 @@ class DistillConfig:
             _integer(self, name, 0)
         _number(self, "growth", 1.0, None)
         _number(self, "max_weight", 1.0, None)
+        _number(self, "regret_weight", 0.0, None)
         _number(self, "lr", 0.0, None, strict=True)
         _number(self, "offset_sd", 0.0, 0.5, strict=True,
                 note=" (subcells; an offset of half a subcell or more leaves the subcell)")

@@ -39,13 +39,16 @@ class Targets:
 
     ``states`` int64 ``(N, 2)`` cell pairs (``(e, p)`` evader, ``(e', p)`` pursuer); ``obs`` float32
     ``(N, 4)`` the thesis input at the (shifted) positions; ``mask`` bool ``(N, A)`` legal moves;
-    ``optimal`` bool ``(N, A)`` optimal actions (a non-empty strict subset of the legal ones).
+    ``optimal`` bool ``(N, A)`` optimal actions (a non-empty strict subset of the legal ones);
+    ``regret`` float32 ``(N,)`` the H-step value (time steps) the worst legal action loses against an
+    optimal one (:func:`regrets`).
     """
 
     states: np.ndarray
     obs: np.ndarray
     mask: np.ndarray
     optimal: np.ndarray
+    regret: np.ndarray
 
 
 @dataclass
@@ -63,25 +66,46 @@ class ShiftedGame:
         return states, (obs + np.concatenate([self.d_e, self.d_p]).astype(np.float32)), mask != 0
 
 
-def optimal_sets(sol: Solution, agent: str, states: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """``(N, A)`` bool optimal actions of ``agent`` at ``states`` (see the module docstring)."""
+def action_values(sol: Solution, agent: str, states: np.ndarray) -> np.ndarray:
+    """``(N, A)`` int64 exact value of each action (escape length after it under optimal play):
+    evader ``max over replies of E[e_a, p']`` (illegal: ``INF + 1``); pursuer ``E[e', p_b]`` for its
+    replies (not a reply: -1)."""
     a, b = states[:, 0], states[:, 1]
     if agent == "evader":
-        vals = evader_values(sol, a, b)  # illegal: INF + 1
-        best = vals == vals.min(axis=1, keepdims=True)
-        return np.where((sol.E[a, b] == INF)[:, None], mask, best & mask)
+        return evader_values(sol, a, b)
     reps = sol.replies[b]
     legal = reps >= 0
-    vals = np.where(legal, sol.E[a[:, None], np.where(legal, reps, 0)].astype(np.int64), -1)
-    return legal & (vals == vals.max(axis=1, keepdims=True))
+    return np.where(legal, sol.E[a[:, None], np.where(legal, reps, 0)].astype(np.int64), -1)
 
 
-def targets(game: ShiftedGame, agent: str) -> Targets:
-    """The non-trivial decision states of ``agent`` in ``game`` with their optimal sets."""
+def optimal_sets(sol: Solution, agent: str, states: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``(N, A)`` bool optimal actions of ``agent`` at ``states`` (see the module docstring)."""
+    vals = action_values(sol, agent, states)
+    if agent == "evader":
+        best = vals == vals.min(axis=1, keepdims=True)
+        return np.where((sol.E[states[:, 0], states[:, 1]] == INF)[:, None], mask, best & mask)
+    return (vals >= 0) & (vals == vals.max(axis=1, keepdims=True))
+
+
+def regrets(sol: Solution, agent: str, states: np.ndarray, mask: np.ndarray, horizon: int) -> np.ndarray:
+    """``(N,)`` float32: over the legal actions, the best minus the worst H-step value
+    (``min(value, H)``) for ``agent``; a legal move that is not a reply of the solved game counts as
+    losing sight at once (value 0)."""
+    v = np.minimum(action_values(sol, agent, states), horizon).astype(np.float64)
+    if agent == "evader":
+        v = np.where(mask, v, np.nan)
+        return (np.nanmax(v, axis=1) - np.nanmin(v, axis=1)).astype(np.float32)
+    v = np.where(mask, np.maximum(v, 0), np.nan)
+    return (np.nanmax(v, axis=1) - np.nanmin(v, axis=1)).astype(np.float32)
+
+
+def targets(game: ShiftedGame, agent: str, horizon: int) -> Targets:
+    """The non-trivial decision states of ``agent`` in ``game`` with their optimal sets and regrets."""
     states, obs, mask = game.batch(agent)
     opt = optimal_sets(game.solution, agent, states, mask)
     keep = (opt != mask).any(axis=1) & opt.any(axis=1)
-    return Targets(states[keep], obs[keep], mask[keep], opt[keep])
+    states, mask = states[keep], mask[keep]
+    return Targets(states, obs[keep], mask, opt[keep], regrets(game.solution, agent, states, mask, horizon))
 
 
 def draw_offsets(res: int, count: int, rng: np.random.Generator, sd: float) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -46,6 +46,7 @@ from pe_game.solver import Solution, solve
 
 #: ``kind`` of the run folder and of the published checkpoints' metadata.
 CHECKPOINT_KIND = "pe-game/distill"
+TARGET_FIELDS = ("states", "obs", "mask", "optimal", "regret")
 #: Random streams: ``default_rng([seed, stream])`` draws the training and the validation offsets.
 TRAIN_STREAM, VAL_STREAM, DAGGER_STREAM = 0, 1, 3
 CURVE_FIELDS = [
@@ -61,29 +62,31 @@ CURVE_STYLES = {"centre NashConv": {"color": "black", "marker": "."},
 @dataclass
 class Pool:
     """One agent's training states: the fixed ``base`` states (cell game + training offset games)
-    with their weights, and the aggregated states (each with the weight it was added with)."""
+    and the aggregated states, each with its growth factor (``weight``, ``extra_weight``: 1 at the
+    start, times ``growth`` per epoch played wrongly, at most ``max_weight``). A state is drawn with
+    probability proportional to ``(1 + regret_weight * regret / H) * factor``."""
 
     base: Targets
     weight: np.ndarray  # (N,) float64
     extra: Targets
     extra_weight: np.ndarray
 
-    def tensors(self) -> tuple[torch.Tensor, ...]:
+    def tensors(self, cfg: DistillConfig) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, np.ndarray]:
+        """``(obs, mask, optimal, sampling weights)`` of all states."""
         cat = np.concatenate
+        regret = cat([self.base.regret, self.extra.regret]).astype(np.float64)
+        weight = (1.0 + cfg.regret_weight * regret / cfg.horizon) * cat([self.weight, self.extra_weight])
         return (torch.from_numpy(cat([self.base.obs, self.extra.obs])), torch.from_numpy(cat([self.base.mask, self.extra.mask])),
-                torch.from_numpy(cat([self.base.optimal, self.extra.optimal])),
-                torch.from_numpy(cat([self.weight, self.extra_weight]).astype(np.float32)))
+                torch.from_numpy(cat([self.base.optimal, self.extra.optimal])), weight)
 
     def add(self, t: Targets, w: float) -> None:
-        cat = np.concatenate
-        self.extra = Targets(cat([self.extra.states, t.states]), cat([self.extra.obs, t.obs]),
-                             cat([self.extra.mask, t.mask]), cat([self.extra.optimal, t.optimal]))
-        self.extra_weight = cat([self.extra_weight, np.full(len(t.obs), w)])
+        self.extra = merge([self.extra, t])
+        self.extra_weight = np.concatenate([self.extra_weight, np.full(len(t.obs), w)])
 
 
 def merge(parts: list[Targets]) -> Targets:
     """One :class:`Targets` of several games' states."""
-    return Targets(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("states", "obs", "mask", "optimal")))
+    return Targets(*(np.concatenate([getattr(p, f) for p in parts]) for f in TARGET_FIELDS))
 
 
 def wrong(net: nn.Module, t: Targets) -> np.ndarray:
@@ -124,7 +127,7 @@ class _Run:
             p = self.pools[a]
             tensors[f"weight/{a}"] = torch.from_numpy(p.weight)
             tensors[f"extra_weight/{a}"] = torch.from_numpy(p.extra_weight)
-            for f in ("states", "obs", "mask", "optimal"):
+            for f in TARGET_FIELDS:
                 tensors[f"extra/{a}/{f}"] = torch.from_numpy(np.ascontiguousarray(getattr(p.extra, f)))
         self.folder.save_state(tensors, {"epoch": self.curve[-1]["epoch"], "seconds": self.seconds,
                                          "curve": self.curve, "best": self.best, "optimizers": groups})
@@ -148,7 +151,7 @@ class _Run:
 
 
 def _restored_pool(pool: Pool, agent: str, tensors: dict, src) -> Pool:
-    names = [f"weight/{agent}", f"extra_weight/{agent}"] + [f"extra/{agent}/{f}" for f in ("states", "obs", "mask", "optimal")]
+    names = [f"weight/{agent}", f"extra_weight/{agent}"] + [f"extra/{agent}/{f}" for f in TARGET_FIELDS]
     for name in names:
         if name not in tensors:
             raise bad_state(src, f"tensor {name} is missing")
@@ -158,8 +161,8 @@ def _restored_pool(pool: Pool, agent: str, tensors: dict, src) -> Pool:
     if w.shape != pool.weight.shape or not np.isfinite(w).all() or (w <= 0).any():
         raise bad_state(src, f"tensor {names[0]} does not fit the run's {len(pool.weight)} states")
     n = len(ew)
-    shapes = [(n, 2), (n, 4), (n, A), (n, A)]
-    if any(t.shape != s for t, s in zip((extra.states, extra.obs, extra.mask, extra.optimal), shapes, strict=True)):
+    shapes = [(n, 2), (n, 4), (n, A), (n, A), (n,)]
+    if any(getattr(extra, f).shape != s for f, s in zip(TARGET_FIELDS, shapes, strict=True)):
         raise bad_state(src, f"the aggregated {agent} states do not fit together")
     return Pool(pool.base, w, extra, ew)
 
@@ -177,9 +180,9 @@ def _open(cfg: DistillConfig, out, resume: bool, overwrite: bool, progress: bool
     val = shifted_games(sol, draw_offsets(cfg.res, cfg.val_games, np.random.default_rng([cfg.seed, VAL_STREAM]), cfg.offset_sd))
     pools = {}
     for a in AGENTS:
-        base = merge([targets(g, a) for g in train])
+        base = merge([targets(g, a, cfg.horizon) for g in train])
         empty = Targets(np.zeros((0, 2), np.int64), np.zeros((0, 4), np.float32), np.zeros((0, N_ACTIONS[a]), bool),
-                        np.zeros((0, N_ACTIONS[a]), bool))
+                        np.zeros((0, N_ACTIONS[a]), bool), np.zeros(0, np.float32))
         pools[a] = Pool(base, np.ones(len(base.obs)), empty, np.zeros(0))
     nets = _networks(cfg, sol)
     opts = {a: torch.optim.Adam(nets[a].parameters(), lr=cfg.lr) for a in AGENTS}
@@ -201,10 +204,9 @@ def _open(cfg: DistillConfig, out, resume: bool, overwrite: bool, progress: bool
 def _pass(net: nn.Module, opt: torch.optim.Optimizer, pool: Pool, cfg: DistillConfig, rng: np.random.Generator) -> float:
     """``cfg.steps`` Adam steps on minibatches drawn from ``pool`` with probability proportional
     to the states' weights; the mean loss."""
-    obs, mask, optimal, weight = pool.tensors()
+    obs, mask, optimal, p = pool.tensors(cfg)
     if not len(obs):
         return 0.0
-    p = weight.double().numpy()
     draws = torch.from_numpy(rng.choice(len(obs), size=(cfg.steps, cfg.minibatch), p=p / p.sum()))
     ones = torch.ones(cfg.minibatch)
     losses = []
@@ -230,10 +232,10 @@ def _aggregate(run: _Run, k: int, rng: np.random.Generator) -> None:
         pool.weight = np.where(wrong(net, pool.base), np.minimum(pool.weight * cfg.growth, cap), pool.weight)
         pool.extra_weight = np.where(wrong(net, pool.extra), np.minimum(pool.extra_weight * cfg.growth, cap), pool.extra_weight)
         for g in fresh:
-            t = targets(g, a)
+            t = targets(g, a, cfg.horizon)
             bad = wrong(net, t)
             if bad.any():
-                pool.add(Targets(t.states[bad], t.obs[bad], t.mask[bad], t.optimal[bad]), min(float(cfg.growth) ** k, cap))
+                pool.add(Targets(*(getattr(t, f)[bad] for f in TARGET_FIELDS)), min(float(cfg.growth) ** k, cap))
 
 
 def _measure_row(run: _Run, k: int, losses: dict) -> dict:

@@ -1,6 +1,6 @@
 """Publishing the thesis SMPs of a ``pe-game reproduce`` run where the rest of the CLI looks.
 
-The built-in scenarios, ``pe-game train selfplay`` and ``pe-game train rl --algo irmp|mrmp`` read
+The built-in scenarios and ``pe-game train rl --algo irmp|mrmp`` read
 ``runs/smp/MAP/resR/AGENT.safetensors``; a reproduce run trains its SMPs under its own folder. After a
 run, :func:`publish_smps` copies each ``smp/MAP/resR/AGENT`` checkpoint there (atomically), and writes
 ``AGENT.published.json`` beside it: the source and the SHA-256 of the copy. A file already there is

@@ -132,12 +132,12 @@ def test_a_tampered_rl_state_is_refused_in_one_line(env1, runs, tmp_path, case):
 @pytest.mark.parametrize("value", [float("inf"), float("-inf"), float("nan")])
 def test_settings_refuse_non_finite_numbers(value):
     from learners.config import ConfigError, with_settings
+    from learners.distill import DistillConfig
     from learners.rl.config import RLConfig
-    from learners.selfplay import SelfPlayConfig
     from learners.smp import TrainConfig
 
     for cfg, key in ((RLConfig(), "hyper.alpha"), (RLConfig(), "entropy_coef"), (TrainConfig(), "lr"),
-                     (TrainConfig(), "max_seconds"), (SelfPlayConfig(), "anchor_evader")):
+                     (TrainConfig(), "max_seconds"), (DistillConfig(), "growth")):
         with pytest.raises(ConfigError, match=f"setting {key} = {value!r}: expected a finite number"):
             with_settings(cfg, {key: value}, "--set")
 
@@ -180,7 +180,7 @@ def test_non_finite_settings_are_refused(env1, name):
 
 @pytest.mark.parametrize("argv", [["train", "rl", "env1", "--set", "hyper.alpha=inf", "--no-progress"],
                                   ["train", "smp", "env1", "--agent", "evader", "--set", "lr=nan"],
-                                  ["train", "selfplay", "env1", "--set", "lr=nan", "--no-progress"]])
+                                  ["train", "distill", "env1", "--set", "lr=nan", "--no-progress"]])
 def test_cli_refuses_non_finite_settings_in_one_line(argv, tmp_path, capsys):
     """Every float setting of the command line is read by :func:`learners.config.coerce`."""
     assert main([*argv, "--out", str(tmp_path / "out")]) == 2

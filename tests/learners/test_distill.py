@@ -86,7 +86,7 @@ def test_a_non_optimal_action_is_exploited(sol):
     """The sets are not too large: replacing a non-trivial state's action by a legal non-optimal
     one makes the pair exploitable there."""
     game = cell_game(sol)
-    t = targets(game, "pursuer")
+    t = targets(game, "pursuer", 100)
     nxt = sol.grid.evader_next
     reached = np.zeros((sol.n, sol.n), dtype=bool)  # (e', p) an evader move away from an infinite-E state
     for e, p in zip(*np.nonzero(sol.visible & (sol.E == INF)), strict=True):
@@ -224,3 +224,23 @@ def test_tiny_cli_run_prints_the_held_out_figures(tmp_path, monkeypatch, capsys)
     assert "2 held-out offset games" in out and 'kind = "distill"' in out
     s = json.loads((tmp_path / "runs" / "distill" / "env1" / "res1" / "summary.json").read_text())
     assert s["test"]["offsets"]["games"] == 2 and s["test"]["centre"]["nash_conv"] >= 0
+
+
+def test_regrets_weigh_a_possible_leak_by_the_horizon(sol):
+    """Where the pursuer can keep sight forever, a legal reply that lets the evader out loses about
+    H; elsewhere a mistake loses at most the longest finite escape."""
+    from learners.distill.targets import action_values
+
+    t = targets(cell_game(sol), "pursuer", 100)
+    best = action_values(sol, "pursuer", t.states).max(axis=1)
+    holdable = best == INF
+    assert holdable.any() and (~holdable).any()
+    assert (t.regret[holdable] >= 100 - sol.max_finite).all()
+    assert (t.regret[~holdable] <= sol.max_finite + 1).all() and (t.regret > 0).all()
+
+
+def test_a_scenario_naming_the_removed_selfplay_kind_is_one_line(tmp_path):
+    ctx = PolicyContext("pursuer", load_map("env1"), 1, base_dir=tmp_path, source="old.toml")
+    with pytest.raises(PolicyError, match="policy kind 'selfplay' was removed") as err:
+        make_policy({"kind": "selfplay", "checkpoint": "runs/selfplay/env1/res1/best"}, ctx)
+    assert "\n" not in str(err.value) and "pe-game train distill env1 --res 1" in str(err.value)

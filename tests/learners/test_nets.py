@@ -253,7 +253,7 @@ def _ctx(agent, tmp_path, game_map="env1"):
     return PolicyContext(agent, load_map(game_map), 1, base_dir=tmp_path, source="spec.toml")
 
 
-@pytest.mark.parametrize("kind", ["smp", "rl", "selfplay"])
+@pytest.mark.parametrize("kind", ["smp", "rl", "distill"])
 def test_every_learned_kind_is_one_greedy_policy_checked_against_the_game(tmp_path, kind):
     from learners.nets import NetPolicy
     from pe_game.policies import PolicyError, make_policy

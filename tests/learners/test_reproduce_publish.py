@@ -24,7 +24,7 @@ def test_publish_copies_the_thesis_smps_and_replaces_only_its_own_copies(tmp_pat
     published, skipped = publish_smps(_results(tmp_path, b"one "), tmp_path / "run")
     ev, pu = smp_checkpoint("env1", 1, "evader"), smp_checkpoint("env1", 1, "pursuer")
     assert (published, skipped) == ([PUBLISH_ROOT / "env1/res1/evader.safetensors", ev.with_name("pursuer.safetensors")], [])
-    assert published == [ev, pu]  # where train selfplay / rl / the scenarios look
+    assert published == [ev, pu]  # where train rl / the scenarios look
     assert ev.read_bytes() == b"one smp/env1/res1/evader" and pu.read_bytes() == b"one smp/env1/res1/pursuer"
     record = json.loads(ev.with_name("evader.published.json").read_text())
     assert record["step"] == "smp/env1/res1/evader" and len(record["sha256"]) == 64
