@@ -11,8 +11,10 @@ exploitability.
   shifted-lattice games (:mod:`pe_game.offset_game`, seeded offsets, the exact solution of each
   gives the targets at the shifted positions).
 * :mod:`~learners.distill.training`: an epoch is ``steps`` Adam steps per network on minibatches
-  drawn with probability proportional to the states' weights; then every state the network plays
-  wrongly has its weight multiplied by ``growth`` (capped at ``max_weight``), and the wrongly
+  drawn with probability proportional to the states' weights, ``(1 + regret_weight * regret / H)``
+  times a growth factor (cost-sensitive: ``regret`` is the H-step value the worst legal action
+  loses, about ``H`` where one pursuer move could leak the infinite-``E`` region); then every state the network plays
+  wrongly has its growth factor multiplied by ``growth`` (capped at ``max_weight``), and the wrongly
   played states of ``dagger_games`` fresh shifted-lattice games join the data (aggregation, as in
   DAgger: states the current networks get wrong, in games they were not trained on) with weight
   ``growth ** epoch``; then both networks are measured exactly (:mod:`~learners.distill.measure`)
