@@ -36,7 +36,7 @@ from pe_game.solver import INF, solve
 
 AGENTS = ("evader", "pursuer")
 #: A short run that reaches NashConv 0 on the env1 cell game.
-FAST = {"map": "env1", "offset_games": 0, "val_games": 1, "dagger_games": 0, "hidden": 64, "steps": 150,
+FAST = {"map": "env1", "offset_games": 0, "val_games": 1, "dagger_games": 0, "hidden": 64, "steps": 300,
         "epochs": 3}
 TINY = {"map": "env1", "offset_games": 1, "val_games": 1, "dagger_games": 1, "hidden": 16, "steps": 5,
         "minibatch": 64, "epochs": 2}
