@@ -23,7 +23,7 @@ class DistillConfig:
         res: grid resolution of the solved game.
         rule: visibility rule of the solved game (thesis or interior).
         pursuer_stay: the solved game lets the pursuer stay in place.
-        epochs: most passes over the training states; the run stops earlier once the selection score is 0.
+        epochs: most epochs (each: steps Adam steps per network, reweighting, aggregation, the exact measurement); the run stops earlier once the selection score is 0.
         offset_games: shifted-lattice games added to the cell game as training data (0 = cells only).
         val_games: shifted-lattice validation games of the checkpoint selection (disjoint draws from training and test).
         dagger_games: fresh shifted-lattice games drawn each epoch whose wrongly played states join the data (0 = off).
