@@ -22,8 +22,8 @@ SCEN = 'map = "env1"\ngames = 3\nhorizon = 20\n[evader]\nkind = "dmp"\n[pursuer]
 EVAL = ["evaluate", "s.toml", "--no-plots", "--out", "rep"]
 TASK = (Path(__file__).resolve().parents[1] / "scenarios" / "rl" / "env1.toml").read_text()
 RL = ["train", "rl", "t.toml", "--episodes", "12", "--no-progress", "--out", "r"]
-SELFPLAY = ["train", "selfplay", "env1", "--iterations", "1", "--episodes", "8", "--no-progress", "--evader-init", "e.safetensors", "--pursuer-init",
-            "p.safetensors", "--out", "sp"]
+DISTILL = ["train", "distill", "env1", "--epochs", "1", "--offset-games", "0", "--test-games", "1", "--no-progress",
+           "--out", "dz"]
 INITS: dict[str, str] = {}  # the tiny env1 checkpoints as p.safetensors, e.safetensors, c.safetensors (main fills it)
 
 
@@ -248,7 +248,7 @@ def size_cases() -> list[dict]:
         err("size-res-huge-exploit", ["exploit", "env1", "--res", "100000", "--evader", "dmp", "--pursuer", "dmp"], "res"),
         err("size-res-huge-watch", ["watch", "env1", "--res", "100000", "--save", "g.gif"], "res"),
         err("size-res-huge-smp", ["train", "smp", "env1", "--agent", "evader", "--res", "100000"], "res"),
-        err("size-res-huge-selfplay", ["train", "selfplay", "env1", "--res", "100000"], "res"),
+        err("size-res-huge-distill", ["train", "distill", "env1", "--res", "100000"], "res"),
         err("size-res-huge-maps", ["maps", "env1", "--res", "100000"], "res"),
         err("size-map-1000-solve", ["solve", "m.toml"], "needs about", files={"m.toml": big}),
         err("size-map-1000-exploit", ["exploit", "m.toml", "--evader", "dmp", "--pursuer", "dmp"], "needs about",
@@ -286,10 +286,11 @@ def size_cases() -> list[dict]:
         err("size-task-res-1e6", RL, "res", files=task({"res = 1": "res = 1000000"})),
         err("size-rl-eval-states-1e9", ["rl-eval", "env1", "--policy", "A=p.safetensors", "--states", "1000000000"],
             "--states", binary=INITS),
-        err("size-selfplay-episodes-1e9", SELFPLAY + ["--episodes", "1000000000"], "2000000000", binary=INITS),
-        err("size-selfplay-iterations-1e12", SELFPLAY + ["--iterations", "1000000000000"], "iterations", binary=INITS,
-            seconds=3),
-        err("size-selfplay-horizon-1e12", SELFPLAY + ["--set", "horizon=1000000000000"], "horizon", binary=INITS),
+        err("size-distill-offset-games-1e9", DISTILL + ["--offset-games", "1000000000"], "offset_games"),
+        err("size-distill-epochs-1e12", DISTILL + ["--epochs", "1000000000000"], "epochs", seconds=3),
+        err("size-distill-horizon-1e12", DISTILL + ["--set", "horizon=1000000000000"], "horizon"),
+        err("size-distill-hidden-1e5", DISTILL + ["--set", "hidden=100000"], "needs about"),
+        err("size-distill-test-games-1e9", DISTILL + ["--test-games", "1000000000"], "test"),
         # a batch larger than the data set is the whole set, an epoch budget past the time budget stops on time
         ok("size-smp-eval-batch-1e12", ["train", "smp", "env1", "--agent", "evader", "--epochs", "1", "--set",
                                         "eval_batch=1000000000000"], "wrote"),
@@ -399,16 +400,6 @@ def checkpoint_cases(ck: dict[str, bytes]) -> list[dict]:
                      files=task(), binary={"c.safetensors": b64(good[:100])}))
     cases.append(err("ck-irmp-smp-other-map", RL + ["--algo", "mrmp", "--smp", "c.safetensors"], "c.safetensors",
                      files=task(), binary={"c.safetensors": b64(other)}))
-    cases.append(err("ck-selfplay-init-evader-for-pursuer", ["train", "selfplay", "env1", "--iterations", "1",
-                     "--episodes", "8", "--no-progress", "--evader-init", "p.safetensors", "--pursuer-init",
-                     "p.safetensors", "--out", "sp"], "agent", binary={"p.safetensors": b64(good)}))
-    cases.append(err("ck-selfplay-init-pickle", ["train", "selfplay", "env1", "--iterations", "1", "--episodes", "8",
-                     "--no-progress", "--evader-init", "e.safetensors", "--pursuer-init", "p.safetensors", "--out",
-                     "sp"], "pickle", binary={"p.safetensors": b64(b"\x80\x04K\x01."), "e.safetensors": b64(ev)}))
-    cases.append(ok("ck-selfplay-tiny-init", ["train", "selfplay", "env1", "--iterations", "1", "--episodes", "8",
-                    "--no-progress", "--evader-init", "e.safetensors", "--pursuer-init", "p.safetensors", "--out",
-                    "sp"], binary={"p.safetensors": b64(good), "e.safetensors": b64(ev)},
-                    outputs=["sp/state.safetensors"]))
     cases.append(err("ck-data-file-garbage", ["train", "smp", "env1", "--agent", "evader", "--epochs", "1", "--data",
                                               "d.npz"], "d.npz", binary={"d.npz": b64(b"PK\x03\x04garbage")}))
     cases.append(err("ck-data-file-pickle", ["train", "smp", "env1", "--agent", "evader", "--epochs", "1", "--data",
@@ -504,14 +495,15 @@ def number_cases() -> list[dict]:
     cases.append(err("num-rl-alpha-flag", RL + ["--alpha", "inf"], "--alpha", files=task()))
     cases.append(err("num-rl-episodes-flag-nan", RL[:3] + ["--episodes", "nan", "--out", "r"], "episodes", files=task()))
     for key, value, want in (("lr-nan", "lr=nan", "finite"), ("lr-neg", "lr=-1", "lr"),
-                             ("anchor-inf", "anchor_evader=inf", "finite"),
-                             ("focus-2", "pursuer_focus=2", "pursuer_focus"), ("minibatch-0", "minibatch=0", "minibatch"),
-                             ("epochs-0", "epochs=0", "epochs"), ("lr-decay-neg", "lr_decay=-1", "lr_decay"),
+                             ("growth-inf", "growth=inf", "finite"), ("growth-half", "growth=0.5", "growth"),
+                             ("regret-neg", "regret_weight=-1", "regret_weight"),
+                             ("sd-half", "offset_sd=0.5", "offset_sd"), ("minibatch-0", "minibatch=0", "minibatch"),
+                             ("epochs-0", "epochs=0", "epochs"), ("steps-0", "steps=0", "steps"),
                              ("threads-0", "threads=0", "threads"), ("threads-1e6", "threads=1000000", "threads"),
                              ("horizon-0", "horizon=0", "horizon"), ("rule-evil", "rule=evil", "rule"),
-                             ("res-0", "res=0", "res"),
-                             ("iterations-0", "iterations=0", "iterations"), ("episodes-bool", "episodes=true", "episodes")):
-        cases.append(err(f"num-selfplay-set-{key}", SELFPLAY + ["--set", value], want, binary=INITS))
+                             ("res-0", "res=0", "res"), ("inputs-evil", "inputs=evil", "inputs"),
+                             ("val-games-0", "val_games=0", "val_games"), ("seed-bool", "seed=true", "seed")):
+        cases.append(err(f"num-distill-set-{key}", DISTILL + ["--set", value], want))
     return cases + _number_file_cases() + _number_option_cases()
 
 
@@ -609,8 +601,8 @@ def _number_option_cases() -> list[dict]:
         ("smp-threads-zero", ["train", "smp", "env1", "--agent", "evader", "--threads", "0"], "--threads"),
         ("smp-offset-neg", ["train", "smp", "env1", "--agent", "evader", "--offset-games", "-1"], "offset"),
         ("rl-eval-states-zero", ["rl-eval", "env1", "--policy", "A=c.safetensors", "--states", "0"], "--states"),
-        ("selfplay-episodes-zero", SELFPLAY + ["--episodes", "0"], "episodes"),
-        ("selfplay-iterations-neg", SELFPLAY + ["--iterations", "-1"], "iterations"),
+        ("distill-test-games-zero", DISTILL + ["--test-games", "0"], "test"),
+        ("distill-epochs-neg", DISTILL + ["--epochs", "-1"], "epochs"),
     ):
         cases.append(err(f"num-cli-{key}", argv, want, files=scen(), binary=INITS))
     return cases
@@ -767,7 +759,7 @@ def cli_cases() -> list[dict]:
         err("cli-rule-unknown", ["solve", "env1", "--rule", "evil"], "--rule"),
         err("cli-preset-unknown-rl", ["train", "rl", "env1", "--preset", "evil"], "--preset"),
         err("cli-preset-unknown-smp", ["train", "smp", "env1", "--agent", "evader", "--preset", "evil"], "--preset"),
-        err("cli-preset-unknown-selfplay", ["train", "selfplay", "env1", "--preset", "evil"], "--preset"),
+        err("cli-preset-unknown-distill", ["train", "distill", "env1", "--preset", "evil"], "--preset"),
         err("cli-force-unknown", ["reproduce", "--quick", "--force", "evil"], "evil"),
         err("cli-quick-and-full", ["reproduce", "--quick", "--full"], "--full"),
         err("cli-reproduce-unknown-map", ["reproduce", "--quick", "--maps", "env9"], "env9"),
@@ -803,9 +795,10 @@ def cli_cases() -> list[dict]:
         err("cli-max-memory-after-command", ["solve", "env1", "--max-memory", "8G"], "--max-memory"),
         err("cli-maps-one-bad", ["maps", "env1", "m.toml"], "m.toml", files={"m.toml": "x"}),
         err("cli-dataset-unknown-map", ["dataset", "env9"], "env9"),
-        err("cli-selfplay-unknown-map", ["train", "selfplay", "env9"], "env9"),
-        err("cli-selfplay-resume-nothing", SELFPLAY + ["--resume"], "nothing to resume", binary=INITS),
-        err("cli-selfplay-resume-overwrite", SELFPLAY + ["--resume", "--overwrite"], "--overwrite", binary=INITS),
+        err("cli-distill-unknown-map", ["train", "distill", "env9"], "env9"),
+        err("cli-distill-resume-nothing", DISTILL + ["--resume"], "nothing to resume"),
+        err("cli-distill-resume-overwrite", DISTILL + ["--resume", "--overwrite"], "--overwrite"),
+        err("cli-selfplay-removed", ["train", "selfplay", "env1"], "invalid choice"),
     ]
 
 
@@ -888,15 +881,10 @@ def edge_cases() -> list[dict]:
 
 
 #: Cases that fail on files outside this corpus' fixes: case id -> the file and what it lacks.
-XFAIL = {
-    "size-selfplay-iterations-1e12": "learners/selfplay/config.py: iterations has no upper limit (10**12 "
-                                     "iterations run for ever)",
-}
+XFAIL: dict[str, str] = {}
 #: Known failures that crash the process running them (not run).
-SKIP = {
-    "num-selfplay-set-threads-1e6": "learners/selfplay/config.py: threads has no upper limit; "
-                                    "torch.set_num_threads(1000000) kills the process (segmentation fault)",
-}
+SKIP: dict[str, str] = {}
+
 
 def main() -> None:
     ck = checkpoints()

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from learners.config import add_config_arguments, add_run_arguments, config_from_args
 from learners.distill import DistillConfig, pair_figures, train
+from learners.distill.config import MAX_OFFSET_GAMES, DistillError
 from learners.nets import NetPolicy
 from pe_game.analysis.offsets import check_games
 from pe_game.atomic import write_json_atomic
@@ -36,6 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     cfg = dataclasses.replace(config_from_args(DistillConfig, args), map=str(args.map)).validate()
+    if not 1 <= args.test_games <= MAX_OFFSET_GAMES:
+        raise DistillError(f"--test-games {args.test_games}: must be between 1 and {MAX_OFFSET_GAMES}")
     test_games = check_games(args.test_games)
     out = args.out or Path("runs") / "distill" / load_map(cfg.map).name / f"res{cfg.res}"
     res = train(cfg, out, resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress)

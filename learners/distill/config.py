@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from learners.nets import check_network_size
 from pe_game.analysis.exploit import DEFAULT_HORIZON
+from pe_game.limits import MAX_HORIZON
+
+#: Most epochs, Adam steps per epoch, and shifted-lattice games (each is solved exactly) a run takes.
+MAX_EPOCHS = 100_000
+MAX_STEPS = 1_000_000
+MAX_OFFSET_GAMES = 4096
 
 
 class DistillError(ValueError):
@@ -64,10 +72,13 @@ class DistillConfig:
 
     def validate(self) -> DistillConfig:
         """Check every field; raises :class:`DistillError` naming the field and its value."""
-        for name in ("res", "epochs", "val_games", "hidden", "minibatch", "steps", "horizon", "threads"):
-            _integer(self, name, 1)
-        for name in ("offset_games", "dagger_games", "seed"):
-            _integer(self, name, 0)
+        for name, high in (("res", 64), ("epochs", MAX_EPOCHS), ("val_games", MAX_OFFSET_GAMES),
+                           ("hidden", None), ("minibatch", 1 << 20), ("steps", MAX_STEPS),
+                           ("horizon", MAX_HORIZON), ("threads", os.cpu_count() or 1)):
+            _integer(self, name, 1, high)
+        for name, high in (("offset_games", MAX_OFFSET_GAMES), ("dagger_games", MAX_OFFSET_GAMES), ("seed", None)):
+            _integer(self, name, 0, high)
+        check_network_size(6, [self.hidden] * 4, 5, f"hidden = {self.hidden}", "choose a smaller hidden")
         _number(self, "growth", 1.0, None)
         _number(self, "max_weight", 1.0, None)
         _number(self, "regret_weight", 0.0, None)
@@ -90,10 +101,11 @@ class DistillConfig:
         return d
 
 
-def _integer(cfg: DistillConfig, name: str, low: int) -> None:
+def _integer(cfg: DistillConfig, name: str, low: int, high: int | None = None) -> None:
     v = getattr(cfg, name)
-    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
-        raise DistillError(f"{name} {v!r}: must be an integer >= {low}")
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low or (high is not None and v > high):
+        where = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise DistillError(f"{name} {v!r}: must be an integer {where}")
 
 
 def _number(cfg: DistillConfig, name: str, low: float, high: float | None, strict: bool = False,

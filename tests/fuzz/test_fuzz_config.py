@@ -11,14 +11,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from learners.config import ConfigError, parse_value, settable_keys, with_settings
+from learners.distill.config import DistillConfig
 from learners.rl.config import RLConfig, validate_config
-from learners.selfplay.config import SelfPlayConfig
 from learners.smp import TrainConfig
 
 TRAINERS = {
     "smp": (TrainConfig, lambda cfg: cfg.validated()),
     "rl": (RLConfig, validate_config),
-    "selfplay": (SelfPlayConfig, lambda cfg: cfg.validate()),
+    "distill": (DistillConfig, lambda cfg: cfg.validate()),
 }
 
 values = st.one_of(
