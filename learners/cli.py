@@ -1,4 +1,4 @@
-"""``pe-game`` commands contributed by the learners: ``dataset`` and ``train {smp,rl,selfplay}``.
+"""``pe-game`` commands contributed by the learners: ``dataset`` and ``train {smp,rl,selfplay,minimax}``.
 
 Each learner command module exposes ``add_arguments(parser)`` and ``run(args) -> int``; the
 table below wires them into the CLI (``pe_game`` finds this module through the
@@ -21,6 +21,7 @@ TRAIN: dict[str, tuple[str, str, str]] = {}
 TRAIN["smp"] = ("learners.smp_cli", "train a supervised motion policy (thesis chapter 4) on the DMP data set", "  pe-game train smp env1 --agent evader                  thesis set-up: runs/smp/env1/res1/evader.*\n  pe-game train smp env1 --agent both --fit all          every state, until all DMP decisions are reproduced\n  pe-game train smp env1 --agent both --preset deployment   fit all with a cosine learning rate\n  pe-game train smp env2 --agent pursuer --res 3 --set optimizer=adamw --set patience=none\n  pe-game train smp env1 --agent pursuer --offset-games 8 --set lr_schedule=cosine\n  pe-game train smp env1 --agent pursuer --data runs/datasets/env1/res1/pursuer.npz\n")
 TRAIN["rl"] = ("learners.rl.cli", "pursuer deep RL against the loop evader (thesis Algorithms 3, 4, 5: RMP, IRMP, MRMP)", "  pe-game train rl env1 --algo rmp                       Algorithm 3, generalized states, thesis Table 5.1\n  pe-game train rl env1 --algo mrmp --states handpicked   Algorithm 5 from the hand-picked states\n  pe-game train rl env3 --algo irmp --smp runs/smp/env3/res1/pursuer.safetensors\n  pe-game train rl env1 --preset best                     our best variant (PPO + entropy, relative inputs)\n  pe-game train rl env1 --algo rmp --set 'variants=[\"entropy\"]' --set entropy_coef=0.05\n  pe-game train rl env1 --algo rmp --resume               continue an interrupted run (same options)\n")
 TRAIN["selfplay"] = ("learners.selfplay.cli", "min-max self-play of both players from their SMPs, exact exploitability per iteration", "  pe-game train selfplay env1                            40 iterations from runs/smp/env1/res1/{evader,pursuer}.safetensors\n  pe-game train selfplay env3 --preset env3-report      the reported env3 run (60 iterations, 16384 games)\n  pe-game train selfplay env1 --set horizon=50 --set lr=1e-3   any setting by name (listed in --help)\n  pe-game train selfplay env1 --iterations 60 --resume   continue the run in runs/selfplay/env1/res1 up to 60\n  pe-game train selfplay env1 --evader-init runs/selfplay/env1/res1/best --out runs/sp2\n")
+TRAIN["minimax"] = ("learners.minimax.cli", "min-max RL of both players from play alone (fitted minimax value iteration), exact NashConv curve", "  pe-game train minimax env1                             runs/minimax/env1/res1/{best,final}/ + curve.png\n  pe-game train minimax env1 --preset quick              the short run of the reproduce pipeline\n  pe-game train minimax env3 --max-seconds 900           stop after 15 minutes of training\n  pe-game train minimax env1 --set gamma=0.95 --set nstep=4   any setting by name (listed in --help)\n  pe-game train minimax env1 --rounds 600 --resume       continue the run in runs/minimax/env1/res1\n")
 
 
 def _loader(module: str):
@@ -38,7 +39,7 @@ def register(subparsers) -> None:
         make_lazy(add_parser(subparsers, name, help_text, examples), _loader(module))
     if not TRAIN:
         return
-    train = subparsers.add_parser("train", help="train a policy (smp, rl, selfplay)", description="Train a policy.")
+    train = subparsers.add_parser("train", help="train a policy (smp, rl, selfplay, minimax)", description="Train a policy.")
     train_sub = train.add_subparsers(dest="learner", metavar="LEARNER")
     for name, (module, help_text, examples) in TRAIN.items():
         make_lazy(add_parser(train_sub, name, help_text, examples), _loader(module))

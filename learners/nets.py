@@ -25,8 +25,8 @@
   deserialised. Files are written to a temporary name and renamed.
 * Whether a checkpoint belongs to a game is one check: every field of :func:`game_fields` must
   equal the checkpoint's (``pursuer_stay`` only where the checkpoint records it).
-* :class:`NetPolicy` plays a network greedily; the policy kinds ``smp``, ``rl`` and ``selfplay``
-  are all built by :func:`network_policy`.
+* :class:`NetPolicy` plays a network greedily; the policy kinds ``smp``, ``rl``, ``selfplay`` and
+  ``minimax`` are all built by :func:`network_policy`.
 """
 
 from __future__ import annotations
@@ -503,6 +503,11 @@ KINDS = {
         "masked": True,
         "train": "pe-game train selfplay {map}",
     },
+    "minimax": {
+        "agents": AGENTS,
+        "masked": True,
+        "train": "pe-game train minimax {map} --res {res}",
+    },
 }
 PARAMS = ("checkpoint", "mask_illegal", "name")
 
@@ -571,3 +576,9 @@ def make_rl_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
 def make_selfplay_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
     """A self-play player: a file or a run's ``best/`` folder (``checkpoint``, ``name``)."""
     return network_policy("selfplay", params, ctx)
+
+
+def make_minimax_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
+    """A min-max RL player (``pe-game train minimax``): a file or a run's ``best/`` or ``final/``
+    folder (``checkpoint``, ``mask_illegal`` = true, ``name``)."""
+    return network_policy("minimax", params, ctx)

@@ -1,0 +1,61 @@
+"""Min-max RL of both players from play alone: fitted minimax value iteration on ThesisMLPs.
+
+**Method.** The game is zero-sum, turn-based and of perfect information: the evader moves, then
+the pursuer moves having seen that move. Its min-max value therefore satisfies a Bellman equation
+over *pure* actions (no inner LP), and both players can learn it from their own play. Each
+player's network is a :class:`~learners.nets.ThesisMLP` of action values (the pursuer's outputs
+as they are, the evader's negated, so that the greedy ``NetPolicy`` plays both); targets are the
+minimax Bellman targets of :mod:`learners.minimax.model`, with the game's simulator (moves and
+visibility of the cell centres) as a one-step model: the pursuer's reply to every evader move is
+enumerated, so the evader's target is the worst case over replies, not the pursuer network's
+guess of it. Values are ``1 - gamma^T`` of the escape length ``T`` (a discount): increasing in
+``T``, so the same min-max play as ``T``, bounded where sight is kept forever, and a contraction,
+so the errors of the fitted networks do not pile up through the bootstrap. Why this method: the
+same algorithm with undiscounted capped targets ``min(T, H)`` and with the evader's target read
+off the pursuer network stayed above NashConv 45 on env1 (the errors of a max over noisy outputs
+compound over ``H`` backups); and the exact-oracle methods (self-play against best responses)
+are what this trainer must do without.
+
+One round ``k`` (:mod:`~learners.minimax.training`):
+
+1. both networks are read greedily on all decision states (:class:`~learners.minimax.model.Greedy`);
+2. ``games`` self-play games from uniform visible cell states, each move exploring with
+   probability ``explore``, add the decision states they visit to the training set;
+3. the targets of every state are built from the networks' values (``nstep`` greedy self-play
+   steps, then the evader network's value);
+4. each network takes ``steps`` Adam steps of squared error on minibatches of visited states.
+
+**Measuring** (outside the learning signal): every ``measure_every`` rounds the exact oracle
+(:mod:`pe_game.analysis.exploit`) gives the exact H-step NashConv of the greedy networks on the
+cell states; it is the curve, and it *chooses* the checkpoint kept in ``best/`` (the measured
+round of least NashConv). ``final/`` is the last round, chosen without the oracle. No ``E``, best
+response or DMP enters the targets, the games or the updates.
+
+**Files** (``out``, default ``runs/minimax/MAP/resR``): ``run.json`` (identity: the settings),
+``state.safetensors`` (both networks, the best ones, both Adam states, the visited states, curve;
+written at every measured round), ``curve.csv`` / ``curve.png`` (exact NashConv and each
+player's mean gap against training seconds), ``final/`` and ``best/`` (``evader.safetensors``,
+``pursuer.safetensors`` for the ``minimax`` policy kind), ``summary.json``.
+"""
+
+from learners.minimax.config import MinimaxConfig, MinimaxError
+from learners.minimax.folder import CHECKPOINT_KIND
+from learners.minimax.measure import centre_exploitability, greedy_policy_table
+from learners.minimax.model import CellModel, Greedy, play, rollout_values, targets
+from learners.minimax.training import CURVE_FIELDS, MinimaxResult, train
+
+__all__ = [
+    "CHECKPOINT_KIND",
+    "CURVE_FIELDS",
+    "CellModel",
+    "Greedy",
+    "MinimaxConfig",
+    "MinimaxError",
+    "MinimaxResult",
+    "centre_exploitability",
+    "greedy_policy_table",
+    "play",
+    "rollout_values",
+    "targets",
+    "train",
+]

@@ -1,0 +1,48 @@
+"""``pe-game train minimax MAP``: min-max RL of both players from play alone.
+
+The algorithm and the files a run writes are described in :mod:`learners.minimax`. Every setting
+of :class:`~learners.minimax.MinimaxConfig` is given with ``--set KEY=VALUE`` or a ``--preset``
+of ``learners/presets/minimax.toml``. A first Ctrl-C stops after the current round, which is
+measured and saved; ``--resume`` continues it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+from learners.config import add_config_arguments, add_run_arguments, config_from_args
+from learners.minimax import MinimaxConfig, train
+from pe_game.maps import load_map
+
+PRESETS = Path(__file__).parents[1] / "presets" / "minimax.toml"
+#: The settings with a flag of their own; the rest through --set.
+FLAGS = ("res", "rounds", "max_seconds", "seed")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("map", metavar="MAP", help="built-in map (env1..env4) or a map .toml path")
+    add_config_arguments(parser, MinimaxConfig, flags=FLAGS, presets=PRESETS)
+    add_run_arguments(parser, "run folder (default runs/minimax/MAP/resR)")
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = dataclasses.replace(config_from_args(MinimaxConfig, args), map=str(args.map)).validate()
+    out = args.out or Path("runs") / "minimax" / load_map(cfg.map).name / f"res{cfg.res}"
+    res = train(cfg, out, resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress)
+    s = res.summary
+    if args.json:
+        print(json.dumps(s, indent=1))
+        return 130 if res.interrupted else 0
+    state = "interrupted (continue with --resume)" if res.interrupted else "done"
+    f, b = s["final"], s["best"]
+    print(f"{s['map']} res {s['res']}: min-max RL {state} after {s['rounds']} rounds, {s['seconds']:.1f} s of training; "
+          f"exact NashConv over {s['visible_states']} visible cell states (time steps, H = {s['horizon']}):")
+    print(f"  final (round {f['round']}): {f['nash_conv']:.4f} (evader {f['evader_mean_gap']:.4f}, "
+          f"pursuer {f['pursuer_mean_gap']:.4f})")
+    print(f"  best  (round {b['round']}, chosen by the exact oracle): {b['nash_conv']:.4f}")
+    print(f"  curve {out / 'curve.png'} (.csv); players {out / 'final'}/ and {out / 'best'}/ "
+          f"(policy kind: {{kind = \"minimax\", checkpoint = \"{out / 'best'}\"}})")
+    return 130 if res.interrupted else 0

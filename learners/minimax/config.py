@@ -1,0 +1,107 @@
+"""The settings of a min-max RL run: one frozen dataclass, checked field by field."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from learners.nets import INPUT_MODES
+from pe_game.analysis.exploit import DEFAULT_HORIZON
+
+
+class MinimaxError(ValueError):
+    """Bad min-max settings, network or run folder; the message says what to fix."""
+
+
+@dataclass(frozen=True)
+class MinimaxConfig:
+    """Settings of a min-max RL run (the defaults are the reported ones).
+
+    Attributes:
+        map: built-in map name or map TOML path (the command's MAP argument).
+        res: grid resolution of the game.
+        rule: visibility rule of the game (thesis or interior).
+        pursuer_stay: the pursuer may stay in place.
+        rounds: total rounds (>= 1); a resumed run continues up to this many.
+        max_seconds: stop after this much training time (seconds, the oracle's measuring time not counted) even before rounds; None = no limit (a run stopped by time is not reproducible to the round).
+        games: self-play games per round that add visited states to the training set.
+        game_steps: longest such game (time steps).
+        explore: probability that a player's move in those games is uniform over its legal moves instead of greedy.
+        gamma: discount per time step: a network's output is the value 1 - gamma^T of escape length T (pursuer as it is, evader negated).
+        nstep: greedy self-play steps before a target bootstraps from the evader network (0 = plain one-step targets).
+        steps: Adam steps per network per round.
+        minibatch: states per Adam step.
+        lr: Adam learning rate of both networks.
+        hidden, depth: width and number of hidden layers of both networks.
+        inputs: network input mode (raw = thesis inputs; relative = scaled coordinates plus the evader-minus-pursuer offset).
+        measure_every: rounds between two exact measurements (curve points, checkpoint choice).
+        horizon: H in time steps of the measured exploitability (the H-step game).
+        seed: seed of every random number (round k draws from numpy default_rng([seed, k])).
+        threads: torch CPU threads during the run (1 is fastest for these small batches).
+    """
+
+    map: str = "env1"
+    res: int = 1
+    rule: str = "thesis"
+    pursuer_stay: bool = True
+    rounds: int = 300
+    max_seconds: float | None = None
+    games: int = 256
+    game_steps: int = 20
+    explore: float = 0.3
+    gamma: float = 0.9
+    nstep: int = 0
+    steps: int = 30
+    minibatch: int = 256
+    lr: float = 1e-3
+    hidden: int = 256
+    depth: int = 4
+    inputs: str = "relative"
+    measure_every: int = 10
+    horizon: int = DEFAULT_HORIZON
+    seed: int = 0
+    threads: int = 1
+
+    def validate(self) -> MinimaxConfig:
+        """Check every field; raises :class:`MinimaxError` naming the field and its value."""
+        for name in ("res", "rounds", "games", "game_steps", "steps", "minibatch", "hidden", "depth",
+                     "measure_every", "horizon", "threads"):
+            _integer(self, name, 1)
+        for name in ("seed", "nstep"):
+            _integer(self, name, 0)
+        _number(self, "explore", 0.0, 1.0, True)
+        _number(self, "gamma", 0.0, 1.0, False)
+        if self.lr is None or _bad_number(self.lr) or self.lr <= 0:
+            raise MinimaxError(f"lr {self.lr!r}: must be a positive number")
+        if self.max_seconds is not None and (_bad_number(self.max_seconds) or self.max_seconds <= 0):
+            raise MinimaxError(f"max_seconds {self.max_seconds!r}: must be a positive number of seconds or none")
+        if self.inputs not in INPUT_MODES:
+            raise MinimaxError(f"inputs {self.inputs!r}: must be one of {', '.join(INPUT_MODES)}")
+        return self
+
+    def identity(self) -> dict:
+        """The settings a resumed run must share: all but ``rounds``, ``max_seconds`` and ``threads``."""
+        d = asdict(self)
+        for k in ("rounds", "max_seconds", "threads"):
+            d.pop(k)
+        return d
+
+
+def _bad_number(v) -> bool:
+    return isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
+
+
+def _integer(cfg: MinimaxConfig, name: str, low: int) -> None:
+    v = getattr(cfg, name)
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
+        raise MinimaxError(f"{name} {v!r}: must be an integer >= {low}")
+
+
+def _number(cfg: MinimaxConfig, name: str, low: float, high: float, closed: bool) -> None:
+    v = getattr(cfg, name)
+    inside = (low <= v <= high) if closed else (low < v < high)
+    if _bad_number(v) or not inside:
+        where = f"[{low:g}, {high:g}]" if closed else f"({low:g}, {high:g})"
+        raise MinimaxError(f"{name} {v!r}: must be a number in {where}")

@@ -1,0 +1,276 @@
+"""The training loop: play, build the minimax targets, fit both networks; measure every few rounds.
+
+Round ``k`` draws all its random numbers from ``numpy.random.default_rng([seed, k])`` (torch's
+minibatch sampler is seeded from it), so the same seed gives the same curve, and a run resumed
+from its state (saved at every measured round) continues exactly as an uninterrupted one; the
+wall-clock columns are the only thing that differs.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from learners.minimax.config import MinimaxConfig, MinimaxError
+from learners.minimax.folder import CHECKPOINT_KIND, new_networks, publish
+from learners.minimax.measure import centre_exploitability
+from learners.minimax.model import CellModel, Greedy, play, rollout_values, targets
+from learners.runs import (
+    STATE_FILE,
+    RunFolder,
+    StopFlag,
+    bad_state,
+    load_module,
+    load_optimizer,
+    module_tensors,
+    optimizer_state,
+    state_rows,
+    state_value,
+)
+from pe_game.atomic import write_json_atomic
+from pe_game.maps import load_map
+from pe_game.policies.base import AGENTS
+from pe_game.solver import Solution, solve
+
+CURVE_FIELDS = [
+    "round", "seconds", "nash_conv", "evader_mean_gap", "pursuer_mean_gap",
+    "evader_exploitable_share", "pursuer_exploitable_share", "evader_loss", "pursuer_loss",
+    "evader_states_seen", "pursuer_states_seen",
+]
+CURVE_SERIES = {"NashConv": "nash_conv", "evader": "evader_mean_gap", "pursuer": "pursuer_mean_gap"}
+CURVE_STYLES = {"evader": {"color": "tab:red", "marker": "."}, "pursuer": {"color": "tab:blue", "marker": "."},
+                "NashConv": {"color": "black", "lw": 1.2}}
+
+
+@dataclass
+class MinimaxResult:
+    """What :func:`train` returns: the curve (one dict per measured round, :data:`CURVE_FIELDS`;
+    ``seconds`` = training time without the measurements), the final networks, ``best`` (the
+    measured round of least exact NashConv: ``{"round", "nash_conv"}``, chosen by the oracle) and
+    its networks, the run folder and, with a folder, the checkpoint folders ``final`` / ``best``
+    (each holding ``evader.safetensors`` and ``pursuer.safetensors``)."""
+
+    curve: list[dict]
+    nets: dict[str, nn.Module]
+    best: dict
+    best_nets: dict[str, nn.Module]
+    seconds: float
+    out_dir: Path | None
+    interrupted: bool = False
+    summary: dict = field(default_factory=dict)
+
+    @property
+    def final_dir(self) -> Path | None:
+        return None if self.out_dir is None else self.out_dir / "final"
+
+    @property
+    def best_dir(self) -> Path | None:
+        return None if self.out_dir is None else self.out_dir / "best"
+
+
+@dataclass
+class _Run:
+    """A run in progress: game, simulator, networks, optimisers, visited states, curve."""
+
+    cfg: MinimaxConfig
+    sol: Solution
+    model: CellModel
+    nets: dict[str, nn.Module]
+    opts: dict[str, torch.optim.Optimizer]
+    folder: RunFolder | None
+    seen: dict[str, np.ndarray]
+    curve: list[dict] = field(default_factory=list)
+    best: dict = field(default_factory=dict)
+    best_nets: dict[str, nn.Module] = field(default_factory=dict)
+    seconds: float = 0.0
+    round: int = 0
+    losses: dict[str, float] = field(default_factory=lambda: dict.fromkeys(AGENTS, math.nan))
+
+    @property
+    def title(self) -> str:
+        return f"min-max RL, {self.sol.grid.map.name} res {self.cfg.res} (exact, cell states, H = {self.cfg.horizon})"
+
+    def measure(self) -> dict:
+        """Measure the greedy networks with the oracle; append the curve row, update ``best``."""
+        s = centre_exploitability(self.sol, self.nets, self.cfg.horizon).summary(worst=0)
+        row = dict.fromkeys(CURVE_FIELDS)
+        row.update(round=self.round, seconds=round(self.seconds, 3), nash_conv=s["nash_conv"])
+        for a in AGENTS:
+            row[f"{a}_mean_gap"] = s[a]["mean_gap"]
+            row[f"{a}_exploitable_share"] = s[a]["exploitable_share"]
+            row[f"{a}_loss"] = None if math.isnan(self.losses[a]) else self.losses[a]
+            row[f"{a}_states_seen"] = int(self.seen[a].sum())
+        self.curve.append(row)
+        if not self.best or row["nash_conv"] < self.best["nash_conv"] - 1e-12:
+            self.best = {"round": self.round, "nash_conv": row["nash_conv"]}
+            self.best_nets = {a: copy.deepcopy(self.nets[a]) for a in AGENTS}
+        return row
+
+    def save(self) -> None:
+        """``final/`` (and ``best/`` when this round is the best), the curve, then the training state."""
+        if self.folder is None:
+            return
+        row = self.curve[-1]
+        publish(self.folder.path / "final", self.cfg, self.sol, self.nets, row)
+        if self.best["round"] == self.round:
+            publish(self.folder.path / "best", self.cfg, self.sol, self.nets, row)
+        self.folder.write_curve(self.curve, CURVE_FIELDS, self.title, CURVE_SERIES, "seconds",
+                                "exact exploitability (time steps)", CURVE_STYLES)
+        tensors, groups = {}, {}
+        for a in AGENTS:
+            tensors.update(module_tensors(f"net/{a}", self.nets[a]))
+            tensors.update(module_tensors(f"best/{a}", self.best_nets[a]))
+            t, groups[a] = optimizer_state(f"opt/{a}", self.opts[a])
+            tensors.update(t)
+            tensors[f"seen/{a}"] = torch.from_numpy(self.seen[a].astype(np.uint8))
+        self.folder.save_state(tensors, {"round": self.round, "seconds": self.seconds, "curve": self.curve,
+                                         "best": self.best, "optimizers": groups})
+
+    def restore(self) -> None:
+        """Load the saved state; one that does not fit this run is one :class:`~learners.runs.RunDirError`."""
+        tensors, state = self.folder.load_state()
+        src = self.folder.file(STATE_FILE)
+        k = state_value(src, state, "round", int, 0)
+        curve = state_rows(src, state, "curve", CURVE_FIELDS)
+        if not curve or curve[-1]["round"] != k:
+            raise bad_state(src, f"field 'curve' does not end at round {k}")
+        best = state_value(src, state, "best", dict)
+        state_value(src, best, "round", int, 0, k, within="best.")
+        state_value(src, best, "nash_conv", float, within="best.")
+        groups = state_value(src, state, "optimizers", dict)
+        self.best_nets = {a: copy.deepcopy(self.nets[a]) for a in AGENTS}
+        for a in AGENTS:
+            load_module(self.nets[a], f"net/{a}", tensors, src)
+            load_module(self.best_nets[a], f"best/{a}", tensors, src)
+            load_optimizer(self.opts[a], f"opt/{a}", tensors, state_value(src, groups, a, dict, within="optimizers."), src)
+            seen = tensors.get(f"seen/{a}")
+            if seen is None or tuple(seen.shape) != self.seen[a].shape:
+                raise bad_state(src, f"tensor 'seen/{a}' is missing or has the wrong shape")
+            self.seen[a] = seen.numpy().astype(bool)
+        self.curve, self.best, self.round = curve, best, k
+        self.seconds = state_value(src, state, "seconds", float, 0)
+
+
+def _open(cfg: MinimaxConfig, out, resume: bool, overwrite: bool, progress: bool) -> _Run:
+    """Solve the game (for measuring), build the simulator and networks, claim the folder;
+    resume, or measure round 0."""
+    game_map = load_map(cfg.map)
+    sol = solve(game_map, cfg.res, rule=cfg.rule, pursuer_stay=cfg.pursuer_stay, progress=progress)
+    model = CellModel.of(sol.grid, cfg.rule, cfg.pursuer_stay)
+    nets = new_networks(cfg, game_map)
+    opts = {a: torch.optim.Adam(nets[a].parameters(), lr=cfg.lr) for a in AGENTS}
+    seen = {"evader": np.zeros(len(model.evader_states), dtype=bool),
+            "pursuer": np.zeros(len(model.pursuer_states), dtype=bool)}
+    folder = None if out is None else RunFolder(Path(out), CHECKPOINT_KIND)
+    run = _Run(cfg, sol, model, nets, opts, folder, seen)
+    if folder is not None and folder.claim({"settings": cfg.identity()}, resume=resume, overwrite=overwrite):
+        run.restore()
+        return run
+    run.measure()
+    run.save()
+    return run
+
+
+def fit(net: nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor, pool: np.ndarray,
+        cfg: MinimaxConfig, gen: torch.Generator) -> float:
+    """``cfg.steps`` Adam steps of mean squared error on minibatches drawn from the states ``pool``;
+    the mean loss of the steps."""
+    pool_t = torch.from_numpy(pool)
+    net.train()
+    total = 0.0
+    for _ in range(cfg.steps):
+        j = pool_t[torch.randint(len(pool_t), (cfg.minibatch,), generator=gen)]
+        loss = ((net(x[j]) - y[j]) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        total += float(loss)
+    net.eval()
+    return total / cfg.steps
+
+
+def one_round(run: _Run, inputs: dict[str, torch.Tensor], k: int) -> None:
+    """Round ``k``: self-play games add visited states, then both networks fit the targets."""
+    cfg, model = run.cfg, run.model
+    t0 = time.perf_counter()
+    rng = np.random.default_rng([cfg.seed, k])
+    gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+    greedy = Greedy.read(model, run.nets["evader"], run.nets["pursuer"])
+    visited = play(model, greedy, cfg.games, cfg.game_steps, cfg.explore, rng)
+    for a, idx in zip(AGENTS, visited, strict=True):
+        run.seen[a][idx] = True
+    G = rollout_values(model, greedy, cfg.gamma, cfg.nstep)
+    ys = dict(zip(AGENTS, (torch.from_numpy(y) for y in targets(model, G, cfg.gamma)), strict=True))
+    for a in AGENTS:
+        run.losses[a] = fit(run.nets[a], run.opts[a], inputs[a], ys[a], np.flatnonzero(run.seen[a]), cfg, gen)
+        if not (math.isfinite(run.losses[a]) and all(bool(torch.isfinite(p).all()) for p in run.nets[a].parameters())):
+            raise MinimaxError(f"round {k}: the {a}'s loss or weights became NaN or infinite; training stopped, "
+                               f"best/ keeps round {run.best['round']} (NashConv {run.best['nash_conv']:.4g}); lower lr")
+    run.round = k
+    run.seconds += time.perf_counter() - t0
+
+
+def train(cfg: MinimaxConfig, out: str | Path | None = None, *, resume: bool = False, overwrite: bool = False,
+          progress: bool = False) -> MinimaxResult:
+    """Run (or resume) min-max RL of both players (:mod:`learners.minimax`).
+
+    ``out`` None trains in memory (no files, no resume). A first Ctrl-C stops after the current
+    round, which is measured and saved, with ``interrupted=True``; so does ``cfg.max_seconds``
+    (without ``interrupted``). A run folder that cannot be used raises
+    :class:`~learners.runs.RunDirError`; bad settings :class:`MinimaxError`.
+    """
+    from tqdm.auto import tqdm
+
+    cfg = cfg.validate()
+    if resume and out is None:
+        raise MinimaxError("resume needs a run folder (out)")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(cfg.threads)
+    try:
+        run = _open(cfg, out, resume, overwrite, progress)
+        inputs = {"evader": run.model.obs(run.model.evader_states), "pursuer": run.model.obs(run.model.pursuer_states)}
+        interrupted = False
+        with StopFlag("round") as flag, tqdm(total=cfg.rounds, initial=min(run.round, cfg.rounds), desc="minimax",
+                                             unit="round", disable=not progress) as bar:
+            for k in range(run.round + 1, cfg.rounds + 1):
+                one_round(run, inputs, k)
+                bar.update(1)
+                timed_out = cfg.max_seconds is not None and run.seconds >= cfg.max_seconds
+                interrupted = flag.stop and k < cfg.rounds
+                if k % cfg.measure_every == 0 or k == cfg.rounds or timed_out or interrupted:
+                    row = run.measure()
+                    run.save()
+                    bar.set_postfix(nash_conv=f"{row['nash_conv']:.3f}", best=f"{run.best['nash_conv']:.3f}", refresh=False)
+                if timed_out or interrupted:
+                    break
+        out_dir = None if run.folder is None else run.folder.path
+        result = MinimaxResult(run.curve, run.nets, run.best, run.best_nets, run.seconds, out_dir, interrupted)
+        result.summary = summarize(cfg, run.sol, result)
+        if run.folder is not None:
+            write_json_atomic(run.folder.path / "summary.json", result.summary)
+        return result
+    finally:
+        torch.set_num_threads(threads)
+
+
+def summarize(cfg: MinimaxConfig, sol: Solution, res: MinimaxResult) -> dict:
+    """JSON-able summary: rounds, time, the final and the best (oracle-chosen) exact NashConv."""
+    last = res.curve[-1]
+    return {
+        "map": sol.grid.map.name, "res": cfg.res, "rule": cfg.rule, "horizon": cfg.horizon,
+        "visible_states": sol.visible_states, "rounds": last["round"], "seconds": round(res.seconds, 2),
+        "interrupted": res.interrupted,
+        "final": {k: last[k] for k in ("round", "nash_conv", "evader_mean_gap", "pursuer_mean_gap")},
+        "best": dict(res.best),
+        "selection": "best = the measured round of least exact NashConv (the oracle chooses it; it never enters training)",
+        "out": None if res.out_dir is None else str(res.out_dir),
+        "gap_note": "NashConv = evader + pursuer mean exact best-response gain over the visible cell states, "
+        f"time steps, H-step game (H = {cfg.horizon})",
+    }
