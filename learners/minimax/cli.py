@@ -41,8 +41,17 @@ def run(args: argparse.Namespace) -> int:
     print(f"{s['map']} res {s['res']}: min-max RL {state} after {s['rounds']} rounds, {s['seconds']:.1f} s of training; "
           f"exact NashConv over {s['visible_states']} visible cell states (time steps, H = {s['horizon']}):")
     print(f"  final (round {f['round']}): {f['nash_conv']:.4f} (evader {f['evader_mean_gap']:.4f}, "
-          f"pursuer {f['pursuer_mean_gap']:.4f})")
-    print(f"  best  (round {b['round']}, chosen by the exact oracle): {b['nash_conv']:.4f}")
+          f"pursuer {f['pursuer_mean_gap']:.4f}), pursuer holds {f['held_share']:.1%} of the infinite-E states{_off(f, s)}")
+    print(f"  best  (round {b['round']}, chosen by the exact oracle): {b['nash_conv']:.4f}, "
+          f"holds {b['held_share']:.1%}{_off(b, s)}")
     print(f"  curve {out / 'curve.png'} (.csv); players {out / 'final'}/ and {out / 'best'}/ "
           f"(policy kind: {{kind = \"minimax\", checkpoint = \"{out / 'best'}\"}})")
     return 130 if res.interrupted else 0
+
+
+def _off(figures: dict, s: dict) -> str:
+    """The off-centre figures of a summary entry, as a clause (empty without offset games)."""
+    if figures.get("offset_nash_conv") is None:
+        return ""
+    return (f"; off-centre ({s['offset_games']} shifted-lattice games): NashConv {figures['offset_nash_conv']:.4f}, "
+            f"holds {figures['offset_held_share']:.1%}, {figures['offset_held_enough_share']:.0%} of games held >= 99 %")

@@ -38,6 +38,9 @@ class MinimaxConfig:
         inputs: network input mode (raw = thesis inputs; relative = scaled coordinates plus the evader-minus-pursuer offset).
         measure_every: rounds between two exact measurements (curve points, checkpoint choice).
         horizon: H in time steps of the measured exploitability (the H-step game).
+        offset_games: shifted-lattice games (perturbed starts, never trained on) the greedy pair is also measured in, exactly; 0 = none.
+        offset_every: measurements between two off-centre ones (the last measurement always has one).
+        offset_seed: seed of the perturbed starts of the off-centre games.
         seed: seed of every random number (round k draws from numpy default_rng([seed, k])).
         threads: torch CPU threads during the run (1 is fastest for these small batches).
     """
@@ -61,15 +64,18 @@ class MinimaxConfig:
     inputs: str = "relative"
     measure_every: int = 10
     horizon: int = DEFAULT_HORIZON
+    offset_games: int = 32
+    offset_every: int = 5
+    offset_seed: int = 0
     seed: int = 0
     threads: int = 1
 
     def validate(self) -> MinimaxConfig:
         """Check every field; raises :class:`MinimaxError` naming the field and its value."""
         for name in ("res", "rounds", "games", "game_steps", "steps", "minibatch", "hidden", "depth",
-                     "measure_every", "horizon", "threads"):
+                     "measure_every", "horizon", "threads", "offset_every"):
             _integer(self, name, 1)
-        for name in ("seed", "nstep"):
+        for name in ("seed", "nstep", "offset_games", "offset_seed"):
             _integer(self, name, 0)
         _number(self, "explore", 0.0, 1.0, True)
         _number(self, "gamma", 0.0, 1.0, False)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from torch import nn
 
-from learners.nets import greedy_actions
+from learners.nets import NetPolicy, greedy_actions
 from pe_game.analysis.exploit import Exploitability, PolicyTable, exploitability, state_batch
 from pe_game.policies.base import AGENTS, N_ACTIONS
 from pe_game.solver import Solution
@@ -27,3 +27,24 @@ def centre_exploitability(sol: Solution, nets: dict[str, nn.Module], horizon: in
     """Exact exploitability of the greedy networks on the cell states (time steps, H-step game)."""
     tables = {a: greedy_policy_table(sol, nets[a], a) for a in AGENTS}
     return exploitability(sol, evader=tables["evader"], pursuer=tables["pursuer"], horizon=horizon, method="exact")
+
+
+def held_share(res: Exploitability) -> float:
+    """Share of the infinite-E visible cell states the greedy pursuer keeps in sight forever."""
+    return float(res.figures()["pursuer_held_share"])
+
+
+def offset_figures(sol: Solution, nets: dict[str, nn.Module], horizon: int, games: int, seed: int) -> dict:
+    """Exact figures of the greedy pair over ``games`` shifted-lattice games from perturbed starts
+    drawn from ``seed`` (:func:`pe_game.analysis.offsets.offset_exploitability`): the mean H-step
+    NashConv, the mean share of infinite-E states the pursuer holds forever, and the share of
+    games where it holds at least 99 % of them."""
+    from pe_game.analysis.offsets import offset_exploitability
+
+    pols = {a: NetPolicy(nets[a], a) for a in AGENTS}
+    res = offset_exploitability(sol, pols["evader"], pols["pursuer"], n_games=games, seed=seed, horizon=horizon)
+    return {
+        "offset_nash_conv": float(np.mean(res.values("nash_conv"))),
+        "offset_held_share": float(np.mean(res.values("pursuer_held_share"))),
+        "offset_held_enough_share": res.held_enough_share,
+    }

@@ -20,7 +20,7 @@ from torch import nn
 
 from learners.minimax.config import MinimaxConfig, MinimaxError
 from learners.minimax.folder import CHECKPOINT_KIND, new_networks, publish
-from learners.minimax.measure import centre_exploitability
+from learners.minimax.measure import centre_exploitability, held_share, offset_figures
 from learners.minimax.model import CellModel, Greedy, play, rollout_values, targets
 from learners.runs import (
     STATE_FILE,
@@ -42,11 +42,14 @@ from pe_game.solver import Solution, solve
 CURVE_FIELDS = [
     "round", "seconds", "nash_conv", "evader_mean_gap", "pursuer_mean_gap",
     "evader_exploitable_share", "pursuer_exploitable_share", "evader_loss", "pursuer_loss",
-    "evader_states_seen", "pursuer_states_seen",
+    "evader_states_seen", "pursuer_states_seen", "held_share",
+    "offset_nash_conv", "offset_held_share", "offset_held_enough_share",
 ]
-CURVE_SERIES = {"NashConv": "nash_conv", "evader": "evader_mean_gap", "pursuer": "pursuer_mean_gap"}
+CURVE_SERIES = {"NashConv": "nash_conv", "evader": "evader_mean_gap", "pursuer": "pursuer_mean_gap",
+                "NashConv off-centre": "offset_nash_conv"}
 CURVE_STYLES = {"evader": {"color": "tab:red", "marker": "."}, "pursuer": {"color": "tab:blue", "marker": "."},
-                "NashConv": {"color": "black", "lw": 1.2}}
+                "NashConv": {"color": "black", "lw": 1.2},
+                "NashConv off-centre": {"color": "tab:green", "marker": "o", "ls": "none"}}
 
 
 @dataclass
@@ -97,11 +100,16 @@ class _Run:
     def title(self) -> str:
         return f"min-max RL, {self.sol.grid.map.name} res {self.cfg.res} (exact, cell states, H = {self.cfg.horizon})"
 
-    def measure(self) -> dict:
-        """Measure the greedy networks with the oracle; append the curve row, update ``best``."""
-        s = centre_exploitability(self.sol, self.nets, self.cfg.horizon).summary(worst=0)
+    def measure(self, final: bool = False) -> dict:
+        """Measure the greedy networks with the oracle (off the centres too at every
+        ``offset_every``-th measurement and at the ``final`` one); append the curve row, update ``best``."""
+        cfg = self.cfg
+        res = centre_exploitability(self.sol, self.nets, cfg.horizon)
+        s = res.summary(worst=0)
         row = dict.fromkeys(CURVE_FIELDS)
-        row.update(round=self.round, seconds=round(self.seconds, 3), nash_conv=s["nash_conv"])
+        row.update(round=self.round, seconds=round(self.seconds, 3), nash_conv=s["nash_conv"], held_share=held_share(res))
+        if cfg.offset_games and (len(self.curve) % cfg.offset_every == 0 or final):
+            row.update(offset_figures(self.sol, self.nets, cfg.horizon, cfg.offset_games, cfg.offset_seed))
         for a in AGENTS:
             row[f"{a}_mean_gap"] = s[a]["mean_gap"]
             row[f"{a}_exploitable_share"] = s[a]["exploitable_share"]
@@ -191,7 +199,7 @@ def fit(net: nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Te
         opt.zero_grad()
         loss.backward()
         opt.step()
-        total += float(loss)
+        total += loss.item()
     net.eval()
     return total / cfg.steps
 
@@ -244,15 +252,16 @@ def train(cfg: MinimaxConfig, out: str | Path | None = None, *, resume: bool = F
                 bar.update(1)
                 timed_out = cfg.max_seconds is not None and run.seconds >= cfg.max_seconds
                 interrupted = flag.stop and k < cfg.rounds
-                if k % cfg.measure_every == 0 or k == cfg.rounds or timed_out or interrupted:
-                    row = run.measure()
+                last = k == cfg.rounds or timed_out or interrupted
+                if k % cfg.measure_every == 0 or last:
+                    row = run.measure(final=last)
                     run.save()
                     bar.set_postfix(nash_conv=f"{row['nash_conv']:.3f}", best=f"{run.best['nash_conv']:.3f}", refresh=False)
                 if timed_out or interrupted:
                     break
         out_dir = None if run.folder is None else run.folder.path
         result = MinimaxResult(run.curve, run.nets, run.best, run.best_nets, run.seconds, out_dir, interrupted)
-        result.summary = summarize(cfg, run.sol, result)
+        result.summary = summarize(cfg, run.sol, result, _best_offsets(run))
         if run.folder is not None:
             write_json_atomic(run.folder.path / "summary.json", result.summary)
         return result
@@ -260,17 +269,33 @@ def train(cfg: MinimaxConfig, out: str | Path | None = None, *, resume: bool = F
         torch.set_num_threads(threads)
 
 
-def summarize(cfg: MinimaxConfig, sol: Solution, res: MinimaxResult) -> dict:
+def _best_offsets(run: _Run) -> dict:
+    """The best round's off-centre figures: from its curve row, or measured now on the best networks."""
+    cfg = run.cfg
+    row = next(r for r in run.curve if r["round"] == run.best["round"])
+    if not cfg.offset_games:
+        return {}
+    if row["offset_nash_conv"] is not None:
+        return {k: row[k] for k in ("offset_nash_conv", "offset_held_share", "offset_held_enough_share")}
+    return offset_figures(run.sol, run.best_nets, cfg.horizon, cfg.offset_games, cfg.offset_seed)
+
+
+def summarize(cfg: MinimaxConfig, sol: Solution, res: MinimaxResult, best_offsets: dict | None = None) -> dict:
     """JSON-able summary: rounds, time, the final and the best (oracle-chosen) exact NashConv."""
     last = res.curve[-1]
+    best_row = next(r for r in res.curve if r["round"] == res.best["round"])
     return {
         "map": sol.grid.map.name, "res": cfg.res, "rule": cfg.rule, "horizon": cfg.horizon,
         "visible_states": sol.visible_states, "rounds": last["round"], "seconds": round(res.seconds, 2),
         "interrupted": res.interrupted,
-        "final": {k: last[k] for k in ("round", "nash_conv", "evader_mean_gap", "pursuer_mean_gap")},
-        "best": dict(res.best),
+        "final": {k: last[k] for k in ("round", "nash_conv", "evader_mean_gap", "pursuer_mean_gap", "held_share",
+                                       "offset_nash_conv", "offset_held_share", "offset_held_enough_share")},
+        "offset_games": cfg.offset_games, "offset_seed": cfg.offset_seed,
+        "best": {**res.best, "held_share": best_row["held_share"], **(best_offsets or {})},
         "selection": "best = the measured round of least exact NashConv (the oracle chooses it; it never enters training)",
         "out": None if res.out_dir is None else str(res.out_dir),
         "gap_note": "NashConv = evader + pursuer mean exact best-response gain over the visible cell states, "
-        f"time steps, H-step game (H = {cfg.horizon})",
+        f"time steps, H-step game (H = {cfg.horizon}); held_share = share of the infinite-E states the pursuer keeps in "
+        "sight forever; offset_* = the same over shifted-lattice games from perturbed starts (never trained on): "
+        "mean NashConv, mean held share, share of games held at >= 99 %",
     }

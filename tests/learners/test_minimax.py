@@ -31,6 +31,7 @@ from learners.minimax.model import EVADER_OFF, PURSUER_OFF
 from learners.nets import NetPolicy, ThesisMLP, greedy_actions
 from learners.runs import RunDirError, RunFolder
 from pe_game.analysis.exploit import exploitability, policy_table, state_batch
+from pe_game.analysis.offsets import offset_exploitability
 from pe_game.cli import main as cli_main
 from pe_game.maps import load_map
 from pe_game.policies import PolicyContext, PolicyError, make_policy
@@ -38,7 +39,7 @@ from pe_game.solver import INF, solve
 
 AGENTS = ("evader", "pursuer")
 TINY = {"hidden": 32, "depth": 2, "games": 64, "game_steps": 10, "steps": 8, "minibatch": 128, "measure_every": 2,
-        "horizon": 30}
+        "horizon": 30, "offset_games": 0}
 
 
 @pytest.fixture(scope="module")
@@ -154,7 +155,7 @@ def test_training_lowers_the_exact_nash_conv(sol):
 def test_cli_run_writes_its_folder_and_the_minimax_kind_plays_it(tmp_path, sol, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     args = ["train", "minimax", "env1", "--rounds", "4", "--no-progress", "--json"]
-    for key, value in TINY.items():
+    for key, value in (TINY | {"offset_games": 3, "offset_seed": 9}).items():
         args += ["--set", f"{key}={value}"]
     assert cli_main(args) == 0
     summary = json.loads(capsys.readouterr().out)
@@ -167,10 +168,18 @@ def test_cli_run_writes_its_folder_and_the_minimax_kind_plays_it(tmp_path, sol, 
     assert [int(r["round"]) for r in rows] == [0, 2, 4]
     ctx = {a: PolicyContext(a, load_map("env1"), 1, base_dir=tmp_path) for a in AGENTS}
     pols = {a: make_policy({"kind": "minimax", "checkpoint": str(out / "final")}, ctx[a]) for a in AGENTS}
-    s = exploitability(sol, evader=pols["evader"], pursuer=pols["pursuer"], horizon=30).summary(worst=0)
+    full = exploitability(sol, evader=pols["evader"], pursuer=pols["pursuer"], horizon=30)
+    s, s_full = full.summary(worst=0), full.figures()
     assert float(rows[-1]["nash_conv"]) == pytest.approx(s["nash_conv"], rel=1e-9, abs=1e-12)
     assert summary["final"]["nash_conv"] == pytest.approx(s["nash_conv"], rel=1e-9, abs=1e-12)
+    assert float(rows[-1]["held_share"]) == pytest.approx(s_full["pursuer_held_share"], abs=1e-12)
     assert pols["pursuer"].name == "minimax-pursuer"
+    # off the centres: measured at round 0 and at the last round, over the same 3 held-out games
+    assert [r["offset_nash_conv"] != "" for r in rows] == [True, False, True]
+    off = offset_exploitability(sol, pols["evader"], pols["pursuer"], n_games=3, seed=9, horizon=30)
+    assert float(rows[-1]["offset_nash_conv"]) == pytest.approx(np.mean(off.values("nash_conv")), rel=1e-9, abs=1e-12)
+    assert float(rows[-1]["offset_held_share"]) == pytest.approx(np.mean(off.values("pursuer_held_share")), abs=1e-12)
+    assert summary["final"]["offset_held_enough_share"] == off.held_enough_share
 
 
 def test_same_seed_same_curve_other_seed_other_run():
