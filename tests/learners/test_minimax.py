@@ -141,12 +141,28 @@ def test_self_play_games_visit_decision_states_only(model):
 # -- tiny runs -------------------------------------------------------------------------------------------
 
 
-def test_training_lowers_the_exact_nash_conv(sol):
-    res = train(MinimaxConfig(map="env1", rounds=30, **(TINY | {"hidden": 64, "steps": 20, "measure_every": 10,
-                                                              "horizon": 100})), None)
-    assert res.curve[0]["round"] == 0 and res.curve[-1]["round"] == 30
-    assert res.best["nash_conv"] < 0.5 * res.curve[0]["nash_conv"]
-    # measured NashConv = the public exploitability of the greedy best networks
+PILLAR = """name = "pillar"
+description = "a 4 x 6 room with one 2 x 2 pillar"
+height = 4
+width = 6
+obstacles = [[[1, 2], [1, 4], [3, 4], [3, 2]]]
+"""
+
+
+def test_training_from_play_reaches_the_exact_equilibrium_of_a_small_map(tmp_path):
+    """On a 20-cell room (168 of its 216 visible states have infinite E) the thesis-size networks
+    reach exact NashConv 0 from play alone: every state held, every escape taken at once."""
+    path = tmp_path / "pillar.toml"
+    path.write_text(PILLAR)
+    cfg = MinimaxConfig(map=str(path), rounds=15, **(TINY | {"hidden": 256, "depth": 4, "steps": 20,
+                                                              "measure_every": 15, "horizon": 100}))
+    res = train(cfg, None)
+    assert [r["round"] for r in res.curve] == [0, 15]
+    assert res.curve[0]["nash_conv"] > 50 and res.curve[0]["held_share"] == 0.0
+    assert res.best == {"round": 15, "nash_conv": pytest.approx(0.0, abs=0.05)}
+    assert res.curve[-1]["held_share"] == 1.0
+    # the measured NashConv is the public exploitability of the greedy networks
+    sol = solve(load_map(path), 1)
     pols = {a: NetPolicy(res.best_nets[a], a) for a in AGENTS}
     s = exploitability(sol, evader=pols["evader"], pursuer=pols["pursuer"], horizon=100).summary(worst=0)
     assert s["nash_conv"] == pytest.approx(res.best["nash_conv"], rel=1e-9, abs=1e-12)
