@@ -38,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
         return 130 if res.interrupted else 0
     state = "interrupted (continue with --resume)" if res.interrupted else "done"
     f, b = s["final"], s["best"]
-    print(f"{s['map']} res {s['res']}: min-max RL {state} after {s['rounds']} rounds, {s['seconds']:.1f} s of training; "
+    print(f"{s['map']} res {s['res']}: min-max RL {state} after {s['rounds']} rounds, {s['seconds']:.1f} s of training "
+          f"({s['cpu_seconds']:.1f} s CPU); "
           f"exact NashConv over {s['visible_states']} visible cell states (time steps, H = {s['horizon']}):")
     print(f"  final (round {f['round']}): {f['nash_conv']:.4f} (evader {f['evader_mean_gap']:.4f}, "
           f"pursuer {f['pursuer_mean_gap']:.4f}), pursuer holds {f['held_share']:.1%} of the infinite-E states{_off(f, s)}")

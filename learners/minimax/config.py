@@ -49,7 +49,7 @@ class MinimaxConfig:
     res: int = 1
     rule: str = "thesis"
     pursuer_stay: bool = True
-    rounds: int = 300
+    rounds: int = 150
     max_seconds: float | None = None
     games: int = 256
     game_steps: int = 20

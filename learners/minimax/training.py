@@ -3,7 +3,7 @@
 Round ``k`` draws all its random numbers from ``numpy.random.default_rng([seed, k])`` (torch's
 minibatch sampler is seeded from it), so the same seed gives the same curve, and a run resumed
 from its state (saved at every measured round) continues exactly as an uninterrupted one; the
-wall-clock columns are the only thing that differs.
+wall-clock and CPU-time columns are the only things that differ.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ from pe_game.policies.base import AGENTS
 from pe_game.solver import Solution, solve
 
 CURVE_FIELDS = [
-    "round", "seconds", "nash_conv", "evader_mean_gap", "pursuer_mean_gap",
+    "round", "seconds", "cpu_seconds", "nash_conv", "evader_mean_gap", "pursuer_mean_gap",
     "evader_exploitable_share", "pursuer_exploitable_share", "evader_loss", "pursuer_loss",
     "evader_states_seen", "pursuer_states_seen", "held_share",
     "offset_nash_conv", "offset_held_share", "offset_held_enough_share",
@@ -55,7 +55,8 @@ CURVE_STYLES = {"evader": {"color": "tab:red", "marker": "."}, "pursuer": {"colo
 @dataclass
 class MinimaxResult:
     """What :func:`train` returns: the curve (one dict per measured round, :data:`CURVE_FIELDS`;
-    ``seconds`` = training time without the measurements), the final networks, ``best`` (the
+    ``seconds`` = training wall time without the measurements, ``cpu_seconds`` = the process's
+    CPU time in the same rounds), the final networks, ``best`` (the
     measured round of least exact NashConv: ``{"round", "nash_conv"}``, chosen by the oracle) and
     its networks, the run folder and, with a folder, the checkpoint folders ``final`` / ``best``
     (each holding ``evader.safetensors`` and ``pursuer.safetensors``)."""
@@ -93,6 +94,7 @@ class _Run:
     best: dict = field(default_factory=dict)
     best_nets: dict[str, nn.Module] = field(default_factory=dict)
     seconds: float = 0.0
+    cpu_seconds: float = 0.0
     round: int = 0
     losses: dict[str, float] = field(default_factory=lambda: dict.fromkeys(AGENTS, math.nan))
 
@@ -107,7 +109,8 @@ class _Run:
         res = centre_exploitability(self.sol, self.nets, cfg.horizon)
         s = res.summary(worst=0)
         row = dict.fromkeys(CURVE_FIELDS)
-        row.update(round=self.round, seconds=round(self.seconds, 3), nash_conv=s["nash_conv"], held_share=held_share(res))
+        row.update(round=self.round, seconds=round(self.seconds, 3), cpu_seconds=round(self.cpu_seconds, 3),
+                   nash_conv=s["nash_conv"], held_share=held_share(res))
         if cfg.offset_games and (len(self.curve) % cfg.offset_every == 0 or final):
             row.update(offset_figures(self.sol, self.nets, cfg.horizon, cfg.offset_games, cfg.offset_seed))
         for a in AGENTS:
@@ -138,7 +141,8 @@ class _Run:
             t, groups[a] = optimizer_state(f"opt/{a}", self.opts[a])
             tensors.update(t)
             tensors[f"seen/{a}"] = torch.from_numpy(self.seen[a].astype(np.uint8))
-        self.folder.save_state(tensors, {"round": self.round, "seconds": self.seconds, "curve": self.curve,
+        self.folder.save_state(tensors, {"round": self.round, "seconds": self.seconds, "cpu_seconds": self.cpu_seconds,
+                                         "curve": self.curve,
                                          "best": self.best, "optimizers": groups})
 
     def restore(self) -> None:
@@ -164,6 +168,7 @@ class _Run:
             self.seen[a] = seen.numpy().astype(bool)
         self.curve, self.best, self.round = curve, best, k
         self.seconds = state_value(src, state, "seconds", float, 0)
+        self.cpu_seconds = state_value(src, state, "cpu_seconds", float, 0)
 
 
 def _open(cfg: MinimaxConfig, out, resume: bool, overwrite: bool, progress: bool) -> _Run:
@@ -207,7 +212,7 @@ def fit(net: nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Te
 def one_round(run: _Run, inputs: dict[str, torch.Tensor], k: int) -> None:
     """Round ``k``: self-play games add visited states, then both networks fit the targets."""
     cfg, model = run.cfg, run.model
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rng = np.random.default_rng([cfg.seed, k])
     gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
     greedy = Greedy.read(model, run.nets["evader"], run.nets["pursuer"])
@@ -223,6 +228,7 @@ def one_round(run: _Run, inputs: dict[str, torch.Tensor], k: int) -> None:
                                f"best/ keeps round {run.best['round']} (NashConv {run.best['nash_conv']:.4g}); lower lr")
     run.round = k
     run.seconds += time.perf_counter() - t0
+    run.cpu_seconds += time.process_time() - c0
 
 
 def train(cfg: MinimaxConfig, out: str | Path | None = None, *, resume: bool = False, overwrite: bool = False,
@@ -287,6 +293,7 @@ def summarize(cfg: MinimaxConfig, sol: Solution, res: MinimaxResult, best_offset
     return {
         "map": sol.grid.map.name, "res": cfg.res, "rule": cfg.rule, "horizon": cfg.horizon,
         "visible_states": sol.visible_states, "rounds": last["round"], "seconds": round(res.seconds, 2),
+        "cpu_seconds": last["cpu_seconds"],
         "interrupted": res.interrupted,
         "final": {k: last[k] for k in ("round", "nash_conv", "evader_mean_gap", "pursuer_mean_gap", "held_share",
                                        "offset_nash_conv", "offset_held_share", "offset_held_enough_share")},

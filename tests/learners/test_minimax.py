@@ -58,7 +58,7 @@ def nets_pair(seed: int = 0) -> dict:
 
 
 def values(curve: list[dict]) -> list[dict]:
-    return [{k: v for k, v in row.items() if k != "seconds"} for row in curve]
+    return [{k: v for k, v in row.items() if k not in ("seconds", "cpu_seconds")} for row in curve]
 
 
 def read_curve(path) -> list[dict]:
