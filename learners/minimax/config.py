@@ -28,6 +28,7 @@ class MinimaxConfig:
         max_seconds: stop after this much training time (seconds, the oracle's measuring time not counted) even before rounds; None = no limit (a run stopped by time is not reproducible to the round).
         games: self-play games per round that add visited states to the training set.
         game_steps: longest such game (time steps).
+        train_offsets: shifted-lattice games (offsets drawn as perturbed starts are, from the run's seed) trained on beside the cell game; 0 = the cell game only.
         explore: probability that a player's move in those games is uniform over its legal moves instead of greedy.
         gamma: discount per time step: a network's output is the value 1 - gamma^T of escape length T (pursuer as it is, evader negated).
         nstep: greedy self-play steps before a target bootstraps from the evader network (0 = plain one-step targets).
@@ -53,6 +54,7 @@ class MinimaxConfig:
     max_seconds: float | None = None
     games: int = 256
     game_steps: int = 20
+    train_offsets: int = 0
     explore: float = 0.3
     gamma: float = 0.9
     nstep: int = 0
@@ -75,7 +77,7 @@ class MinimaxConfig:
         for name in ("res", "rounds", "games", "game_steps", "steps", "minibatch", "hidden", "depth",
                      "measure_every", "horizon", "threads", "offset_every"):
             _integer(self, name, 1)
-        for name in ("seed", "nstep", "offset_games", "offset_seed"):
+        for name in ("seed", "nstep", "offset_games", "offset_seed", "train_offsets"):
             _integer(self, name, 0)
         _number(self, "explore", 0.0, 1.0, True)
         _number(self, "gamma", 0.0, 1.0, False)

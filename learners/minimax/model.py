@@ -39,7 +39,7 @@ from torch import nn
 
 from pe_game.grid import Grid
 from pe_game.solver import evader_moves, pursuer_replies
-from pe_game.visibility import visibility_table
+from pe_game.visibility import ContinuousVisibility, visibility_table
 
 #: Target of a pursuer output that is not a reply of the game, and of an illegal evader output.
 PURSUER_OFF, EVADER_OFF = -0.1, -1.1
@@ -47,12 +47,15 @@ PURSUER_OFF, EVADER_OFF = -0.1, -1.1
 
 @dataclass
 class CellModel:
-    """The simulator on cell centres and the decision states it defines.
+    """The simulator on the cell centres, or on a shifted lattice, and its decision states.
 
     ``visible`` ``(n, n)`` bool (evader cell, pursuer cell); ``e_next`` ``(n, 4)`` evader moves
     (-1 illegal); ``p_next`` ``(n, 5)`` pursuer replies (-1 not a reply); ``evader_states``
     ``(N_e, 2)`` the visible pairs ``(e, p)``; ``pursuer_states`` ``(N_p, 2)`` the pairs
-    ``(e', p)`` an evader move leads to from a visible pair; ``centres`` float32 ``(n, 2)``.
+    ``(e', p)`` an evader move leads to from a visible pair; ``e_pos`` / ``p_pos`` float32
+    ``(n, 2)`` each player's position in each cell: the centres, plus the player's offset in a
+    shifted-lattice game (moves are one subcell long, so a game started off the centres stays on
+    its shifted lattices; moves are legal exactly as between the cells, only visibility changes).
     """
 
     grid: Grid
@@ -61,27 +64,38 @@ class CellModel:
     p_next: np.ndarray
     evader_states: np.ndarray
     pursuer_states: np.ndarray
-    centres: torch.Tensor
+    e_pos: torch.Tensor
+    p_pos: torch.Tensor
 
     @classmethod
-    def of(cls, grid: Grid, rule: str, pursuer_stay: bool) -> CellModel:
-        vis = visibility_table(grid, rule).visible
+    def of(cls, grid: Grid, rule: str, pursuer_stay: bool, offset: np.ndarray | None = None) -> CellModel:
+        """The cell game, or with ``offset`` ``(4,)`` = evader ``(dy, dx)``, pursuer ``(dy, dx)``
+        (each within half a subcell) the shifted-lattice game, its visibility by the continuous
+        line-of-sight test (:class:`~pe_game.visibility.ContinuousVisibility`)."""
+        e_pos = p_pos = grid.centres
+        if offset is None:
+            vis = visibility_table(grid, rule).visible
+        else:
+            e_pos, p_pos = grid.centres + offset[:2], grid.centres + offset[2:]
+            n = grid.n
+            ii, jj = np.repeat(np.arange(n), n), np.tile(np.arange(n), n)
+            vis = ContinuousVisibility(grid.map, rule).visible(p_pos[jj], e_pos[ii]).reshape(n, n)
         e_next, p_next = evader_moves(grid), pursuer_replies(grid, pursuer_stay)
         ei, pi = np.nonzero(vis)
         reach = np.zeros_like(vis)
         for a in range(e_next.shape[1]):
             ok = e_next[ei, a] >= 0
             reach[e_next[ei[ok], a], pi[ok]] = True
-        centres = torch.tensor(grid.centres, dtype=torch.float32)
-        return cls(grid, vis, e_next, p_next, np.stack([ei, pi], 1), np.argwhere(reach), centres)
+        pos = [torch.tensor(x, dtype=torch.float32) for x in (e_pos, p_pos)]
+        return cls(grid, vis, e_next, p_next, np.stack([ei, pi], 1), np.argwhere(reach), *pos)
 
     @property
     def n(self) -> int:
         return self.grid.n
 
     def obs(self, states: np.ndarray) -> torch.Tensor:
-        """The thesis input ``[i_y, i_x, j_y, j_x]`` float32 ``(N, 4)`` of cell pairs ``(N, 2)``."""
-        return torch.cat([self.centres[states[:, 0]], self.centres[states[:, 1]]], dim=1)
+        """The thesis input ``[e_y, e_x, p_y, p_x]`` float32 ``(N, 4)`` of cell pairs ``(N, 2)``."""
+        return torch.cat([self.e_pos[states[:, 0]], self.p_pos[states[:, 1]]], dim=1)
 
 
 def forward(net: nn.Module, x: torch.Tensor, batch: int = 1 << 14) -> np.ndarray:
@@ -157,6 +171,14 @@ def targets(model: CellModel, G: np.ndarray, gamma: float) -> tuple[np.ndarray, 
     qe = _after_reply(model, to, np.broadcast_to(es[:, 1:2], to.shape), G, gamma).max(axis=-1)
     ye = np.where(legal, -qe, EVADER_OFF)
     return ye.astype(np.float32), yp.astype(np.float32)
+
+
+def train_offsets(res: int, count: int, seed: int) -> np.ndarray:
+    """``(count, 4)`` offsets of the shifted-lattice games trained on: Gaussian, sd ``1 / (4 r)``
+    per coordinate (as perturbed starts are drawn), clipped to 0.45 of a subcell, from
+    ``default_rng([seed, 2**31])`` (a stream no round uses)."""
+    d = np.random.default_rng([seed, 2**31]).normal(0.0, 0.25 / res, size=(count, 4))
+    return np.clip(d, -0.45 / res, 0.45 / res)
 
 
 def play(model: CellModel, greedy: Greedy, games: int, steps: int, explore: float,

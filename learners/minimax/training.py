@@ -21,7 +21,7 @@ from torch import nn
 from learners.minimax.config import MinimaxConfig, MinimaxError
 from learners.minimax.folder import CHECKPOINT_KIND, new_networks, publish
 from learners.minimax.measure import centre_exploitability, held_share, offset_figures
-from learners.minimax.model import CellModel, Greedy, play, rollout_values, targets
+from learners.minimax.model import CellModel, Greedy, play, rollout_values, targets, train_offsets
 from learners.runs import (
     STATE_FILE,
     RunFolder,
@@ -81,11 +81,13 @@ class MinimaxResult:
 
 @dataclass
 class _Run:
-    """A run in progress: game, simulator, networks, optimisers, visited states, curve."""
+    """A run in progress: game, simulators (the cell game, then the shifted-lattice games trained
+    on), networks, optimisers, visited states (one flag per decision state of all the
+    simulators, in that order), curve."""
 
     cfg: MinimaxConfig
     sol: Solution
-    model: CellModel
+    models: list[CellModel]
     nets: dict[str, nn.Module]
     opts: dict[str, torch.optim.Optimizer]
     folder: RunFolder | None
@@ -176,13 +178,14 @@ def _open(cfg: MinimaxConfig, out, resume: bool, overwrite: bool, progress: bool
     resume, or measure round 0."""
     game_map = load_map(cfg.map)
     sol = solve(game_map, cfg.res, rule=cfg.rule, pursuer_stay=cfg.pursuer_stay, progress=progress)
-    model = CellModel.of(sol.grid, cfg.rule, cfg.pursuer_stay)
+    models = [CellModel.of(sol.grid, cfg.rule, cfg.pursuer_stay)]
+    models += [CellModel.of(sol.grid, cfg.rule, cfg.pursuer_stay, d) for d in train_offsets(cfg.res, cfg.train_offsets, cfg.seed)]
     nets = new_networks(cfg, game_map)
     opts = {a: torch.optim.Adam(nets[a].parameters(), lr=cfg.lr) for a in AGENTS}
-    seen = {"evader": np.zeros(len(model.evader_states), dtype=bool),
-            "pursuer": np.zeros(len(model.pursuer_states), dtype=bool)}
+    seen = {"evader": np.zeros(sum(len(m.evader_states) for m in models), dtype=bool),
+            "pursuer": np.zeros(sum(len(m.pursuer_states) for m in models), dtype=bool)}
     folder = None if out is None else RunFolder(Path(out), CHECKPOINT_KIND)
-    run = _Run(cfg, sol, model, nets, opts, folder, seen)
+    run = _Run(cfg, sol, models, nets, opts, folder, seen)
     if folder is not None and folder.claim({"settings": cfg.identity()}, resume=resume, overwrite=overwrite):
         run.restore()
         return run
@@ -210,19 +213,25 @@ def fit(net: nn.Module, opt: torch.optim.Optimizer, x: torch.Tensor, y: torch.Te
 
 
 def one_round(run: _Run, inputs: dict[str, torch.Tensor], k: int) -> None:
-    """Round ``k``: self-play games add visited states, then both networks fit the targets."""
-    cfg, model = run.cfg, run.model
+    """Round ``k``: self-play games in each simulator add visited states, then both networks fit
+    the targets of all simulators."""
+    cfg = run.cfg
     t0, c0 = time.perf_counter(), time.process_time()
     rng = np.random.default_rng([cfg.seed, k])
     gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
-    greedy = Greedy.read(model, run.nets["evader"], run.nets["pursuer"])
-    visited = play(model, greedy, cfg.games, cfg.game_steps, cfg.explore, rng)
-    for a, idx in zip(AGENTS, visited, strict=True):
-        run.seen[a][idx] = True
-    G = rollout_values(model, greedy, cfg.gamma, cfg.nstep)
-    ys = dict(zip(AGENTS, (torch.from_numpy(y) for y in targets(model, G, cfg.gamma)), strict=True))
+    ys: dict[str, list] = {a: [] for a in AGENTS}
+    start = dict.fromkeys(AGENTS, 0)
+    for model in run.models:
+        greedy = Greedy.read(model, run.nets["evader"], run.nets["pursuer"])
+        visited = play(model, greedy, cfg.games, cfg.game_steps, cfg.explore, rng)
+        for a, idx, size in zip(AGENTS, visited, (len(model.evader_states), len(model.pursuer_states)), strict=True):
+            run.seen[a][start[a] + idx] = True
+            start[a] += size
+        G = rollout_values(model, greedy, cfg.gamma, cfg.nstep)
+        for a, y in zip(AGENTS, targets(model, G, cfg.gamma), strict=True):
+            ys[a].append(torch.from_numpy(y))
     for a in AGENTS:
-        run.losses[a] = fit(run.nets[a], run.opts[a], inputs[a], ys[a], np.flatnonzero(run.seen[a]), cfg, gen)
+        run.losses[a] = fit(run.nets[a], run.opts[a], inputs[a], torch.cat(ys[a]), np.flatnonzero(run.seen[a]), cfg, gen)
         if not (math.isfinite(run.losses[a]) and all(bool(torch.isfinite(p).all()) for p in run.nets[a].parameters())):
             raise MinimaxError(f"round {k}: the {a}'s loss or weights became NaN or infinite; training stopped, "
                                f"best/ keeps round {run.best['round']} (NashConv {run.best['nash_conv']:.4g}); lower lr")
@@ -249,7 +258,8 @@ def train(cfg: MinimaxConfig, out: str | Path | None = None, *, resume: bool = F
     torch.set_num_threads(cfg.threads)
     try:
         run = _open(cfg, out, resume, overwrite, progress)
-        inputs = {"evader": run.model.obs(run.model.evader_states), "pursuer": run.model.obs(run.model.pursuer_states)}
+        inputs = {"evader": torch.cat([m.obs(m.evader_states) for m in run.models]),
+                  "pursuer": torch.cat([m.obs(m.pursuer_states) for m in run.models])}
         interrupted = False
         with StopFlag("round") as flag, tqdm(total=cfg.rounds, initial=min(run.round, cfg.rounds), desc="minimax",
                                              unit="round", disable=not progress) as bar:
