@@ -25,6 +25,10 @@ One round ``k`` (:mod:`~learners.minimax.training`):
    steps, then the evader network's value);
 4. each network takes ``steps`` Adam steps of squared error on minibatches of visited states.
 
+With ``train_offsets = K`` the same happens in ``K`` shifted-lattice games as well (the players
+start off their subcell centres by fixed offsets and stay on those lattices; visibility by the
+continuous line-of-sight test), all of them feeding the same two networks.
+
 **Measuring** (outside the learning signal): every ``measure_every`` rounds the exact oracle
 (:mod:`pe_game.analysis.exploit`) gives the exact H-step NashConv of the greedy networks on the
 cell states; it is the curve, and it *chooses* the checkpoint kept in ``best/`` (the measured
