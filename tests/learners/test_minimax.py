@@ -27,7 +27,7 @@ from learners.minimax import (
     targets,
     train,
 )
-from learners.minimax.model import EVADER_OFF, PURSUER_OFF
+from learners.minimax.model import EVADER_OFF, PURSUER_OFF, train_offsets
 from learners.nets import NetPolicy, ThesisMLP, greedy_actions
 from learners.runs import RunDirError, RunFolder
 from pe_game.analysis.exploit import exploitability, policy_table, state_batch
@@ -125,6 +125,33 @@ def test_greedy_rollouts_are_the_networks_playing_step_by_step(sol, model):
             out = nets["evader"](torch.from_numpy(obs(e, p)))[0].detach().numpy()
             ret += disc * float(np.clip(-out[grid.evader_next[e] >= 0].max(), 0, 1))
         assert G[e0, p0] == pytest.approx(ret, abs=1e-5)
+
+
+def test_a_shifted_lattice_simulator_is_the_offset_game(sol, model):
+    """The visibility of a trained-on shifted lattice is that of the exact offset game
+    (:mod:`pe_game.offset_game`); at zero offset it is the cell table; observations are shifted."""
+    from pe_game.offset_game import OffsetGames
+
+    games = OffsetGames(sol)
+    for d in (np.zeros(4), train_offsets(1, 3, seed=2)[1]):
+        shifted = CellModel.of(sol.grid, sol.rule, sol.pursuer_stay, d)
+        np.testing.assert_array_equal(shifted.visible, games.solution(d[:2], d[2:]).visible)
+        np.testing.assert_array_equal(shifted.e_next, model.e_next)
+        obs = shifted.obs(np.array([[3, 7]])).numpy()[0]
+        np.testing.assert_allclose(obs, np.concatenate([sol.grid.centres[3] + d[:2], sol.grid.centres[7] + d[2:]]),
+                                   atol=1e-6)
+    d = train_offsets(2, 500, seed=0)
+    assert (np.abs(d) <= 0.45 / 2).all() and d.std() == pytest.approx(0.125, rel=0.1)
+
+
+def test_presets_are_valid_settings():
+    from learners.config import load_presets, with_settings
+    from learners.minimax.cli import PRESETS
+
+    presets = load_presets(PRESETS)
+    assert {"quick", "env3"} <= set(presets)
+    for name, settings in presets.items():
+        with_settings(MinimaxConfig(), settings, f"--preset {name}:").validate()
 
 
 def test_self_play_games_visit_decision_states_only(model):
