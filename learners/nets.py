@@ -25,8 +25,8 @@
   deserialised. Files are written to a temporary name and renamed.
 * Whether a checkpoint belongs to a game is one check: every field of :func:`game_fields` must
   equal the checkpoint's (``pursuer_stay`` only where the checkpoint records it).
-* :class:`NetPolicy` plays a network greedily; the policy kinds ``smp``, ``rl`` and ``distill``
-  are all built by :func:`network_policy`.
+* :class:`NetPolicy` plays a network greedily; the policy kinds ``smp``, ``rl``, ``distill`` and
+  ``minimax`` are all built by :func:`network_policy`.
 """
 
 from __future__ import annotations
@@ -526,6 +526,11 @@ KINDS = {
         "masked": True,
         "train": "pe-game train distill {map} --res {res}",
     },
+    "minimax": {
+        "agents": AGENTS,
+        "masked": True,
+        "train": "pe-game train minimax {map} --res {res}",
+    },
 }
 PARAMS = ("checkpoint", "mask_illegal", "name")
 
@@ -600,3 +605,9 @@ def removed_selfplay_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
         f"{ctx.source}: policy kind 'selfplay' was removed (min-max self-play is gone); its replacement is "
         f"kind = \"distill\" with a checkpoint of 'pe-game train distill {ctx.game_map.name} --res {ctx.res}'"
     )
+
+
+def make_minimax_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
+    """A min-max RL player (``pe-game train minimax``): a file or a run's ``best/`` or ``final/``
+    folder (``checkpoint``, ``mask_illegal`` = true, ``name``)."""
+    return network_policy("minimax", params, ctx)
