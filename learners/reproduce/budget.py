@@ -49,6 +49,9 @@ class Budget:
             (the two-sided section), each beside its SMP pair.
         distill_preset: the ``learners/presets/distill.toml`` preset of those runs (None: the defaults).
         distill_settings: further settings of those runs (``DistillConfig`` keys), applied after the preset.
+        minimax_runs: ``(map, res, preset)`` of the min-max RL runs of both players from play alone
+            (``learners/presets/minimax.toml``).
+        minimax_settings: further settings of those runs (``MinimaxConfig`` keys), applied after the preset.
         two_sided_games: held-out shifted-lattice games of the two-sided section.
         note: the budget in words, printed at the top of the report.
     """
@@ -71,6 +74,8 @@ class Budget:
     distill_pairs: tuple[tuple[str, int], ...] = ()
     distill_preset: str | None = None
     distill_settings: dict = field(default_factory=dict)
+    minimax_runs: tuple[tuple[str, int, str | None], ...] = ()
+    minimax_settings: dict = field(default_factory=dict)
     two_sided_games: int = 32
     note: str = ""
 
@@ -88,14 +93,15 @@ QUICK = Budget(
     smp_offset_pursuers={("env1", 1): (64, 60, "adam")},
     distill_pairs=(("env1", 1),),
     distill_preset="quick",
+    minimax_runs=(("env1", 1, "quick"),),
     note="env1 at resolution 1 only (the other maps and resolutions are --full); SMPs: thesis "
     "architecture and optimiser (Adam, lr 1e-3, batch 256), up to 1000 epochs with early stopping after "
     "100 epochs without a better validation accuracy; pursuer RL on env1: thesis episodes (12000) and "
     "hyperparameters (Table 5.1), generalized training states, one seed; deployment SMPs (fit on every "
     "state, cosine learning rate, until every DMP decision is reproduced, at most 1000 epochs) and a "
     "pursuer SMP trained on the cell set plus 64 exactly labelled shifted-lattice games (60 epochs, cosine); "
-    "both players distilled from the exact solution (preset quick: 4 epochs, 16 training offset games), "
-    "measured on 32 held-out offset games.",
+    "both players distilled from the exact solution (preset quick: 4 epochs, 16 training offset games) and "
+    "trained from play alone by min-max RL (preset quick: 50 rounds), each measured on 32 held-out offset games.",
 )
 FULL = Budget(
     name="full",
@@ -116,6 +122,7 @@ FULL = Budget(
                          ("env3", 1): (32, 15, "adamw"), ("env4", 1): (96, 60, "adam"),
                          ("env1", 2): (32, 15, "adam")},
     distill_pairs=tuple((m, r) for m, r in THESIS_PAIRS if r <= 2),
+    minimax_runs=(("env1", 1, "quick"),),
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
     "network's thesis optimiser (Table 4.5 / C.1; Adam where the thesis gives none), up to 1000 epochs "
     "and at most 15000 gradient steps at resolution 1 (about 2 minutes on one core), all of them run "
@@ -126,6 +133,6 @@ FULL = Budget(
     "the main table), plus our best "
     "variant (PPO + entropy, 32000 episodes); deployment SMPs (fit all, cosine) and pursuer SMPs "
     "trained with exactly labelled shifted-lattice games on env1-4 res 1 and env1 res 2; both players "
-    "distilled from the exact solution (default settings) on every thesis map at res 1 and 2, measured on 32 "
-    "held-out offset games.",
+    "distilled from the exact solution (default settings) on every thesis map at res 1 and 2, and trained "
+    "from play alone by min-max RL on env1 res 1 (preset quick), measured on 32 held-out offset games.",
 )

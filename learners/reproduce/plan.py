@@ -131,15 +131,26 @@ def _policy_steps(results: dict, budget: Budget, m: str) -> list[Step]:
 
 def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step]:
     """The two-sided section's steps of one (map, res): each trainer of both players beside the SMP pair."""
-    if (m, r) not in budget.distill_pairs:
-        return []
-    kwargs = {"map": m, "res": r, "evader_checkpoint": results[f"smp/{m}/res{r}/evader"]["checkpoint"],
-              "pursuer_checkpoint": results[f"smp/{m}/res{r}/pursuer"]["checkpoint"],
-              "preset": budget.distill_preset, "test_games": budget.two_sided_games}
-    if budget.distill_settings:
-        kwargs["settings"] = dict(budget.distill_settings)
-    return [Step(f"distill/{m}/res{r}", f"{STEPS}:step_distill", kwargs,
-                 (f"smp/{m}/res{r}/evader", f"smp/{m}/res{r}/pursuer"))]
+    smp = {"evader_checkpoint": results[f"smp/{m}/res{r}/evader"]["checkpoint"],
+           "pursuer_checkpoint": results[f"smp/{m}/res{r}/pursuer"]["checkpoint"]} if (m, r) in _two_sided(budget) else {}
+    deps = (f"smp/{m}/res{r}/evader", f"smp/{m}/res{r}/pursuer")
+    steps = []
+    if (m, r) in budget.distill_pairs:
+        kwargs = {"map": m, "res": r, **smp, "preset": budget.distill_preset, "test_games": budget.two_sided_games}
+        if budget.distill_settings:
+            kwargs["settings"] = dict(budget.distill_settings)
+        steps.append(Step(f"distill/{m}/res{r}", f"{STEPS}:step_distill", kwargs, deps))
+    for map_name, res, preset in budget.minimax_runs:
+        if (map_name, res) == (m, r):
+            kwargs = {"map": m, "res": r, **smp, "preset": preset, "test_games": budget.two_sided_games}
+            if budget.minimax_settings:
+                kwargs["settings"] = dict(budget.minimax_settings)
+            steps.append(Step(f"minimax/{m}/res{r}", f"{STEPS}:step_minimax", kwargs, deps))
+    return steps
+
+
+def _two_sided(budget: Budget) -> set[tuple[str, int]]:
+    return set(budget.distill_pairs) | {(m, r) for m, r, _ in budget.minimax_runs}
 
 
 def checkpoint_steps(results: dict, budget: Budget, maps: list[str] | None) -> list[Step]:

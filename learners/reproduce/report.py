@@ -206,8 +206,8 @@ def rl_sections(results: dict) -> tuple[list[dict], list[dict]]:
 
 #: Step prefixes of the two-sided section: one per trainer of both players; each step returns
 #: ``map``, ``res``, ``trainer``, ``seconds``, ``test_games`` and ``policy`` / ``smp`` as
-#: :func:`learners.distill.pair_figures` gives them (a minimax trainer's step adds its prefix here).
-TWO_SIDED_STEPS = ("distill/",)
+#: :func:`learners.distill.pair_figures` gives them.
+TWO_SIDED_STEPS = ("distill/", "minimax/")
 
 
 def _pair_cells(prefix: str, fig: dict) -> dict:
@@ -355,13 +355,14 @@ SECTION_TITLES = {
     "exploitability": "Exact exploitability (beyond the thesis)",
     "rl": "Pursuer deep RL (Tables 5.2-5.6, Figs. 5.15, 5.25)",
     "rl_seeds": "Pursuer deep RL over training seeds (the thesis reports one run)",
-    "two_sided": "Both players: trained against the exact solution, beside the SMP pair (beyond the thesis)",
+    "two_sided": "Both players learned: from the exact solution, and from play alone, beside the SMP pair (beyond the thesis)",
 }
 #: A paragraph under a section's title: what its less obvious columns mean.
 SECTION_NOTES = {
     "exploitability": "The SMP row plays the unmasked argmax (as the `smp` policy kind acts in the scenarios).",
-    "two_sided": "Each row: a trainer of both players (`distill`: `pe-game train distill`) and the SMP pair of the "
-                 "same game, measured exactly on the cell game and on held-out shifted-lattice games from perturbed "
+    "two_sided": "Each row: a trainer of both players (`distill`: `pe-game train distill`, networks trained on the "
+                 "exact solution; `minimax`: `pe-game train minimax`, min-max RL from play alone, whose kept round "
+                 "is the one of least exact NashConv) and the SMP pair of the same game, measured exactly on the cell game and on held-out shifted-lattice games from perturbed "
                  "starts (`pe-game exploit --offsets`). *Held*: share of the infinite-E states the pursuer keeps "
                  "in sight forever against the evader's best response; *>= 99 % games*: share of the offset games "
                  "where it holds at least 99 % of them; *leaks*: pursuer decisions that leave the infinite-E "

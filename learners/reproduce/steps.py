@@ -153,18 +153,12 @@ def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint
             "curve_png": str((out / "run" / "curve.png").resolve())}
 
 
-def step_distill(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str,
-                 preset: str | None = None, test_games: int = 32, settings: dict | None = None) -> dict:
-    """Both players distilled from the exact solution (``pe-game train distill``, settings of
-    ``preset`` in ``learners/presets/distill.toml``, None = the defaults, then ``settings``), then the two-sided
-    figures of the distilled pair beside the SMP pair of the same game: centre NashConv, and over
-    ``test_games`` held-out offset games NashConv mean / sd, held share, leaks; the held region
-    before (SMP pursuer) and after (distilled pursuer) as ``held_region.png``."""
-    import torch
-
-    from learners.config import load_presets, with_settings
-    from learners.distill import DistillConfig, pair_figures, train
-    from learners.distill.cli import PRESETS
+def _two_sided_figures(out: Path, map: str, res: int, nets: dict, label: str, evader_checkpoint: str,
+                       pursuer_checkpoint: str, sol, horizon: int, test_games: int) -> tuple[dict, str]:
+    """The trained pair's two-sided figures beside the SMP pair's on the same games (centre and
+    ``test_games`` held-out offset games, :func:`learners.distill.pair_figures`), and
+    ``held_region.png``: the held region before (SMP pursuer) and after (the trained pursuer)."""
+    from learners.distill import pair_figures
     from learners.nets import NetPolicy
     from pe_game.analysis.exploit import exploitability
     from pe_game.analysis.exploit_plots import plot_held_region
@@ -172,21 +166,64 @@ def step_distill(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_
     from pe_game.maps import load_map
     from pe_game.policies import PolicyContext, make_policy
 
-    torch.set_num_threads(1)
-    cfg = DistillConfig(map=map, res=res)
-    if preset is not None:
-        cfg = with_settings(cfg, load_presets(PRESETS)[preset], f"preset {preset}:")
-    cfg = with_settings(cfg, settings or {}, "settings:")
-    result = train(cfg, out / "run", overwrite=True, progress=False)
-    sol, game_map = result.solution, load_map(map)
-    pairs = {"distill": {a: NetPolicy(net, a, f"distilled-{a}") for a, net in result.nets.items()},
+    game_map = load_map(map)
+    pairs = {"policy": {a: NetPolicy(net, a, f"{label}-{a}") for a, net in nets.items()},
              "smp": {a: make_policy({"kind": "smp", "checkpoint": ck}, PolicyContext(a, game_map, res))
                      for a, ck in (("evader", evader_checkpoint), ("pursuer", pursuer_checkpoint))}}
-    figures = {k: pair_figures(sol, p["evader"], p["pursuer"], test_games, cfg.horizon) for k, p in pairs.items()}
-    held = [exploitability(sol, pairs[k]["evader"], pairs[k]["pursuer"], horizon=cfg.horizon) for k in ("smp", "distill")]
-    png = save_figure(plot_held_region(held, ["SMP pursuer", "distilled pursuer"]), out / "held_region.png")
+    figures = {k: pair_figures(sol, p["evader"], p["pursuer"], test_games, horizon) for k, p in pairs.items()}
+    held = [exploitability(sol, pairs[k]["evader"], pairs[k]["pursuer"], horizon=horizon) for k in ("smp", "policy")]
+    png = save_figure(plot_held_region(held, ["SMP pursuer", f"{label} pursuer"]), out / "held_region.png")
     write_json_atomic(out / "figures.json", figures)
+    return figures, str(png.resolve())
+
+
+def _preset_config(config, presets: Path, preset: str | None, settings: dict | None):
+    from learners.config import load_presets, with_settings
+
+    if preset is not None:
+        config = with_settings(config, load_presets(presets)[preset], f"preset {preset}:")
+    return with_settings(config, settings or {}, "settings:")
+
+
+def step_distill(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str,
+                 preset: str | None = None, test_games: int = 32, settings: dict | None = None) -> dict:
+    """Both players distilled from the exact solution (``pe-game train distill``, settings of
+    ``preset`` in ``learners/presets/distill.toml``, None = the defaults, then ``settings``), then the two-sided
+    figures of the distilled pair beside the SMP pair of the same game (:func:`_two_sided_figures`)."""
+    import torch
+
+    from learners.distill import DistillConfig, train
+    from learners.distill.cli import PRESETS
+
+    torch.set_num_threads(1)
+    cfg = _preset_config(DistillConfig(map=map, res=res), PRESETS, preset, settings)
+    result = train(cfg, out / "run", overwrite=True, progress=False)
+    figures, png = _two_sided_figures(out, map, res, result.nets, "distilled", evader_checkpoint, pursuer_checkpoint,
+                                      result.solution, cfg.horizon, test_games)
     return {"map": map, "res": res, "trainer": "distill", "preset": preset, "seconds": round(result.seconds, 1),
             "epochs": result.summary["epochs"], "best_epoch": result.best["epoch"], "test_games": test_games,
-            "policy": figures["distill"], "smp": figures["smp"],
-            "figures": {"held_region": str(png.resolve()), "curve": str((out / "run" / "curve.png").resolve())}}
+            "policy": figures["policy"], "smp": figures["smp"],
+            "figures": {"held_region": png, "curve": str((out / "run" / "curve.png").resolve())}}
+
+
+def step_minimax(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str,
+                 preset: str | None = None, test_games: int = 32, settings: dict | None = None) -> dict:
+    """Both players from play alone (``pe-game train minimax``, ``preset`` of
+    ``learners/presets/minimax.toml``, then ``settings``); its ``best/`` pair (the measured round of
+    least exact NashConv) gets the same two-sided figures as the distilled one."""
+    import torch
+
+    from learners.minimax import MinimaxConfig, train
+    from learners.minimax.cli import PRESETS
+    from pe_game.solver import solve
+
+    torch.set_num_threads(1)
+    cfg = _preset_config(MinimaxConfig(map=map, res=res), PRESETS, preset, settings)
+    result = train(cfg, out / "run", overwrite=True, progress=False)
+    sol = solve(map, res, rule=cfg.rule, pursuer_stay=cfg.pursuer_stay)
+    figures, png = _two_sided_figures(out, map, res, result.best_nets, "minimax", evader_checkpoint,
+                                      pursuer_checkpoint, sol, cfg.horizon, test_games)
+    return {"map": map, "res": res, "trainer": "minimax", "preset": preset, "seconds": round(result.seconds, 1),
+            "rounds": cfg.rounds, "best_round": result.best["round"], "test_games": test_games,
+            "policy": figures["policy"], "smp": figures["smp"],
+            "figures": {"held_region": png, "curve": str((out / "run" / "curve.png").resolve())}}

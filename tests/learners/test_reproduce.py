@@ -16,7 +16,9 @@ from pe_game import thesis
 TINY = dataclasses.replace(QUICK, smp_epochs=3, smp_patience=None, rl_episodes={"env1": 24},
                            smp_offset_pursuers={("env1", 1): (2, 2, "adam")}, rl_seeds=(0, 1),
                            distill_settings={"epochs": 1, "steps": 5, "hidden": 16, "offset_games": 1,
-                                             "val_games": 1, "dagger_games": 0}, two_sided_games=2)
+                                             "val_games": 1, "dagger_games": 0}, two_sided_games=2,
+                           minimax_settings={"rounds": 2, "steps": 2, "hidden": 16, "games": 8, "measure_every": 1,
+                                             "offset_games": 1, "offset_every": 1})
 
 
 def _images(md: str) -> list[str]:
@@ -58,10 +60,11 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
         s = seeds[r["algo"]]
         assert s["seeds"] == 2 and len(s["per_seed"]) == 2 and s["per_seed"][0] == r["mean"]
         assert s["min"] <= s["mean"] <= s["max"] and r["thesis_mean"] == thesis.rl("env1")["mean_escape"][r["algo"]]
-    (two,) = sections["two_sided"]
-    assert (two["trainer"], two["map"], two["res"], two["test_games"]) == ("distill", "env1", 1, 2)
-    assert abs(two["smp_nash_conv"] - sections["exploitability"][1]["nash_conv"]) < 1e-4  # the same SMP pair
-    assert set(two["figures"]) == {"held_region", "curve"}
+    assert [(r["trainer"], r["map"], r["res"], r["test_games"]) for r in sections["two_sided"]] == [
+        ("distill", "env1", 1, 2), ("minimax", "env1", 1, 2)]
+    for two in sections["two_sided"]:
+        assert abs(two["smp_nash_conv"] - sections["exploitability"][1]["nash_conv"]) < 1e-4  # the same SMP pair
+        assert set(two["figures"]) == {"held_region", "curve"}
     out = tmp_path / "rep"
     assert json.loads((out / "report.json").read_text()) == report
     md = (out / "report.md").read_text()
@@ -75,8 +78,8 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
     assert html.count('src="data:image/png;base64,') == len(images)
     ran = [line for line in logs if line.endswith(": running")]
     # solve, 2 SMPs, 2 deployment SMPs, 1 offset-trained pursuer, 3 x scenarios, exploit,
-    # 3 RL algorithms x 2 seeds, distill
-    assert len(ran) == 17
+    # 3 RL algorithms x 2 seeds, distill, minimax
+    assert len(ran) == 18
     assert all(r["step_seconds"] >= 0 for r in json_results(out))
     # the thesis SMPs are published where the scenarios and train rl look
     smp = tmp_path / "runs" / "smp" / "env1" / "res1"
@@ -111,7 +114,7 @@ def test_steps_live_in_the_steps_module():
         module, _, name = s.func.partition(":")
         assert module == "learners.reproduce.steps" and callable(getattr(importlib.import_module(module), name))
     assert {s.func.partition(":")[2] for s in steps} == {
-        "step_solve", "step_smp", "step_scenarios", "step_exploit", "step_rl", "step_distill"}
+        "step_solve", "step_smp", "step_scenarios", "step_exploit", "step_rl", "step_distill", "step_minimax"}
 
 
 def _fake_results(steps) -> dict:
@@ -124,7 +127,8 @@ def test_checkpoint_steps_of_the_quick_plan():
     steps = plan(QUICK, None)
     later = {s.name: s for s in checkpoint_steps(_fake_results(steps), QUICK, None)}
     assert list(later) == ["scenarios/env1/res1", "scenarios-all/env1/res1", "scenarios-offsets/env1/res1",
-                           "exploit/env1/res1", "rl/env1/rmp", "rl/env1/irmp", "rl/env1/mrmp", "distill/env1/res1"]
+                           "exploit/env1/res1", "rl/env1/rmp", "rl/env1/irmp", "rl/env1/mrmp", "distill/env1/res1",
+                           "minimax/env1/res1"]
     assert later["scenarios/env1/res1"].kwargs == {
         "map": "env1", "res": 1, "evader_checkpoint": "/ck/smp/env1/res1/evader",
         "pursuer_checkpoint": "/ck/smp/env1/res1/pursuer", "optimal_pair": True, "exact_truth": True}
