@@ -1,6 +1,6 @@
 """Print the README's results tables from a ``pe-game reproduce`` report.
 
-    python tools/readme_tables.py runs/reproduce-full/report.json
+    python tools/readme_tables.py runs/reproduce-full/report/report.json
 
 Only formats what the report holds (no number is typed by hand), with the report's rounding
 rule (:func:`learners.reproduce.report.fixed`). A missing or malformed report fails in one line.
@@ -121,6 +121,6 @@ def main(path: str) -> None:
 
 if __name__ == "__main__":
     try:
-        main(sys.argv[1] if len(sys.argv) > 1 else "runs/reproduce-full/report.json")
+        main(sys.argv[1] if len(sys.argv) > 1 else "runs/reproduce-full/report/report.json")
     except (ValueError, KeyError) as exc:
         sys.exit(f"readme_tables: {exc.args[0] if isinstance(exc, ValueError) else f'report lacks key {exc}'}")

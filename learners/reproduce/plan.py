@@ -25,8 +25,7 @@ from pathlib import Path
 from learners.reproduce.budget import RL_ALGOS, Budget
 from learners.reproduce.pipeline import Pipeline, Step
 from learners.reproduce.publish import PUBLISH_ROOT, publish_message, publish_smps
-from learners.reproduce.report import build_report, render_html, render_markdown
-from pe_game.atomic import write_json_atomic, write_text_atomic
+from learners.reproduce.report import build_report, write_report_folder
 
 STEPS = "learners.reproduce.steps"
 
@@ -185,7 +184,8 @@ def check_force(force: tuple[str, ...], budget: Budget, maps: list[str] | None) 
 
 def reproduce(budget: Budget, out: Path, maps: list[str] | None = None, force: tuple[str, ...] = (),
               jobs: int = 1, log=print, publish: Path | None = PUBLISH_ROOT) -> dict:
-    """Run the pipeline and write ``report.md``, ``report.html`` and ``report.json`` into ``out``; then
+    """Run the pipeline and write its report folder ``out/report/`` (``report.md``, ``report.html``,
+    ``report.json``, ``figures/``; :func:`learners.reproduce.report.write_report_folder`); then
     publish the thesis SMPs under ``publish`` (:func:`learners.reproduce.publish.publish_smps`; None: not)."""
     t0 = time.perf_counter()
     pipe = Pipeline(out, force=force, jobs=jobs, log=log)
@@ -193,11 +193,8 @@ def reproduce(budget: Budget, out: Path, maps: list[str] | None = None, force: t
     first = plan(budget, maps)
     results = pipe.run(first)
     results = pipe.run(first + checkpoint_steps(results, budget, maps))
-    report = build_report(budget, results, pipe.status, time.perf_counter() - t0)
-    write_json_atomic(out / "report.json", report)
-    write_text_atomic(out / "report.md", render_markdown(report, out))
-    write_text_atomic(out / "report.html", render_html(report))
+    report, folder = write_report_folder(build_report(budget, results, pipe.status, time.perf_counter() - t0), out)
     if publish is not None:
         pipe.log(publish_message(*publish_smps(results, out, publish)))
-    pipe.log(f"report: {out / 'report.md'} and report.html ({time.perf_counter() - t0:.1f} s)")
+    pipe.log(f"report: {folder / 'report.md'} and report.html ({time.perf_counter() - t0:.1f} s)")
     return report

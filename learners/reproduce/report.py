@@ -536,3 +536,62 @@ def render_html(report: dict) -> str:
                 parts.append(img(r["curves_png"]))
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"
+
+
+#: The report's folder inside a reproduce run folder.
+REPORT_FOLDER = "report"
+
+
+def _figure_rows(report: dict):
+    for rows in report["sections"].values():
+        for r in rows:
+            if isinstance(r, dict):
+                yield r
+
+
+def _copy_figures(report: dict, steps: Path, dest: Path) -> tuple[dict, dict]:
+    """Every figure the report shows copied into ``dest`` (named after its step folder); two copies
+    of the report: one pointing at the copies (to embed them), one at ``figures/NAME`` (to keep)."""
+    import copy
+    import shutil
+
+    here, kept = copy.deepcopy(report), copy.deepcopy(report)
+    dest.mkdir(parents=True, exist_ok=True)
+    names: dict[str, str] = {}
+
+    def place(path: str) -> str:
+        if path not in names:
+            try:
+                name = "-".join(Path(path).resolve().relative_to(steps.resolve()).parts)
+            except ValueError:
+                name = Path(path).name
+            while name in names.values():
+                name = "x-" + name
+            shutil.copyfile(path, dest / name)
+            names[path] = name
+        return names[path]
+
+    for mine, theirs in zip(_figure_rows(here), _figure_rows(kept), strict=True):
+        for key, fig in (mine.get("figures") or {}).items():
+            mine["figures"][key] = str(dest / place(fig))
+            theirs["figures"][key] = f"figures/{place(fig)}"
+        if mine.get("curves_png"):
+            theirs["curves_png"] = f"figures/{place(mine['curves_png'])}"
+            mine["curves_png"] = str(dest / place(mine["curves_png"]))
+    return here, kept
+
+
+def write_report_folder(report: dict, run_folder: Path) -> tuple[dict, Path]:
+    """``RUN/report/``: ``report.json``, ``report.md``, ``report.html`` and ``figures/`` (copies of
+    every figure shown), written whole and then renamed into place, so a killed re-run never mixes
+    an old report with new figures. Returns the report as kept (figure paths relative to the folder)
+    and the folder."""
+    from pe_game.atomic import atomic_folder, write_json_atomic, write_text_atomic
+
+    folder = run_folder / REPORT_FOLDER
+    with atomic_folder(folder) as stage:
+        here, kept = _copy_figures(report, run_folder / "steps", stage / "figures")
+        write_json_atomic(stage / "report.json", kept)
+        write_text_atomic(stage / "report.md", render_markdown(kept))
+        write_text_atomic(stage / "report.html", render_html(here))
+    return kept, folder

@@ -66,15 +66,19 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
         assert abs(two["smp_nash_conv"] - sections["exploitability"][1]["nash_conv"]) < 1e-4  # the same SMP pair
         assert set(two["figures"]) == {"held_region", "curve"}
     out = tmp_path / "rep"
-    assert json.loads((out / "report.json").read_text()) == report
-    md = (out / "report.md").read_text()
+    folder = out / "report"  # written whole, then renamed into place
+    assert json.loads((folder / "report.json").read_text()) == report
+    assert sorted(p.name for p in folder.iterdir()) == [".pe-game-report", "figures", "report.html", "report.json",
+                                                        "report.md"]
+    md = (folder / "report.md").read_text()
     for title in SECTION_TITLES.values():
         assert f"## {title}" in md
     assert "| env1 | 1 | 45 | 1209 | 1209 | exact match | 1425 | 1425 | exact match |" in md
     images = _images(md)
     assert len(images) >= 3 * 4 * 2  # every scenario's two figures, and the curves
-    assert all((out / path).is_file() for path in images), "a figure link does not resolve from report.md"
-    html = (out / "report.html").read_text()
+    assert all(path.startswith("figures/") and (folder / path).is_file() for path in images), (
+        "a figure link does not resolve inside the report folder")
+    html = (folder / "report.html").read_text()
     assert html.count('src="data:image/png;base64,') == len(images)
     ran = [line for line in logs if line.endswith(": running")]
     # solve, 2 SMPs, 2 deployment SMPs, 1 offset-trained pursuer, 3 x scenarios, exploit,
@@ -95,7 +99,7 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
     assert len([line for line in logs if "cached (skipped)" in line]) == len(ran)
     assert set(again["steps"].values()) == {"cached"} and again["sections"] == sections
     assert again["step_seconds"] == report["step_seconds"] > 0 and again["cached_steps"] == len(ran)
-    assert f"the steps took {report['step_seconds']} s when they ran" in (out / "report.md").read_text()
+    assert f"the steps took {report['step_seconds']} s when they ran" in (folder / "report.md").read_text()
 
     logs.clear()
     forced = reproduce(TINY, out, force=("scenarios",), log=logs.append)
