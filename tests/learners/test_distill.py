@@ -205,8 +205,8 @@ def test_bad_settings_are_clear_errors(field, value):
 
 
 @pytest.mark.parametrize("argv,message", [
-    (["--test-games", "0"], "offset games 0: must be at least 1"),
-    (["--epochs", "0"], "epochs 0: must be an integer >= 1"),
+    (["--test-games", "0"], "--test-games 0: must be between 1 and 4096"),
+    (["--epochs", "0"], "epochs 0: must be an integer in [1, 100000]"),
     (["--set", "offset_sd=3"], "offset_sd 3.0: must be a number > 0.0 and < 0.5"),
 ])
 def test_cli_bad_input_is_a_one_line_error(tmp_path, monkeypatch, capsys, argv, message):
