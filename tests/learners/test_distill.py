@@ -244,3 +244,13 @@ def test_a_scenario_naming_the_removed_selfplay_kind_is_one_line(tmp_path):
     with pytest.raises(PolicyError, match="policy kind 'selfplay' was removed") as err:
         make_policy({"kind": "selfplay", "checkpoint": "runs/selfplay/env1/res1/best"}, ctx)
     assert "\n" not in str(err.value) and "pe-game train distill env1 --res 1" in str(err.value)
+
+
+def test_presets_are_valid_settings():
+    from learners.config import load_presets, with_settings
+    from learners.distill.cli import PRESETS
+
+    presets = load_presets(PRESETS)
+    assert {"quick", "many-offsets"} <= set(presets)
+    for name, settings in presets.items():
+        with_settings(DistillConfig(), settings, f"--preset {name}:").validate()
