@@ -9,7 +9,8 @@ removes it (:func:`remove_debris`) once its writer is gone.
 
 A report folder (:func:`atomic_folder`) is written whole in a temporary folder and then renamed
 into place, so a killed re-run never mixes old figures with a new ``report.json``. It replaces
-only a folder that is missing, empty, or an earlier report (it holds :data:`REPORT_MARKER`).
+only a folder that is missing, empty, or an earlier report (it holds :data:`REPORT_MARKER`, or
+only the files an earlier version's reports held).
 """
 
 from __future__ import annotations
@@ -135,6 +136,21 @@ def save_figure_atomic(fig, path: str | Path, **savefig_kwargs) -> Path:
     return Path(path)
 
 
+#: Names the reports of pe-game versions without :data:`REPORT_MARKER` wrote; a folder holding
+#: only these (and folders of them) is an earlier report too.
+_OLD_REPORT_FILE = re.compile(r"^((report|comparison|exploit|offsets)\.(json|md|html|npz)|trajectories\.npz|.+\.png)$")
+
+
+def _earlier_report(path: Path) -> bool:
+    names = [p for p in path.iterdir()]
+    if any(p.name == REPORT_MARKER for p in names):
+        return True
+    return bool(names) and all(
+        _earlier_report(p) if p.is_dir() and not p.is_symlink() else bool(_OLD_REPORT_FILE.match(p.name))
+        for p in names
+    )
+
+
 def check_replaceable(path: str | Path) -> None:
     """A report may go to ``path``: it is missing, an empty folder or an earlier report folder;
     else :class:`FolderInUse` naming a few of the files it holds."""
@@ -144,7 +160,7 @@ def check_replaceable(path: str | Path) -> None:
     if not path.is_dir():
         raise FolderInUse(f"{path} is a file, not a folder; choose another output folder")
     held = sorted(p.name for p in path.iterdir())
-    if held and REPORT_MARKER not in held:
+    if held and not _earlier_report(path):
         shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
         raise FolderInUse(
             f"{path} holds files pe-game did not write ({shown}); choose a new or empty output folder"

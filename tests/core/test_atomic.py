@@ -117,3 +117,22 @@ def test_a_report_never_replaces_a_folder_of_other_files(tmp_path):
         with atomic_folder(tmp_path):
             raise AssertionError("not reached")
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+
+
+def test_a_report_folder_of_an_older_version_is_replaced(tmp_path):
+    out = tmp_path / "report"
+    (out / "env1-res1-dmp").mkdir(parents=True)
+    for name in ("comparison.md", "comparison.json"):
+        (out / name).write_text("old")
+    for name in ("report.json", "report.md", "confusion.png", "trajectories.npz"):
+        (out / "env1-res1-dmp" / name).write_text("old")
+    with atomic_folder(out) as stage:
+        (stage / "report.json").write_text("new")
+    assert (out / "report.json").read_text() == "new" and not (out / "comparison.md").exists()
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "report.json").write_text("old")
+    (old / "notes.txt").write_text("mine")  # not a file a report writes
+    with pytest.raises(FolderInUse, match="notes.txt"):
+        with atomic_folder(old):
+            pass
