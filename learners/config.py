@@ -33,6 +33,8 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 
 class ConfigError(ValueError):
     """A setting is unknown or has a value of the wrong type; the message names both."""
@@ -42,6 +44,15 @@ class ConfigError(ValueError):
 
 
 @cache
+def check_integer(cfg: Any, name: str, low: int, high: int | None, error: type[ValueError]) -> None:
+    """``cfg.name`` must be an integer (not a bool) in ``[low, high]`` (no upper bound for None);
+    else ``error`` naming the field and its value."""
+    v = getattr(cfg, name)
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low or (high is not None and v > high):
+        where = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise error(f"{name} {v!r}: must be an integer {where}")
+
+
 def field_docs(cls: type) -> dict[str, str]:
     """``field -> doc`` from the ``Attributes:`` section of ``cls``'s docstring."""
     docs: dict[str, str] = {}

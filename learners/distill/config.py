@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from learners.config import check_integer
 from learners.nets import check_network_size
 from pe_game.analysis.exploit import DEFAULT_HORIZON
 from pe_game.limits import MAX_HORIZON
@@ -75,9 +76,9 @@ class DistillConfig:
         for name, high in (("res", 64), ("epochs", MAX_EPOCHS), ("val_games", MAX_OFFSET_GAMES),
                            ("hidden", None), ("minibatch", 1 << 20), ("steps", MAX_STEPS),
                            ("horizon", MAX_HORIZON), ("threads", os.cpu_count() or 1)):
-            _integer(self, name, 1, high)
+            check_integer(self, name, 1, high, DistillError)
         for name, high in (("offset_games", MAX_OFFSET_GAMES), ("dagger_games", MAX_OFFSET_GAMES), ("seed", None)):
-            _integer(self, name, 0, high)
+            check_integer(self, name, 0, high, DistillError)
         check_network_size(6, [self.hidden] * 4, 5, f"hidden = {self.hidden}", "choose a smaller hidden")
         _number(self, "growth", 1.0, None)
         _number(self, "max_weight", 1.0, None)
@@ -99,13 +100,6 @@ class DistillConfig:
         for k in ("epochs", "threads"):
             d.pop(k)
         return d
-
-
-def _integer(cfg: DistillConfig, name: str, low: int, high: int | None = None) -> None:
-    v = getattr(cfg, name)
-    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low or (high is not None and v > high):
-        where = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise DistillError(f"{name} {v!r}: must be an integer {where}")
 
 
 def _number(cfg: DistillConfig, name: str, low: float, high: float | None, strict: bool = False,

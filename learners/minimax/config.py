@@ -5,8 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-import numpy as np
-
+from learners.config import check_integer
 from learners.nets import INPUT_MODES
 from pe_game.analysis.exploit import DEFAULT_HORIZON
 
@@ -76,9 +75,9 @@ class MinimaxConfig:
         """Check every field; raises :class:`MinimaxError` naming the field and its value."""
         for name in ("res", "rounds", "games", "game_steps", "steps", "minibatch", "hidden", "depth",
                      "measure_every", "horizon", "threads", "offset_every"):
-            _integer(self, name, 1)
+            check_integer(self, name, 1, None, MinimaxError)
         for name in ("seed", "nstep", "offset_games", "offset_seed", "train_offsets"):
-            _integer(self, name, 0)
+            check_integer(self, name, 0, None, MinimaxError)
         _number(self, "explore", 0.0, 1.0, True)
         _number(self, "gamma", 0.0, 1.0, False)
         if self.lr is None or _bad_number(self.lr) or self.lr <= 0:
@@ -99,12 +98,6 @@ class MinimaxConfig:
 
 def _bad_number(v) -> bool:
     return isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
-
-
-def _integer(cfg: MinimaxConfig, name: str, low: int) -> None:
-    v = getattr(cfg, name)
-    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
-        raise MinimaxError(f"{name} {v!r}: must be an integer >= {low}")
 
 
 def _number(cfg: MinimaxConfig, name: str, low: float, high: float, closed: bool) -> None:

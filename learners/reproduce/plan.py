@@ -130,8 +130,10 @@ def _policy_steps(results: dict, budget: Budget, m: str) -> list[Step]:
 
 def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step]:
     """The two-sided section's steps of one (map, res): each trainer of both players beside the SMP pair."""
+    if (m, r) not in set(budget.distill_pairs) | {(mm, rr) for mm, rr, _ in budget.minimax_runs}:
+        return []
     smp = {"evader_checkpoint": results[f"smp/{m}/res{r}/evader"]["checkpoint"],
-           "pursuer_checkpoint": results[f"smp/{m}/res{r}/pursuer"]["checkpoint"]} if (m, r) in _two_sided(budget) else {}
+           "pursuer_checkpoint": results[f"smp/{m}/res{r}/pursuer"]["checkpoint"]}
     deps = (f"smp/{m}/res{r}/evader", f"smp/{m}/res{r}/pursuer")
     steps = []
     if (m, r) in budget.distill_pairs:
@@ -146,10 +148,6 @@ def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step
                 kwargs["settings"] = dict(budget.minimax_settings)
             steps.append(Step(f"minimax/{m}/res{r}", f"{STEPS}:step_minimax", kwargs, deps))
     return steps
-
-
-def _two_sided(budget: Budget) -> set[tuple[str, int]]:
-    return set(budget.distill_pairs) | {(m, r) for m, r, _ in budget.minimax_runs}
 
 
 def checkpoint_steps(results: dict, budget: Budget, maps: list[str] | None) -> list[Step]:
