@@ -9,14 +9,17 @@ from __future__ import annotations
 
 import importlib
 
-from pe_game.cli.base import add_parser, make_lazy
+from pe_game.cli.base import add_parser, add_word_command, make_lazy
 
 #: top-level commands: name -> (module, help, examples)
 TOP_LEVEL: dict[str, tuple[str, str, str]] = {}
-TOP_LEVEL["dataset"] = ("learners.dataset_cli", "build the SMP data sets of a map from its DMPs (thesis 4.2)", "  pe-game dataset env1                       runs/datasets/env1/res1/{evader,pursuer}.npz + labels.png\n  pe-game dataset env3 --res 2 --out data    data/env3/res2/...\n  pe-game dataset env1 --json                sizes and label counts as one JSON object\n")
+TOP_LEVEL["dataset"] = ("learners.dataset_cli", "build the SMP data sets of a map from its DMPs (thesis 4.2)", "  pe-game dataset env1                       runs/datasets/env1/res1/{evader,pursuer}.npz + labels.png\n  pe-game dataset env3 --res 2 --out data    data/env3/res2/...\n  pe-game dataset env1 --json                sizes and label counts as one JSON object\n  pe-game dataset multimap runs/maps/s0      many maps, exact labels, sharded (see 'pe-game dataset multimap --help')\n")
 TOP_LEVEL["reproduce"] = ("learners.reproduce.cli", "the thesis pipeline end to end, side by side with its numbers", "  pe-game reproduce --quick                  env1 end to end (the README's main job), runs/reproduce-quick/report/report.md\n  pe-game reproduce --full --jobs 2          every thesis map and resolution with thesis budgets\n  pe-game reproduce --quick --force smp      retrain the SMPs, reuse every other cached step\n  pe-game reproduce --full --maps env1,env3 --out runs/rep\n  pe-game reproduce --full --ray HEAD_IP:6379     every step a task on that Ray cluster\n")
 TOP_LEVEL["rl-eval"] = ("learners.rl.evaluate", "the thesis' complementary evaluation of pursuer checkpoints against the loop evader (Figs. 5.14-5.30)", "  pe-game rl-eval env1 --policy SMP=runs/smp/env1/res1/pursuer.safetensors --policy RMP=runs/rl/env1/rmp-generalized-s0/best.safetensors\n  pe-game rl-eval env3 --policy best=runs/rl/env3/rmp-generalized+entropy+ppo+select200-s0/best.safetensors --positions continuous\n  pe-game rl-eval env1 --policy RMP=PATH --write-scenarios scenarios/rl/env1\n")
 TOP_LEVEL["sweep"] = ("learners.sweep", "a grid of training runs (maps x resolutions x algorithms or presets x seeds), mean +- sd per cell", "  pe-game sweep examples/sweeps/smp-seeds.toml             runs/sweep/smp-seeds/report.md, report.json, runs.csv\n  pe-game sweep examples/sweeps/rl-algos.toml --jobs 2    two runs at a time in local processes\n  pe-game sweep examples/sweeps/rl-algos.toml --ray auto  each run a task on the Ray cluster running here\n")
+#: words that start a command of their own after a top-level one: (command, word) -> (module, help, examples)
+WORDS: dict[tuple[str, str], tuple[str, str, str]] = {}
+WORDS[("dataset", "multimap")] = ("learners.multimap", "exact labels of both players on many maps, sharded and resumable", "  pe-game dataset multimap runs/maps/s0 --out runs/datasets/multimap/s0 --jobs 2\n")
 #: ``train`` subcommands: name -> (module, help, examples)
 TRAIN: dict[str, tuple[str, str, str]] = {}
 TRAIN["smp"] = ("learners.smp_cli", "train a supervised motion policy (thesis chapter 4) on the DMP data set", "  pe-game train smp env1 --agent evader                  thesis set-up: runs/smp/env1/res1/evader.*\n  pe-game train smp env1 --agent both --fit all          every state, until all DMP decisions are reproduced\n  pe-game train smp env1 --agent both --preset deployment   fit all with a cosine learning rate\n  pe-game train smp env2 --agent pursuer --res 3 --set optimizer=adamw --set patience=none\n  pe-game train smp env1 --agent pursuer --offset-games 8 --set lr_schedule=cosine\n  pe-game train smp env1 --agent pursuer --data runs/datasets/env1/res1/pursuer.npz\n")
@@ -37,7 +40,10 @@ def _loader(module: str):
 def register(subparsers) -> None:
     """Add the learners' commands; each imports its module (torch) only when it is used."""
     for name, (module, help_text, examples) in TOP_LEVEL.items():
-        make_lazy(add_parser(subparsers, name, help_text, examples), _loader(module))
+        parser = make_lazy(add_parser(subparsers, name, help_text, examples), _loader(module))
+        for (command, word), (word_module, word_help, word_examples) in WORDS.items():
+            if command == name:
+                add_word_command(parser, word, word_help, word_examples, _loader(word_module))
     if not TRAIN:
         return
     train = subparsers.add_parser("train", help=f"train a policy ({', '.join(TRAIN)})", description="Train a policy.")

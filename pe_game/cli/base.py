@@ -72,3 +72,27 @@ def add_allow_python_argument(parser: argparse.ArgumentParser) -> None:
         help="let the scenario file's 'python' policy kinds import and run their code (scenario files "
         "are data: without this flag or PE_GAME_ALLOW_PYTHON=1 such a policy is refused)",
     )
+
+
+def add_word_command(parser: argparse.ArgumentParser, word: str, help_text: str, examples: str,
+                     loader) -> argparse.ArgumentParser:
+    """Make ``PROG WORD ...`` a command of its own beside ``parser``'s arguments: when the first
+    argument ``parser`` is given is ``word``, the returned parser (its arguments and defaults added
+    by ``loader(sub)`` when it is used, as in :func:`make_lazy`) parses the rest instead."""
+    sub = make_lazy(argparse.ArgumentParser(
+        prog=f"{parser.prog} {word}", description=help_text, epilog="examples:\n" + examples,
+        formatter_class=argparse.RawDescriptionHelpFormatter), loader)
+    if "_words" not in parser.__dict__:
+        class WordParser(type(parser)):
+            def parse_known_args(self, args=None, namespace=None):
+                import sys
+
+                args = sys.argv[1:] if args is None else list(args)
+                if args and args[0] in self._words:
+                    return self._words[args[0]].parse_known_args(args[1:], namespace)
+                return super().parse_known_args(args, namespace)
+
+        parser.__class__ = WordParser
+        parser._words = {}
+    parser._words[word] = sub
+    return sub
