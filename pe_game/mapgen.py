@@ -19,7 +19,7 @@ map does not depend on how many others are drawn with it):
    the density after :data:`MAX_REDRAWS` draws is an error naming ``--density``.
 
 Each obstacle is one polygon: the outline of its cells, vertices ``(y, x)`` in unit
-coordinates, starting at the smallest vertex, collinear points dropped. Every map has at least
+coordinates, clockwise on screen (``y`` down) from the smallest vertex, collinear points dropped. Every map has at least
 :data:`MIN_FREE_CELLS` free cells.
 """
 
@@ -37,7 +37,7 @@ MIN_SIDE, MAX_SIDE = 3, 40
 #: Fewest free cells a generated map has.
 MIN_FREE_CELLS = 8
 #: Largest obstacle density (share of blocked cells) accepted.
-MAX_DENSITY = 0.5
+MAX_DENSITY = 0.45
 #: Rejected obstacle draws in a row before a map is drawn again.
 MAX_REJECTS = 200
 #: Draws of one map before its density counts as unreachable.
@@ -158,7 +158,10 @@ def outline(cells: np.ndarray, y0: int = 0, x0: int = 0) -> tuple[tuple[int, int
         if not ((ay == by == cy) or (ax == bx == cx)):
             keep.append((by, bx))
     start = keep.index(min(keep))
-    return tuple(keep[start:] + keep[:start])
+    keep = keep[start:] + keep[:start]
+    if keep[1][0] != keep[0][0]:  # leave the smallest vertex along its row (clockwise on screen)
+        keep = [keep[0]] + keep[:0:-1]
+    return tuple(keep)
 
 
 def _draw_obstacle(blocked: np.ndarray, rng: np.random.Generator):
