@@ -247,6 +247,8 @@ def resume_manifest(out: Path, manifest: dict, overwrite: bool) -> dict:
         if not overwrite:
             raise MultimapError(f"{out}: holds a multimap data set with another {differs!r}; use --overwrite "
                                 "or another --out")
+        for stale in (out / "shards").glob("shard-*.npz"):  # the replaced build's shards
+            stale.unlink()
         return manifest
     for name, entry in old.get("shards", {}).items():
         try:

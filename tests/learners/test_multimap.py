@@ -87,8 +87,10 @@ def test_another_build_in_the_folder_is_refused_unless_overwritten(tmp_path, map
         _build(tmp_path, maps[:2], multimap.MultimapSettings(offset_games=1, maps_per_shard=2))
     with pytest.raises(multimap.MultimapError, match="another 'maps'"):
         _build(tmp_path, maps[2:4])
+    _build(tmp_path, maps, overwrite=True)
     _, lines = _build(tmp_path, maps[2:4], overwrite=True)
     assert "0 kept, 1 to build" in lines[0]
+    assert sorted(p.name for p in (tmp_path / "shards").iterdir()) == ["shard-00000.npz"]
 
 
 def test_processes_build_the_same_shards_as_inline(tmp_path, maps):
