@@ -14,13 +14,14 @@ map does not depend on how many others are drawn with it):
 4. An obstacle is kept only when it keeps one free cell of clearance (8-neighbourhood) from
    every earlier obstacle (it may touch the border), adds at most
    ``max(2, round(0.05 * H * W))`` cells beyond the target, and leaves the free cells
-   4-connected. After :data:`MAX_REJECTS` rejections in a row the map is drawn again from the
-   same generator; a map whose blocked share stays more than :data:`DENSITY_TOLERANCE` below
-   the density after :data:`MAX_REDRAWS` draws is an error naming ``--density``.
+   4-connected. Drawing stops at the target or after :data:`MAX_REJECTS` rejections in a row;
+   a layout more than :data:`DENSITY_TOLERANCE` (share of cells) below the density is drawn
+   again from the same generator, and when all :data:`MAX_REDRAWS` draws fall short that is an
+   error naming ``--density``.
 
 Each obstacle is one polygon: the outline of its cells, vertices ``(y, x)`` in unit
-coordinates, clockwise on screen (``y`` down) from the smallest vertex, collinear points dropped. Every map has at least
-:data:`MIN_FREE_CELLS` free cells.
+coordinates, clockwise on screen (``y`` down) from the smallest vertex, collinear points
+dropped. Every map has at least :data:`MIN_FREE_CELLS` free cells.
 """
 
 from __future__ import annotations
@@ -147,7 +148,7 @@ def _dilate(mask: np.ndarray) -> np.ndarray:
 
 def outline(cells: np.ndarray, y0: int = 0, x0: int = 0) -> tuple[tuple[int, int], ...]:
     """The rectilinear outline of a 4-connected, hole-free cell mask placed at ``(y0, x0)``:
-    ``(y, x)`` vertices in order, from the smallest one, collinear points dropped."""
+    ``(y, x)`` vertices clockwise on screen from the smallest one, collinear points dropped."""
     boxes = [shapely.box(x0 + x, y0 + y, x0 + x + 1, y0 + y + 1) for y, x in zip(*np.nonzero(cells), strict=True)]
     poly = shapely.unary_union(boxes)
     coords = [(round(y), round(x)) for x, y in poly.exterior.coords[:-1]]
