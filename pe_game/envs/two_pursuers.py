@@ -241,9 +241,9 @@ class TwoPursuerEnv(ParallelEnv):
         self._started = True
 
     def _seen(self, pos: np.ndarray, cells: np.ndarray) -> bool:
-        e = np.repeat(pos[0:1], 2, axis=0)
-        ce = np.repeat(cells[0:1], 2)
-        return bool(self.game.visible(pos[1:], e, cells[1:], ce).any())
+        """Either pursuer sees the evader (one game per call: Game's one-game fast path)."""
+        game = self.game
+        return any(bool(game.visible(pos[i : i + 1], pos[0:1], cells[i : i + 1], cells[0:1])[0]) for i in (1, 2))
 
     def _movers(self) -> tuple[str, ...]:
         return (EVADER,) if self._phase == Phase.EVADER else PURSUERS
@@ -274,11 +274,13 @@ class TwoPursuerEnv(ParallelEnv):
         game, movers = self.game, self._movers()
         reward = 0.0
         terminated = truncated = False
-        rows = slice(0, 1) if self._phase == Phase.EVADER else slice(1, 3)
         who = "evader" if self._phase == Phase.EVADER else "pursuer"
-        new, new_cells, bad = game.advance(self._pos[rows], self._cells[rows], acts, who)
         pos, cells = self._pos.copy(), self._cells.copy()
-        pos[rows], cells[rows] = new, new_cells
+        bad = []
+        for agent, a in zip(movers, acts, strict=True):  # one game each: Game's one-game fast path
+            i = AGENTS.index(agent)
+            pos[i : i + 1], cells[i : i + 1], flag = game.advance(pos[i : i + 1], cells[i : i + 1], a[None], who)
+            bad.append(bool(flag[0]))
         self._pos, self._cells = pos, cells
         if self._phase == Phase.EVADER:
             self._phase = Phase.PURSUER
@@ -294,7 +296,7 @@ class TwoPursuerEnv(ParallelEnv):
             truncated = not terminated
         for agent in AGENTS:
             self._illegal[agent] = False
-        for agent, flag in zip(movers, bad.tolist(), strict=True):
+        for agent, flag in zip(movers, bad, strict=True):
             self._illegal[agent] = flag
             self._illegal_moves[agent] += flag
         self._trail.append(pos.reshape(6).copy())
