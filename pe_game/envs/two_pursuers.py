@@ -354,16 +354,23 @@ class TwoPursuerEnv(ParallelEnv):
 
     # -- rendering ---------------------------------------------------------------------------
 
-    def escape_length(self) -> int | None:
-        """``E2`` of the current cell state (-1 = infinite), ``None`` off the subcell centres.
-        The first call solves the two-pursuer game of this map (seconds at res 1)."""
-        if (self._cells < 0).any():
-            return None
+    @property
+    def solution(self):
+        """The solved two-pursuer game (:class:`~pe_game.two_pursuers.TwoSolution`) of this map,
+        solved on first use (seconds at res 1) and kept."""
         if self._two is None:
             from pe_game.two_pursuers import solve_two
 
             self._two = solve_two(self.game.grid, single=self.game.solution)
-        v = int(self._two.E[tuple(self._cells)])
+        return self._two
+
+    def escape_length(self) -> int | None:
+        """``E2`` of the current cell state (-1 = infinite), ``None`` off the subcell centres."""
+        if not self._started:
+            raise ValueError("escape_length: call reset() first")
+        if (self._cells < 0).any():
+            return None
+        v = int(self.solution.E[tuple(self._cells)])
         return -1 if v == INF else v
 
     def render(self):
