@@ -104,7 +104,7 @@ def run(args) -> dict:
     out: dict = {"benchmark": "two-pursuers"}
     if hasattr(os, "getloadavg"):
         out["load_average_1min_before"] = round(os.getloadavg()[0], 2)
-    solve_two("env1")  # first-call imports and allocations out of the timings
+    solve_two("env1", single=solve("env1", cache=False))  # first-call imports and allocations out of the timings
     rows = [measure(m) for m in (QUICK if quick else FULL)]
     out["rows"] = rows
     out["maxrss_MB"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
