@@ -105,7 +105,7 @@ def test_dmp_through_env_escapes_after_E2(name):
         assert terms[EVADER] and steps == E[e, p0, p1]
 
 
-def test_same_seed_same_draws_and_uniform_over_seen_states():
+def test_same_seed_same_draws_of_seen_cell_states():
     a, b = TwoPursuerEnv(map="env2"), TwoPursuerEnv(map="env2")
     starts = []
     for seed in range(30):
