@@ -1,7 +1,9 @@
 """On-disk cache of solved tables, keyed by content.
 
 A cache file is an ``.npz`` (no pickles) named after a digest of everything the table depends on:
-the map geometry, the resolution, the visibility rule, ``pursuer_stay`` and :data:`SOLVER_VERSION`.
+the map geometry, the resolution, the visibility rule, ``pursuer_stay``, :data:`SOLVER_VERSION`,
+and, only where they differ from the default game, ``moves`` (the grid's) and the sight ``range``
+(so the keys of default-rules tables are those they always were).
 It stores that key and a SHA-256 of its arrays; on load both are checked, and a file that is
 truncated, tampered with or written for other inputs is reported with a warning and rebuilt,
 never used. Files are written to a temporary name and renamed, so a crash leaves no half file.
@@ -29,7 +31,16 @@ class CacheWarning(UserWarning):
     """A cache file was unusable and is being rebuilt."""
 
 
-def table_key(grid: Grid, rule: str, pursuer_stay: bool) -> str:
+def _variant(grid: Grid, sight_range) -> dict:
+    out: dict = {}
+    if getattr(grid, "moves", 4) != 4:
+        out["moves"] = grid.moves
+    if sight_range is not None:
+        out["range"] = sight_range
+    return out
+
+
+def table_key(grid: Grid, rule: str, pursuer_stay: bool, sight_range=None) -> str:
     """Content digest of the inputs of a solved table."""
     payload = {
         "geometry": grid.map.geometry(),
@@ -37,15 +48,17 @@ def table_key(grid: Grid, rule: str, pursuer_stay: bool) -> str:
         "rule": rule,
         "pursuer_stay": bool(pursuer_stay),
         "solver_version": SOLVER_VERSION,
+        **_variant(grid, sight_range),
     }
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def cache_path(grid: Grid, rule: str, pursuer_stay: bool) -> Path:
-    key = table_key(grid, rule, pursuer_stay)
+def cache_path(grid: Grid, rule: str, pursuer_stay: bool, sight_range=None) -> Path:
+    key = table_key(grid, rule, pursuer_stay, sight_range)
     stay = "stay" if pursuer_stay else "nostay"
-    return cache_dir() / f"{grid.map.name}-r{grid.res}-{rule}-{stay}-{key[:20]}.npz"
+    extra = "".join(f"-{'m' if k == 'moves' else 'R'}{v}" for k, v in _variant(grid, sight_range).items())
+    return cache_dir() / f"{grid.map.name}-r{grid.res}-{rule}-{stay}{extra}-{key[:20]}.npz"
 
 
 class CachedTables(NamedTuple):
@@ -65,9 +78,9 @@ def _arrays_digest(E: np.ndarray, visible_bits: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def load(grid: Grid, rule: str, pursuer_stay: bool) -> CachedTables | None:
+def load(grid: Grid, rule: str, pursuer_stay: bool, sight_range=None) -> CachedTables | None:
     """The cached tables of a game, or None (missing, stale or corrupt)."""
-    path = cache_path(grid, rule, pursuer_stay)
+    path = cache_path(grid, rule, pursuer_stay, sight_range)
     if not path.exists():
         return None
     n = grid.n
@@ -78,7 +91,7 @@ def load(grid: Grid, rule: str, pursuer_stay: bool) -> CachedTables | None:
             bits = data["visible_bits"]
             digest = str(data["digest"])
             times = data["seconds"]
-        if key != table_key(grid, rule, pursuer_stay):
+        if key != table_key(grid, rule, pursuer_stay, sight_range):
             raise ValueError("key does not match its inputs")
         if E.shape != (n, n) or E.dtype != np.int32:
             raise ValueError(f"E has shape {E.shape} {E.dtype}, expected ({n}, {n}) int32")
@@ -93,12 +106,13 @@ def load(grid: Grid, rule: str, pursuer_stay: bool) -> CachedTables | None:
 
 def store(solution) -> Path:  # a pe_game.solver.Solution
     """Write a solution to its cache file atomically; returns the path."""
-    path = cache_path(solution.grid, solution.rule, solution.pursuer_stay)
+    sight = getattr(solution, "sight_range", None)
+    path = cache_path(solution.grid, solution.rule, solution.pursuer_stay, sight)
     path.parent.mkdir(parents=True, exist_ok=True)
     E = solution.exported_E()
     bits = np.packbits(solution.visible.ravel())
     arrays = {
-        "key": np.array(table_key(solution.grid, solution.rule, solution.pursuer_stay)),
+        "key": np.array(table_key(solution.grid, solution.rule, solution.pursuer_stay, sight)),
         "E": E,
         "visible_bits": bits,
         "digest": np.array(_arrays_digest(E, bits)),

@@ -3,9 +3,9 @@
 Positions are float64 ``(N, 2)`` arrays of ``(y, x)`` unit coordinates. One **time step**
 (thesis 3.2) is two phases:
 
-1. evader phase: the evader moves ``1 / r`` in one of four directions (it must move), deciding on
-   ``(e_t, p_t)``;
-2. pursuer phase: the pursuer stays or moves ``1 / r``, deciding on ``(e_{t+1}, p_t)``; then, if
+1. evader phase: the evader moves ``1 / r`` in one of four directions (eight with ``moves = 8``:
+   a diagonal is ``1 / r`` along each axis; it must move), deciding on ``(e_t, p_t)``;
+2. pursuer phase: the pursuer stays or moves, deciding on ``(e_{t+1}, p_t)``; then, if
    it does not see the evader, the evader has **escaped** (the game ends). The escape length is
    the number of time steps until escape (0 if not visible at the start).
 
@@ -26,10 +26,11 @@ from functools import cached_property
 
 import numpy as np
 
-from pe_game.grid import EVADER_DELTAS, PURSUER_DELTAS, Grid
+from pe_game.grid import n_actions
 from pe_game.maps import GameMap
-from pe_game.solver import INF, Solution, solve
-from pe_game.visibility import ContinuousVisibility, check_rule
+from pe_game.rules import Rules
+from pe_game.solver import INF, Solution, resolve_rules, rules_grid, solve
+from pe_game.visibility import ContinuousVisibility
 
 #: Distance (unit coordinates) under which a point counts as sitting on a subcell centre.
 SNAP_TOL = 1e-9
@@ -37,9 +38,11 @@ _DIAGONALS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
 
 
 class Game:
-    """Static, precomputed tables of one game (map, resolution, rule) and its vectorised rules.
+    """Static, precomputed tables of one game (map, resolution, rules) and its vectorised rules.
 
-    Nothing here holds per-game state; every method maps arrays to new arrays.
+    ``rules`` (a :class:`~pe_game.rules.Rules`) replaces ``rule`` / ``pursuer_stay`` when given;
+    a ``solution`` brings its own rules. Nothing here holds per-game state; every method maps
+    arrays to new arrays.
     """
 
     def __init__(
@@ -49,15 +52,23 @@ class Game:
         rule: str = "thesis",
         pursuer_stay: bool = True,
         solution: Solution | None = None,
+        *,
+        rules: Rules | None = None,
     ):
-        check_rule(rule)
-        self.grid = solution.grid if solution is not None else Grid(game_map, res)
+        if solution is not None:
+            rules = solution.rules
+            self.grid = solution.grid
+        else:
+            rules = resolve_rules(game_map, rules, rule, pursuer_stay)
+            self.grid = rules_grid(game_map, res, rules)
+        self.rules = rules
         self.map = self.grid.map
         self.res = self.grid.res
-        self.rule = rule
-        self.pursuer_stay = pursuer_stay
+        self.rule = rules.rule
+        self.pursuer_stay = rules.pursuer_stay
+        self.n_actions = n_actions(rules.moves)
         self._solution = solution
-        self.continuous = ContinuousVisibility(self.map, rule)
+        self.continuous = ContinuousVisibility(self.map, rules.rule, rules.sight_range)
         self.bounds = np.array([self.map.height, self.map.width], dtype=np.float64)
         self._blocked_cells = self.map.blocked_cells()
 
@@ -65,7 +76,7 @@ class Game:
     def solution(self) -> Solution:
         """The solved table (visibility and ``E``), computed or loaded from the cache once."""
         if self._solution is None:
-            self._solution = solve(self.grid, rule=self.rule, pursuer_stay=self.pursuer_stay)
+            self._solution = solve(self.grid, rules=self.rules)
         return self._solution
 
     @property
@@ -135,9 +146,9 @@ class Game:
 
     def _move_tables(self, agent: str) -> tuple[np.ndarray, np.ndarray]:
         if agent == "evader":
-            return EVADER_DELTAS, self.grid.evader_next
+            return self.grid.evader_deltas, self.grid.evader_next
         if agent == "pursuer":
-            return PURSUER_DELTAS, self.grid.pursuer_next
+            return self.grid.pursuer_deltas, self.grid.pursuer_next
         raise ValueError(f"agent {agent!r}: must be 'evader' or 'pursuer'")
 
     @cached_property
@@ -146,7 +157,8 @@ class Game:
         return {"evader": self.grid.evader_next >= 0, "pursuer": self.grid.pursuer_next >= 0}
 
     def masks(self, pos: np.ndarray, agent: str, cells: np.ndarray | None = None) -> np.ndarray:
-        """``(N, A)`` bool legal-move mask for ``agent`` (``"evader"`` 4 moves, ``"pursuer"`` 5).
+        """``(N, A)`` bool legal-move mask for ``agent`` (``A = self.n_actions[agent]``: evader 4,
+        pursuer 5; 8 and 9 with ``moves = 8``).
 
         ``cells`` (optional) is ``snap(pos)``, passed by callers that keep it to save the work.
         """

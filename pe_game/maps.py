@@ -10,6 +10,9 @@ A map file is TOML::
       [[2, 2], [2, 7], [3, 7], [3, 2]],
     ]
 
+A ``[rules]`` table (see :mod:`pe_game.rules`) gives the map's default rules, e.g. ``moves = 8``;
+they are not part of the map's geometry or digest (a game's identity names its rules apart).
+
 Coordinates are matrix-like: ``(y, x)``, ``y`` grows downwards, ``x`` to the right, one unit is
 one cell side. Obstacle polygons must be simple, rectilinear (every edge horizontal or vertical),
 have integer vertices inside ``[0, height] x [0, width]``, and are kept exactly as listed: the
@@ -28,6 +31,7 @@ import numpy as np
 import shapely
 
 from pe_game.resources import builtin_maps_dir, read_toml
+from pe_game.rules import Rules, rules_from_data
 
 #: Largest map side accepted, in unit cells (a guard against absurd inputs).
 MAX_MAP_SIDE = 1000
@@ -51,6 +55,7 @@ class GameMap:
     obstacles: tuple[Polygon, ...]
     description: str = ""
     source: str | None = field(default=None, compare=False)
+    rules: Rules | None = field(default=None, compare=False)  # the file's [rules] table, if any
 
     def geometry(self) -> dict:
         """The data that determines every table computed on this map (no name or source)."""
@@ -78,6 +83,12 @@ class GameMap:
         for poly in self.obstacles:
             lines.append("  [" + ", ".join(f"[{y}, {x}]" for y, x in poly) + "],")
         lines.append("]")
+        if self.rules is not None:
+            lines.append("")
+            lines.append("[rules]")
+            for key, value in {"rule": self.rules.rule, "pursuer_stay": self.rules.pursuer_stay,
+                               **self.rules.variant()}.items():
+                lines.append(f"{key} = {json.dumps(value)}")
         return "\n".join(lines) + "\n"
 
     def ascii(self, marks: dict[tuple[int, int], str] | None = None) -> str:
@@ -159,7 +170,7 @@ def parse_map(data: dict, source: str = "<map>", default_name: str = "map") -> G
     def fail(fld: str, value, why: str):
         raise MapError(f"{source}: field {fld!r} = {value!r}: {why}")
 
-    known = {"name", "description", "height", "width", "obstacles"}
+    known = {"name", "description", "height", "width", "obstacles", "rules"}
     for key in data:
         if key not in known:
             fail(key, data[key], f"unknown field (expected one of {sorted(known)})")
@@ -183,7 +194,8 @@ def parse_map(data: dict, source: str = "<map>", default_name: str = "map") -> G
     for k, poly in enumerate(raw):
         polygons.append(_validate_polygon(poly, f"obstacles[{k}]", height, width, fail))
     _check_overlaps(polygons, raw, fail)
-    game_map = GameMap(name, height, width, tuple(polygons), description, source)
+    rules = rules_from_data({"rules": data["rules"]}, source, MapError) if "rules" in data else None
+    game_map = GameMap(name, height, width, tuple(polygons), description, source, rules)
     if game_map.blocked_cells().all():
         fail("obstacles", f"{len(polygons)} polygons", "the map has no free cell")
     return game_map

@@ -10,6 +10,10 @@ the continuous game from that state (the thesis' generalization scenario starts 
 :class:`OffsetGames` solves and caches one game per offset pair ``(d_e, d_p)``; the ``dmp``
 policy kind with ``offsets = "exact"`` plays its DMPs, and :func:`exact_escape_lengths` gives the
 value of every state, e.g. to tell how far an *optimal* pair can agree with the cell reference.
+
+A sight range carries over (the shifted visibility keeps it). With ``moves = 8`` the argument
+fails: a shifted diagonal next to an obstacle corner enters the obstacle while the cell move does
+not, so :class:`OffsetGames` refuses 8-connectivity with a one-line error.
 """
 
 from __future__ import annotations
@@ -35,9 +39,14 @@ class OffsetGames:
     """
 
     def __init__(self, solution: Solution, max_cached: int = 4096):
+        if solution.grid.moves != 4:
+            raise ValueError(
+                f"key 'moves' = {solution.grid.moves}: shifted-lattice (offset) games are exact for "
+                "4 moves only (a shifted diagonal may cut an obstacle corner)"
+            )
         self.base = solution
         self.grid = solution.grid
-        self.continuous = ContinuousVisibility(self.grid.map, solution.rule)
+        self.continuous = ContinuousVisibility(self.grid.map, solution.rule, solution.sight_range)
         self.max_cached = max_cached
         self._cache: OrderedDict[tuple, Solution] = OrderedDict()
         n = self.grid.n
@@ -72,7 +81,8 @@ class OffsetGames:
             c[self._p_index] + np.asarray(d_p), c[self._e_index] + np.asarray(d_e)
         ).reshape(n, n)
         E = escape_table(visible, self.grid, self.base.replies)
-        sol = Solution(self.grid, self.base.rule, self.base.pursuer_stay, visible, E, 0.0, 0.0)
+        sol = Solution(self.grid, self.base.rule, self.base.pursuer_stay, visible, E, 0.0, 0.0,
+                       sight_range=self.base.sight_range)
         self._cache[key] = sol
         if len(self._cache) > self.max_cached:
             self._cache.popitem(last=False)

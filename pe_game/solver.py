@@ -21,6 +21,12 @@ Two implementations:
 
 Replies: with ``pursuer_stay`` (default, thesis eqs. 3.3-3.5) the pursuer may stay; without it
 (the author's released program) it must move. An agent with no legal move at all stays put.
+
+Variants (:class:`~pe_game.rules.Rules`): ``moves = 8`` gives both players the diagonal moves of
+:mod:`pe_game.grid` (the evader's sweeps add four diagonal shifts, the pursuer's replies are nine
+columns); a sight range changes only the visibility table. :func:`literal_solution` builds every
+table of a variant by plain loops (moves, visibility with its range, Algorithm 2), the slow twin
+of :func:`solve` for each rule set.
 """
 
 from __future__ import annotations
@@ -34,7 +40,8 @@ import numpy as np
 from pe_game import cache as table_cache
 from pe_game.grid import Grid
 from pe_game.limits import check_memory
-from pe_game.maps import GameMap
+from pe_game.maps import GameMap, MapError
+from pe_game.rules import Rules
 from pe_game.visibility import check_rule, visibility_table
 
 #: Sentinel for an infinite escape length (larger than any finite one).
@@ -42,7 +49,7 @@ INF = np.int32(2**30)
 
 
 def evader_moves(grid: Grid) -> np.ndarray:
-    """``(n, 4)`` successor table of the evader, -1 = illegal; a cell without moves stays."""
+    """``(n, moves)`` successor table of the evader, -1 = illegal; a cell without moves stays."""
     moves = grid.evader_next.copy()
     stuck = (moves < 0).all(axis=1)
     moves[stuck, 0] = np.flatnonzero(stuck)
@@ -50,7 +57,7 @@ def evader_moves(grid: Grid) -> np.ndarray:
 
 
 def pursuer_replies(grid: Grid, pursuer_stay: bool = True) -> np.ndarray:
-    """``(n, 5)`` reply table of the pursuer by action, -1 = not a reply.
+    """``(n, moves + 1)`` reply table of the pursuer by action, -1 = not a reply.
 
     Column 0 (stay) is the pursuer's own cell when ``pursuer_stay``; otherwise -1, except for a
     cell with no legal move, which stays.
@@ -74,8 +81,9 @@ def escape_table(
     Level ``k`` holds ``done = (E <= k)``, stored as ``done[p, y, x]`` with the evader on the full
     subcell grid (blocked subcells never done). A pursuer-to-move node ``(e', p)`` is lost for the
     pursuer when every reply ``p'`` has ``done[p', e']`` (a gather of whole rows); a visible state
-    ``(e, p)`` gets ``E = k + 1`` when one evader move reaches a lost node (four shifted slices:
-    a move into a blocked subcell or off the map never reaches a lost node). Each level costs a
+    ``(e, p)`` gets ``E = k + 1`` when one evader move reaches a lost node (one shifted slice per
+    evader move, four or eight: a move into a blocked subcell or off the map never reaches a lost
+    node, and every move into a free subcell is legal, diagonals included, see :mod:`pe_game.grid`). Each level costs a
     dozen passes over ``n^2`` bytes; there are ``max finite E + 1`` levels.
 
     Args:
@@ -108,10 +116,8 @@ def escape_table(
         for col in range(2, rep.shape[1]):
             lost &= done[rep[:, col]]
         reach.fill(False)
-        reach[:, :, :-1] |= lost[:, :, 1:]  # right
-        reach[:, 1:, :] |= lost[:, :-1, :]  # up
-        reach[:, :, 1:] |= lost[:, :, :-1]  # left
-        reach[:, :-1, :] |= lost[:, 1:, :]  # down
+        for dy, dx in grid.evader_deltas.tolist():  # reach[:, y, x] |= lost[:, y + dy, x + dx]
+            reach[:, _part(-dy, H), _part(-dx, W)] |= lost[:, _part(dy, H), _part(dx, W)]
         if stuck.any():
             reach[:, stuck] |= lost[:, stuck]
         reach &= undecided
@@ -126,6 +132,12 @@ def escape_table(
         bar.set_postfix(level=k, refresh=False)
     bar.close()
     return np.ascontiguousarray(E_grid[:, rows, cols].T)
+
+
+def _part(shift: int, size: int) -> slice:
+    """The slice of the indices ``j`` in ``[0, size)`` for which ``j - shift`` is in ``[0, size)``
+    too (``shift`` is -1, 0 or 1)."""
+    return slice(max(shift, 0), size + min(shift, 0))
 
 
 def literal_algorithm2(visible: np.ndarray, evader_next: np.ndarray, replies: np.ndarray) -> np.ndarray:
@@ -160,6 +172,56 @@ def literal_algorithm2(visible: np.ndarray, evader_next: np.ndarray, replies: np
     return np.array(E, dtype=np.int32)
 
 
+def literal_solution(game_map: GameMap | str, res: int = 1, rules: Rules | None = None) -> Solution:
+    """Every table of a rule set by plain loops, the slow twin of :func:`solve` (small maps only).
+
+    Moves: each delta of the rule set is tried from each free subcell; a move is legal when its
+    target is a free subcell and the segment between the centres does not enter an obstacle's
+    open interior (the exact ``interior`` test, pair by pair). Visibility: the exact segment test
+    of the rule pair by pair, and the squared distance against the range in Python integers.
+    ``E``: :func:`literal_algorithm2`.
+    """
+    from fractions import Fraction
+
+    from pe_game.visibility import prepare_polygons, segments_blocked
+
+    rules = rules or Rules()
+    grid = Grid(game_map, res, rules.moves)
+    scale = 2 * grid.res
+    polygons = prepare_polygons(grid.map, scale)
+    pts = [tuple(int(v) for v in c) for c in grid.scaled_centres]
+
+    def clear(a, b, rule):
+        return not segments_blocked(np.array([a]), np.array([b]), polygons, rule, eps=0)[0]
+
+    def table(deltas):
+        out = np.full((grid.n, len(deltas)), -1, dtype=np.int64)
+        for i, (y, x) in enumerate(grid.cells.tolist()):
+            for a, (dy, dx) in enumerate(deltas.tolist()):
+                j = grid.index_of_cells(np.array([y + dy, x + dx]))
+                if j >= 0 and clear(pts[i], pts[int(j)], "interior"):
+                    out[i, a] = int(j)
+        return out
+
+    evader_next, pursuer_next = table(grid.evader_deltas), table(grid.pursuer_deltas)
+    limit = None if rules.sight_range is None else Fraction(str(rules.sight_range)) * scale
+    visible = np.zeros((grid.n, grid.n), dtype=bool)
+    for e in range(grid.n):
+        for p in range(grid.n):
+            d2 = (pts[e][0] - pts[p][0]) ** 2 + (pts[e][1] - pts[p][1]) ** 2
+            near = limit is None or d2 <= limit * limit
+            visible[e, p] = e == p or (near and clear(pts[p], pts[e], rules.rule))
+    stuck = (evader_next < 0).all(axis=1)
+    evader_next[stuck, 0] = np.flatnonzero(stuck)
+    replies = pursuer_next.copy()
+    if not rules.pursuer_stay:
+        replies[:, 0] = -1
+        lone = (replies < 0).all(axis=1)
+        replies[lone, 0] = np.flatnonzero(lone)
+    E = literal_algorithm2(visible, evader_next, replies)
+    return Solution(grid, rules.rule, rules.pursuer_stay, visible, E, 0.0, 0.0, False, rules.sight_range)
+
+
 def _progress(enabled: bool, total: int, desc: str):
     from tqdm.auto import tqdm
 
@@ -178,10 +240,16 @@ class Solution:
     visibility_seconds: float
     solve_seconds: float
     from_cache: bool = False
+    sight_range: int | float | None = None  # unit cells; None = unbounded
 
     @property
     def n(self) -> int:
         return self.grid.n
+
+    @property
+    def rules(self) -> Rules:
+        """The rules this table was solved for (``moves`` is the grid's)."""
+        return Rules(self.rule, self.pursuer_stay, self.grid.moves, self.sight_range)
 
     @cached_property
     def evader_next(self) -> np.ndarray:
@@ -223,13 +291,14 @@ class Solution:
         return np.where(self.E == INF, -1, self.E).astype(np.int32)
 
     def summary(self) -> dict:
-        """The numbers ``pe-game solve --json`` prints."""
+        """The numbers ``pe-game solve --json`` prints (``moves`` / ``range`` only for a variant)."""
         return {
             "map": self.grid.map.name,
             "map_digest": self.grid.map.digest(),
             "res": self.grid.res,
             "rule": self.rule,
             "pursuer_stay": self.pursuer_stay,
+            **self.rules.variant(),
             "free_cells": self.n,
             "states": self.n * self.n,
             "visible_states": self.visible_states,
@@ -250,6 +319,32 @@ def solve_bytes(grid: Grid) -> int:
     return 40 * grid.n * h * w + 10 * grid.n * grid.n
 
 
+def resolve_rules(game_map, rules: Rules | None, rule: str = "thesis", pursuer_stay: bool = True) -> Rules:
+    """The rules a call plays: ``rules`` when given; else the map file's ``[rules]`` (default
+    :class:`Rules`) with the keyword arguments ``rule`` / ``pursuer_stay`` applied where they
+    differ from their defaults. ``game_map`` may be a map, a grid or anything else (no map rules)."""
+    if rules is not None:
+        return rules
+    grid_map = getattr(game_map, "map", game_map)
+    base = getattr(grid_map, "rules", None) or Rules()
+    check_rule(rule)
+    changes = {}
+    if rule != "thesis":
+        changes["rule"] = rule
+    if not pursuer_stay:
+        changes["pursuer_stay"] = False
+    return base.with_(**changes) if changes else base
+
+
+def rules_grid(game_map: GameMap | str | Grid, res: int, rules: Rules) -> Grid:
+    """``game_map`` as a :class:`Grid` with ``rules.moves``; a given grid must already have them."""
+    if isinstance(game_map, Grid):
+        if game_map.moves != rules.moves:
+            raise MapError(f"key 'moves' = {rules.moves}: the grid given has moves = {game_map.moves}")
+        return game_map
+    return Grid(game_map, res, rules.moves)
+
+
 def solve(
     game_map: GameMap | str | Grid,
     res: int = 1,
@@ -257,29 +352,34 @@ def solve(
     pursuer_stay: bool = True,
     cache: bool = True,
     progress: bool = False,
+    *,
+    rules: Rules | None = None,
 ) -> Solution:
     """Solve a map at a resolution: visibility table, then ``E``; cached on disk by content.
 
-    ``cache=False`` recomputes (and does not touch the cache), so the reported times are true.
+    ``rules`` (a :class:`~pe_game.rules.Rules`) replaces ``rule`` and ``pursuer_stay`` when given
+    (see :func:`resolve_rules`). ``cache=False`` recomputes (and does not touch the cache), so the
+    reported times are true.
     """
-    check_rule(rule)
-    grid = game_map if isinstance(game_map, Grid) else Grid(game_map, res)
+    rules = resolve_rules(game_map, rules, rule, pursuer_stay)
+    rule, pursuer_stay, sight = rules.rule, rules.pursuer_stay, rules.sight_range
+    grid = rules_grid(game_map, res, rules)
     if cache:
-        hit = table_cache.load(grid, rule, pursuer_stay)
+        hit = table_cache.load(grid, rule, pursuer_stay, sight)
         if hit is not None:
             E = np.where(hit.E < 0, INF, hit.E).astype(np.int32)
             return Solution(
-                grid, rule, pursuer_stay, hit.visible, E, hit.visibility_seconds, hit.solve_seconds, True
+                grid, rule, pursuer_stay, hit.visible, E, hit.visibility_seconds, hit.solve_seconds, True, sight
             )
     check_memory(
         solve_bytes(grid),
         f"solving {grid.map.name} at res {grid.res} ({grid.n} free subcells)",
         "use a lower resolution or a smaller map",
     )
-    vt = visibility_table(grid, rule)
+    vt = visibility_table(grid, rule, sight)
     t0 = time.perf_counter()
     E = escape_table(vt.visible, grid, pursuer_replies(grid, pursuer_stay), progress)
-    solution = Solution(grid, rule, pursuer_stay, vt.visible, E, vt.seconds, time.perf_counter() - t0)
+    solution = Solution(grid, rule, pursuer_stay, vt.visible, E, vt.seconds, time.perf_counter() - t0, False, sight)
     if cache:
         table_cache.store_or_warn(solution)
     return solution

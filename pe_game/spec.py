@@ -1,8 +1,10 @@
-"""The identity of a game: map, resolution, visibility rule and the pursuer's stay move.
+"""The identity of a game: map, resolution and rules (visibility rule, the pursuer's stay move,
+connectivity, sight range).
 
 :class:`GameSpec` is what a table, a data set or a checkpoint is made for. Its
 :meth:`~GameSpec.identity` names the map by its geometry digest, so a renamed copy of a map file
-is the same game.
+is the same game; it carries ``moves`` and ``range`` only when they differ from the default
+(:meth:`pe_game.rules.Rules.variant`), so the identities of default games never changed.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from pe_game.maps import GameMap
+from pe_game.rules import Rules
 
 
 @dataclass(frozen=True)
@@ -22,6 +25,17 @@ class GameSpec:
     res: int = 1
     rule: str = "thesis"
     pursuer_stay: bool = True
+    moves: int = 4
+    sight_range: int | float | None = None
+
+    @classmethod
+    def of(cls, game_map: GameMap, res: int, rules: Rules) -> GameSpec:
+        """The spec of ``game_map`` at ``res`` under ``rules``."""
+        return cls(game_map, res, rules.rule, rules.pursuer_stay, rules.moves, rules.sight_range)
+
+    @property
+    def rules(self) -> Rules:
+        return Rules(self.rule, bool(self.pursuer_stay), self.moves, self.sight_range)
 
     def identity(self) -> dict:
         """JSON-able fields that two artefacts of the same game share."""
@@ -31,4 +45,5 @@ class GameSpec:
             "res": int(self.res),
             "rule": self.rule,
             "pursuer_stay": bool(self.pursuer_stay),
+            **self.rules.variant(),
         }

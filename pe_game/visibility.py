@@ -19,12 +19,20 @@ reproduces the thesis' data-set sizes; floating point at resolution 3 does not. 
 positions the same code runs on float64 with a tolerance ``EPS`` on orientation signs; at cell
 centres every non-zero orientation is at least ``1 / (2 r)^2`` in unit coordinates, far above
 ``EPS``, so the continuous test agrees with the exact table at every pair of centres.
+
+**Sight range.** With a sight range ``R`` (unit cells, see :mod:`pe_game.rules`) the pursuer also
+needs ``|p - e| <= R``. The table tests it in the same scaled integers: with ``R = a / b`` (``b``
+divides 100) and centres scaled by ``2 r``, ``dist2 * b^2 <= (2 r a)^2`` in int64. The continuous
+test compares ``dist^2 <= R^2 + RANGE_EPS`` in float64; at centres ``dist^2 - R^2`` is a multiple
+of ``1 / (r b)^2 >= 2.4e-8`` (``r <= 64``), far above :data:`RANGE_EPS`, so both agree at every
+pair of centres.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import Literal
 
 import numpy as np
@@ -36,6 +44,8 @@ Rule = Literal["thesis", "interior"]
 RULES: tuple[str, ...] = ("thesis", "interior")
 #: Tolerance on orientation values for float input (unit coordinates).
 EPS = 1e-9
+#: Tolerance on squared distances (unit coordinates) of the continuous sight-range test.
+RANGE_EPS = 1e-9
 #: Largest number of (pair x vertex) elements handled at once, to bound memory.
 _CHUNK_ELEMENTS = 1 << 20
 
@@ -181,18 +191,37 @@ def segments_blocked(
     return blocked
 
 
-class ContinuousVisibility:
-    """Vectorised line-of-sight test between arbitrary ``(y, x)`` points of one map."""
+def in_range_scaled(P: np.ndarray, Q: np.ndarray, sight_range, scale: int) -> np.ndarray:
+    """Exact ``|P - Q| <= sight_range * scale`` for integer points ``(N, 2)`` (int64 arithmetic);
+    all True when ``sight_range`` is None."""
+    if sight_range is None:
+        return np.ones(len(P), dtype=bool)
+    frac = Fraction(str(sight_range))
+    d = np.asarray(P, dtype=np.int64) - np.asarray(Q, dtype=np.int64)
+    dist2 = (d * d).sum(axis=-1)
+    return dist2 * (frac.denominator**2) <= (scale * frac.numerator) ** 2
 
-    def __init__(self, game_map: GameMap, rule: str = "thesis"):
+
+class ContinuousVisibility:
+    """Vectorised line-of-sight test between arbitrary ``(y, x)`` points of one map, with an
+    optional sight range (unit cells)."""
+
+    def __init__(self, game_map: GameMap, rule: str = "thesis", sight_range=None):
         self.rule = check_rule(rule)
+        self.sight_range = sight_range
         self.polygons = prepare_polygons(game_map, 1.0)
 
     def visible(self, p: np.ndarray, e: np.ndarray) -> np.ndarray:
         """True where the pursuer at ``p`` sees the evader at ``e`` (arrays ``(N, 2)``)."""
         p = np.asarray(p, dtype=np.float64).reshape(-1, 2)
         e = np.asarray(e, dtype=np.float64).reshape(-1, 2)
-        return ~segments_blocked(p, e, self.polygons, self.rule, EPS)
+        if self.sight_range is None:
+            return ~segments_blocked(p, e, self.polygons, self.rule, EPS)
+        d = p - e
+        near = (d * d).sum(axis=-1) <= float(self.sight_range) ** 2 + RANGE_EPS
+        out = np.zeros(len(p), dtype=bool)
+        out[near] = ~segments_blocked(p[near], e[near], self.polygons, self.rule, EPS)
+        return out
 
     def path_clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """True where the straight path ``a -> b`` does not enter any obstacle's open interior."""
@@ -209,15 +238,21 @@ class VisibilityTable:
     seconds: float
 
 
-def visibility_table(grid: Grid, rule: str = "thesis") -> VisibilityTable:
-    """Exact pairwise visibility of the grid's centres (integer arithmetic, scale ``2 r``)."""
+def visibility_table(grid: Grid, rule: str = "thesis", sight_range=None) -> VisibilityTable:
+    """Exact pairwise visibility of the grid's centres (integer arithmetic, scale ``2 r``), within
+    ``sight_range`` unit cells when it is given (pairs out of range are not visible)."""
     check_rule(rule)
     t0 = time.perf_counter()
     polygons = prepare_polygons(grid.map, 2 * grid.res)
     pts = grid.scaled_centres.astype(exact_dtype(grid.map, 2 * grid.res))
     n = grid.n
     iu, ju = np.triu_indices(n, k=1)
-    blocked = segments_blocked(pts[iu], pts[ju], polygons, rule, eps=0)
+    if sight_range is None:
+        blocked = segments_blocked(pts[iu], pts[ju], polygons, rule, eps=0)
+    else:
+        near = in_range_scaled(pts[iu], pts[ju], sight_range, 2 * grid.res)
+        blocked = ~near
+        blocked[near] = segments_blocked(pts[iu[near]], pts[ju[near]], polygons, rule, eps=0)
     visible = np.ones((n, n), dtype=bool)
     visible[iu[blocked], ju[blocked]] = False
     visible[ju[blocked], iu[blocked]] = False

@@ -13,7 +13,7 @@ PACKAGES = ("pe_game", "learners")
 #: ``pe_game`` layers, bottom up: a module of a layer imports only from the layers listed for it.
 LAYERS = {
     "core": ("atomic", "resources", "thesis", "maps", "grid", "visibility", "cache", "solver", "dmp",
-             "offset_game", "states", "game", "spec", "limits", "policies"),
+             "offset_game", "states", "game", "spec", "limits", "policies", "rules"),
     "render": ("render",),
     "envs": ("envs",),
     "analysis": ("analysis",),
