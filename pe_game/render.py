@@ -96,7 +96,7 @@ class Renderer:
         self._texts: dict[str, object] = {}
         self._window = None
         self._clock = None
-        self.title = title or f"pe-game: {m.name} res {r} ({game.rule})"
+        self.title = title or f"pe-game: {m.name} res {r} ({game.rules.label()})"
 
     # -- static layers ----------------------------------------------------------------------
 

@@ -131,7 +131,7 @@ def initial_states(scn: Scenario, game: Game) -> tuple[np.ndarray, np.ndarray]:
 def prepare(scn: Scenario) -> tuple[Game, object, object, np.ndarray, np.ndarray]:
     """Build the game, both policies and the initial states; every error surfaces here,
     before any game is played."""
-    game = Game(scn.game_map, scn.res, scn.rule, scn.pursuer_stay)
+    game = Game(scn.game_map, scn.res, rules=scn.rules)
     evader = make_policy(scn.evader, scn.context("evader", game))
     pursuer = make_policy(scn.pursuer, scn.context("pursuer", game))
     states, origin = initial_states(scn, game)

@@ -13,6 +13,10 @@ A scenario is TOML (relative paths resolve against the scenario file's folder; a
     horizon = 200                         # time steps before a game counts as "no escape"
     seed = 0
 
+    [rules]                               # optional (pe_game.rules): also rule / pursuer_stay
+    moves = 8                             # 4 (default) or 8-connectivity
+    range = 3                             # sight range in unit cells (default unbounded)
+
     [evader]                              # a policy spec: kind + parameters
     kind = "smp"
     checkpoint = "{runs}/smp/env1/res1/evader.safetensors"
@@ -60,6 +64,7 @@ from pe_game.limits import MAX_GAMES, MAX_HORIZON
 from pe_game.maps import GameMap, MapError, check_name, load_map, name_from_stem
 from pe_game.policies.base import AGENTS, PolicyContext
 from pe_game.resources import read_toml
+from pe_game.rules import Rules, rules_from_data
 
 INITIAL_MODES = ("visible-cells", "perturbed", "distance", "list", "file")
 #: Largest evader-pursuer distance bound of ``mode = "distance"`` (unit cells; maps are at most
@@ -100,6 +105,7 @@ class Scenario:
     description: str = ""
     raw: dict = field(default_factory=dict)
     allow_python: bool = True  # may a ``python`` policy kind of this scenario run its code?
+    rules: Rules = field(default_factory=Rules)  # all of the game's rules (rule, pursuer_stay too)
 
     @property
     def base_dir(self) -> Path:
@@ -113,7 +119,7 @@ class Scenario:
         """The policy context of one side of this scenario; ``game`` (a :class:`~pe_game.game.Game`
         of this scenario) lets the policy share its grid and solved table."""
         return PolicyContext(agent, self.game_map, self.res, self.rule, self.pursuer_stay, self.base_dir,
-                             f"{self.source}: [{agent}]", game, self.allow_python)
+                             f"{self.source}: [{agent}]", game, self.allow_python, self.rules)
 
     def describe(self) -> dict:
         """The scenario as plain data (for reports): everything that determines the games."""
@@ -125,6 +131,7 @@ class Scenario:
             "res": self.res,
             "rule": self.rule,
             "pursuer_stay": self.pursuer_stay,
+            **self.rules.variant(),
             "games": self.games,
             "horizon": self.horizon,
             "seed": self.seed,
@@ -200,7 +207,7 @@ def _set_dotted(data: dict, key: str, value, path: Path) -> None:
     node[parts[-1]] = value
 
 
-KNOWN_KEYS = {"name", "description", "map", "res", "rule", "pursuer_stay", "games", "horizon", "seed",
+KNOWN_KEYS = {"name", "description", "map", "res", "rule", "pursuer_stay", "rules", "games", "horizon", "seed",
               "evader", "pursuer", "initial", "output", "thesis"}
 
 
@@ -234,6 +241,8 @@ def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
     stay = data.get("pursuer_stay", True)
     if not isinstance(stay, bool):
         fail("pursuer_stay", stay, "must be true or false")
+    rules = rules_from_data(data, src, ScenarioError, game_map.rules)
+    rule, stay = rules.rule, rules.pursuer_stay
     games = data.get("games", "thesis")
     if games != "thesis" and (not isinstance(games, int) or isinstance(games, bool) or not 1 <= games <= MAX_GAMES):
         fail("games", games, f"must be an integer between 1 and {MAX_GAMES}, or \"thesis\" (eq. 4.1)")
@@ -275,7 +284,7 @@ def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
         fail("thesis.confusion", conf, "must be [X, Y, Z, W], four counts of games")
     name = check_name(data["name"], src) if "name" in data else name_from_stem(path.stem if path else "scenario")
     return Scenario(name, path, game_map, res, rule, stay, games, horizon, seed, specs["evader"], specs["pursuer"],
-                    initial, output, thesis, str(data.get("description", "")), data)
+                    initial, output, thesis, str(data.get("description", "")), data, rules=rules)
 
 
 def _validate_initial(initial: dict, fail, base: Path) -> None:

@@ -19,8 +19,10 @@ def add_parser(subparsers, name: str, help_text: str, examples: str) -> argparse
 def add_game_arguments(parser: argparse.ArgumentParser, stay_help: str) -> None:
     """The options that fix the game besides the map: ``--res``, ``--rule``, ``--no-pursuer-stay``.
 
-    They set ``args.res`` (int, default 1), ``args.rule`` (default ``thesis``) and
-    ``args.pursuer_stay`` (default True); ``stay_help`` says what dropping the stay move changes
+    They set ``args.res`` (int, default 1), ``args.rule`` (default ``thesis``),
+    ``args.pursuer_stay`` (default True), ``args.moves`` and ``args.sight_range`` (default None:
+    the map file's ``[rules]``, else 4 moves and unbounded sight; :func:`rules_from_args` makes
+    the :class:`~pe_game.rules.Rules`); ``stay_help`` says what dropping the stay move changes
     for this command.
     """
     parser.add_argument(
@@ -32,6 +34,37 @@ def add_game_arguments(parser: argparse.ArgumentParser, stay_help: str) -> None:
     parser.add_argument(
         "--no-pursuer-stay", dest="pursuer_stay", action="store_false", help=stay_help
     )
+    parser.add_argument(
+        "--moves", type=int, default=None, metavar="4|8",
+        help="connectivity of both players: 4 (default) or 8 (diagonal moves too)",
+    )
+    parser.add_argument(
+        "--range", dest="sight_range", type=float, default=None, metavar="R",
+        help="sight range in unit cells (default unbounded; at most two decimals)",
+    )
+
+
+def rules_from_args(args, game_map=None):
+    """The :class:`~pe_game.rules.Rules` of ``add_game_arguments``' flags, on top of the map
+    file's ``[rules]`` (flags left at their defaults keep the map's values); ``args.rule`` and
+    ``args.pursuer_stay`` are set to the result's."""
+    from pe_game.rules import Rules, check_range
+
+    base = getattr(game_map, "rules", None) or Rules()
+    changes = {}
+    if args.rule != "thesis":
+        changes["rule"] = args.rule
+    if not args.pursuer_stay:
+        changes["pursuer_stay"] = False
+    if getattr(args, "moves", None) is not None:
+        changes["moves"] = args.moves
+    if getattr(args, "sight_range", None) is not None:
+        changes["sight_range"] = check_range(args.sight_range, "command line", "--range")
+    if "moves" in changes and changes["moves"] not in (4, 8):
+        raise ValueError(f"command line: key '--moves' = {changes['moves']!r}: must be 4 or 8")
+    rules = base.with_(**changes) if changes else base
+    args.rule, args.pursuer_stay = rules.rule, rules.pursuer_stay
+    return rules
 
 
 class LazyArgumentParser(argparse.ArgumentParser):

@@ -7,13 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
-from pe_game.cli.base import add_game_arguments, add_parser
+from pe_game.cli.base import add_game_arguments, add_parser, rules_from_args
 
 EXAMPLES = """  pe-game solve env1
   pe-game solve env3 --res 2 --json
   pe-game solve env3 --no-pursuer-stay --json      # the author's released program (no stay)
   pe-game solve my_map.toml --res 3 --export E.npz  # E int32 (-1 = infinite) and cells
-  pe-game solve env2 --res 3 --no-cache            # recompute and report true times"""
+  pe-game solve env2 --res 3 --no-cache            # recompute and report true times
+  pe-game solve env1 --moves 8 --range 3 --json     # 8-connectivity, sight range 3 cells"""
 
 
 def register(subparsers) -> None:
@@ -31,9 +32,13 @@ def run(args) -> int:
     from pe_game.grid import Grid
     from pe_game.solver import solve
 
-    grid = Grid(args.map, args.res)
+    from pe_game.maps import load_map
+
+    game_map = load_map(args.map)
+    rules = rules_from_args(args, game_map)
+    grid = Grid(game_map, args.res, rules.moves)
     show_progress = not args.json
-    solution = solve(grid, rule=args.rule, pursuer_stay=args.pursuer_stay, cache=args.cache, progress=show_progress)
+    solution = solve(grid, rules=rules, cache=args.cache, progress=show_progress)
     summary = solution.summary()
     if args.export:
         path = Path(args.export)
@@ -62,7 +67,8 @@ def format_summary(solution) -> str:
     hist = np.bincount(finite, minlength=s["max_finite"] + 1) if finite.size else np.zeros(1, int)
     source = "cache" if s["from_cache"] else "computed"
     lines = [
-        f"{s['map']} at resolution {s['res']} (rule {s['rule']}, pursuer {'may' if s['pursuer_stay'] else 'may not'} stay)",
+        f"{s['map']} at resolution {s['res']} (rule {s['rule']}, pursuer {'may' if s['pursuer_stay'] else 'may not'} stay"
+        + "".join(f", {k} {v}" for k, v in solution.rules.variant().items()) + ")",
         solution.grid.map.ascii(),
         "",
         f"  free cells         {s['free_cells']:>10,}",

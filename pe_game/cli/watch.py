@@ -18,7 +18,8 @@ EXAMPLES = """  pe-game watch env1                                   DMP vs DMP 
   pe-game watch env1 --evader human --pursuer dmp      play the evader with the arrow keys
   pe-game watch env3 --pursuer '{"kind": "random", "seed": 3}' --horizon 50
   pe-game watch env1 --init perturbed --seed 4 --save perturbed.gif --fps 8
-  pe-game watch scenarios/env1/res1/dmp.toml --game 7 --save game7.gif   replay game 7 of a scenario"""
+  pe-game watch scenarios/env1/res1/dmp.toml --game 7 --save game7.gif   replay game 7 of a scenario
+  pe-game watch env1 --moves 8 --range 3 --save variant.gif   8-connectivity, sight range 3"""
 
 
 def register(subparsers) -> None:
@@ -122,7 +123,11 @@ def run(args) -> int:
         return _replay_scenario(scenario, args)
     if args.game is not None:
         raise ValueError(f"--game {args.game}: only with a scenario file (got map {args.map!r})")
-    game = Game(args.map, args.res, args.rule, args.pursuer_stay)
+    from pe_game.cli.base import rules_from_args
+    from pe_game.maps import load_map
+
+    game_map = load_map(args.map)
+    game = Game(game_map, args.res, rules=rules_from_args(args, game_map))
     evader = build_policy(args.evader, "evader", game, "--evader")
     pursuer = build_policy(args.pursuer, "pursuer", game, "--pursuer")
     if args.state is not None:
@@ -164,9 +169,7 @@ def _replay_scenario(scenario, args) -> int:
     result = run_scenario(scenario, record=True)
     if not 0 <= k < result.games:
         raise ValueError(f"--game {k}: scenario {scenario.name} has games 0..{result.games - 1}")
-    game = Game(
-        scenario.game_map, scenario.res, scenario.rule, scenario.pursuer_stay
-    )
+    game = Game(scenario.game_map, scenario.res, rules=scenario.rules)
     steps = result.escape[k] if result.escape[k] >= 0 else len(result.trajectory) - 1
     trajectory = result.trajectory[: steps + 1, k, :]
     truth = result.truth[k]
@@ -201,7 +204,8 @@ def build_policy(text: str, agent: str, game, option: str):
 
     from pe_game.policies import PolicyContext, make_policy
 
-    ctx = PolicyContext(agent, game.map, game.res, game.rule, game.pursuer_stay, Path.cwd(), option, game)
+    ctx = PolicyContext(agent, game.map, game.res, game.rule, game.pursuer_stay, Path.cwd(), option, game,
+                        rules=game.rules)
     return make_policy(parse_policy_spec(text, option), ctx)
 
 

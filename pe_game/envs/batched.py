@@ -46,7 +46,6 @@ from torchrl.envs import EnvBase
 
 from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, check_int, make_game
 from pe_game.game import Game
-from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS
 from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
 from pe_game.maps import GameMap
 from pe_game.states import check_states, draw_states
@@ -60,6 +59,8 @@ class BatchedTrackingEnv(EnvBase):
     Args:
         map: built-in map name, TOML path, :class:`~pe_game.maps.GameMap` or a ready ``Game``.
         res: resolution (subcells per unit); rule: ``"thesis"`` | ``"interior"``.
+        rules: a :class:`~pe_game.rules.Rules` replacing ``rule`` / ``pursuer_stay`` (with
+            ``moves = 8`` the action specs have 8 and 9 actions).
         num_envs: batch size ``N``.
         horizon: truncation, in time steps.
         reset_options: how reset draws initial states (``{"init": ...}``, ``{"state": ...}``,
@@ -80,10 +81,11 @@ class BatchedTrackingEnv(EnvBase):
         seed: int | None = None,
         pursuer_stay: bool = True,
         device: str | torch.device = "cpu",
+        rules=None,
     ):
         n = check_count(check_int(num_envs, "num_envs"), MAX_GAMES, "num_envs")
         super().__init__(batch_size=torch.Size([n]), device=device)
-        self.game = make_game(map, res, rule, pursuer_stay)
+        self.game = make_game(map, res, rule, pursuer_stay, rules)
         self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
         if reset_options is not None and not isinstance(reset_options, Mapping):
             raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
@@ -91,7 +93,7 @@ class BatchedTrackingEnv(EnvBase):
         self._pools: dict = {}
         draw_states(self.game, 0, 1, self.reset_options, self._pools)  # fail early on bad options
         self.num_envs = n
-        self._n_actions = {"evader": N_EVADER_ACTIONS, "pursuer": N_PURSUER_ACTIONS}
+        self._n_actions = dict(self.game.n_actions)
         self._rng = np.random.default_rng(seed)
         centres = self.game.grid.centres
         self._may_stick = {

@@ -18,9 +18,9 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from pe_game.game import Game
-from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS
 from pe_game.limits import MAX_HORIZON, check_count
 from pe_game.maps import GameMap
+from pe_game.rules import Rules
 from pe_game.states import draw_states
 
 EVADER = "evader_0"
@@ -47,12 +47,19 @@ def check_int(value, name: str, low: int = 1) -> int:
 
 
 def make_game(
-    game_map: GameMap | str | Game, res: int = 1, rule: str = "thesis", pursuer_stay: bool = True
+    game_map: GameMap | str | Game,
+    res: int = 1,
+    rule: str = "thesis",
+    pursuer_stay: bool = True,
+    rules: Rules | None = None,
 ) -> Game:
-    """A :class:`Game` from a map (built-in name, path, :class:`GameMap`) or a ready Game."""
+    """A :class:`Game` from a map (built-in name, path, :class:`GameMap`) or a ready Game;
+    ``rules`` (a :class:`~pe_game.rules.Rules`) replaces ``rule`` / ``pursuer_stay`` when given."""
     if isinstance(game_map, Game):
+        if rules is not None and rules != game_map.rules:
+            raise ValueError(f"rules {rules}: the Game given plays {game_map.rules}")
         return game_map
-    return Game(game_map, res, rule, pursuer_stay)
+    return Game(game_map, res, rule, pursuer_stay, rules=rules)
 
 
 def check_action(agent: str, value: Any, n_actions: int) -> int:
@@ -165,7 +172,10 @@ class TrackingEnv(ParallelEnv):
     :class:`~pe_game.game.Game` to share tables between envs), ``res`` (subcells per unit),
     ``rule`` (``"thesis"`` | ``"interior"``), ``horizon`` (time steps), ``render_mode``
     (``None`` | ``"human"`` | ``"rgb_array"``), ``max_cycles`` (env steps, optional),
-    ``pursuer_stay`` (solver option, used for the ``E`` shown when rendering),
+    ``pursuer_stay`` (solver option, used for the ``E`` shown when rendering), ``rules`` (a
+    :class:`~pe_game.rules.Rules`, replacing ``rule`` / ``pursuer_stay``: with ``moves = 8`` the
+    evader has 8 actions and the pursuer 9, encoded as in :mod:`pe_game.grid`; a sight range
+    bounds visibility),
     ``reset_options`` (default options of ``reset``), ``render_size`` (pixels, longer side).
 
     ## Bad input
@@ -201,8 +211,9 @@ class TrackingEnv(ParallelEnv):
         pursuer_stay: bool = True,
         reset_options: dict | None = None,
         render_size: int = 600,
+        rules: Rules | None = None,
     ):
-        self.game = make_game(map, res, rule, pursuer_stay)
+        self.game = make_game(map, res, rule, pursuer_stay, rules)
         self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
         self.max_cycles = None if max_cycles is None else check_int(max_cycles, "max_cycles")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -221,7 +232,7 @@ class TrackingEnv(ParallelEnv):
         self.agents: list[str] = []
         m = self.game.map
         high = np.array([m.height, m.width, m.height, m.width], dtype=np.float32)
-        self._n_actions = {EVADER: N_EVADER_ACTIONS, PURSUER: N_PURSUER_ACTIONS}
+        self._n_actions = {EVADER: self.game.n_actions["evader"], PURSUER: self.game.n_actions["pursuer"]}
         self._observation_spaces = {
             agent: spaces.Dict(
                 {
@@ -470,7 +481,8 @@ class TrackingEnv(ParallelEnv):
 
     def __repr__(self) -> str:
         g = self.game
-        return f"TrackingEnv({g.map.name!r}, res={g.res}, rule={g.rule!r}, horizon={self.horizon})"
+        variant = "".join(f", {k}={v!r}" for k, v in g.rules.variant().items())
+        return f"TrackingEnv({g.map.name!r}, res={g.res}, rule={g.rule!r}{variant}, horizon={self.horizon})"
 
 
 def parallel_env(**kwargs) -> TrackingEnv:

@@ -6,7 +6,8 @@ thesis network input of its agent as float32 ``(N, 4)`` observations in unit coo
 * evader: ``[e_y, e_x, p_y, p_x]`` (state before the time step),
 * pursuer: ``[e'_y, e'_x, p_y, p_x]`` (the evader has already moved: ordered step),
 
-plus a ``(N, A)`` legal-action mask (``A = 4`` evader, ``5`` pursuer; nonzero = legal), and
+plus a ``(N, A)`` legal-action mask (``A = 4`` evader, ``5`` pursuer, or ``8`` and ``9`` with
+``moves = 8``; nonzero = legal), and
 returns ``(N,)`` int64 actions in the thesis encoding. ``reset(n_games, seed)`` starts a new
 batch (policies with per-game state, e.g. loops, re-initialise it; stochastic ones reseed).
 
@@ -28,6 +29,7 @@ import numpy as np
 from pe_game.grid import N_EVADER_ACTIONS, N_PURSUER_ACTIONS, Grid
 from pe_game.maps import GameMap
 from pe_game.resources import RUNS_PLACEHOLDER, RUNS_ROOT
+from pe_game.rules import Rules
 
 if TYPE_CHECKING:
     from pe_game.game import Game
@@ -65,10 +67,18 @@ class PolicyContext:
     source: str = "<policy>"  # where the spec came from, for error messages
     game: Game | None = None  # the game being played, whose grid and solution the policy shares
     allow_code: bool = True  # may the ``python`` kind import and run code? (scenario files: opt-in)
+    rules: Rules | None = None  # the game's rules (default: ``rule`` / ``pursuer_stay``, 4 moves)
+
+    @cached_property
+    def game_rules(self) -> Rules:
+        """The rules played: the game's, else ``rules``, else ``rule`` / ``pursuer_stay``."""
+        if self.game is not None:
+            return self.game.rules
+        return self.rules or Rules(self.rule, self.pursuer_stay)
 
     @cached_property
     def grid(self) -> Grid:
-        return self.game.grid if self.game is not None else Grid(self.game_map, self.res)
+        return self.game.grid if self.game is not None else Grid(self.game_map, self.res, self.game_rules.moves)
 
     @cached_property
     def solution(self):
@@ -77,7 +87,7 @@ class PolicyContext:
             return self.game.solution
         from pe_game.solver import solve
 
-        return solve(self.grid, rule=self.rule, pursuer_stay=self.pursuer_stay, progress=True)
+        return solve(self.grid, rules=self.game_rules, progress=True)
 
     def resolve(self, path: str | Path) -> Path:
         """A path from a spec: ``{runs}/...`` starts at the working folder's ``runs/`` (where the
