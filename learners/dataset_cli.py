@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pe_game.cli.base import add_game_arguments
+from pe_game.cli.base import add_game_arguments, rules_from_args
 
 DEFAULT_OUT = Path("runs") / "datasets"
 
@@ -53,24 +53,29 @@ def run(args) -> int:
     from pe_game.grid import Grid
     from pe_game.solver import solve
 
-    grid = Grid(args.map, args.res)
-    folder = args.out / grid.map.name / f"res{grid.res}"
+    from pe_game.maps import load_map
+
+    game_map = load_map(args.map)
+    rules = rules_from_args(args, game_map)
+    grid = Grid(game_map, args.res, rules.moves)
+    folder = args.out / grid.map.name / f"res{grid.res}{rules.suffix()}"
     check_writable(folder, "--out")
-    sol = solve(grid, rule=args.rule, pursuer_stay=args.pursuer_stay, progress=not args.json)
+    sol = solve(grid, rules=rules, progress=not args.json)
     datasets = build_datasets(sol)
     paths = {
-        agent: save_dataset(dataset_path(args.out, grid.map.name, grid.res, agent), ds)
+        agent: save_dataset(dataset_path(args.out, grid.map.name, grid.res, agent, rules.suffix()), ds)
         for agent, ds in datasets.items()
     }
-    title = f"{grid.map.name} res {grid.res}: label distribution ({args.rule} visibility)"
+    title = f"{grid.map.name} res {grid.res}: label distribution ({rules.label()} visibility)"
     png = plot_distribution(datasets, folder / "labels.png", title)
-    thesis = (thesis_sizes_for(grid.map) or {}).get(grid.res)
+    thesis = (thesis_sizes_for(grid.map) or {}).get(grid.res) if rules.is_default else None
     out = {
         "map": grid.map.name,
         "map_digest": grid.map.digest(),
         "res": grid.res,
         "rule": args.rule,
         "pursuer_stay": args.pursuer_stay,
+        **rules.variant(),
         "sizes": {a: len(ds) for a, ds in datasets.items()},
         "thesis_sizes": None
         if thesis is None

@@ -33,10 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from learners.nets import ENCODING, check_fields
+from learners.nets import check_fields, encoding
 from pe_game.cache import atomic_savez
 from pe_game.dmp import evader_dmp, pursuer_dmp
-from pe_game.policies.base import AGENTS, N_ACTIONS
+from pe_game.policies.base import AGENTS
 from pe_game.solver import Solution
 
 #: Bump when what a data set contains changes (features, labels, order).
@@ -70,7 +70,7 @@ class Dataset:
 
     @property
     def n_actions(self) -> int:
-        return N_ACTIONS[self.agent]
+        return len(encoding(self.agent, self.meta.get("moves", 4)))
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -89,6 +89,7 @@ def game_meta(sol: Solution) -> dict:
         "res": int(sol.grid.res),
         "rule": sol.rule,
         "pursuer_stay": bool(sol.pursuer_stay),
+        **sol.rules.variant(),
         "extent": [float(game_map.height), float(game_map.width)],
     }
 
@@ -105,10 +106,10 @@ def build_dataset(sol: Solution, agent: str) -> Dataset:
     features = np.concatenate([centres[e], centres[p]], axis=1).astype(np.float32)
     meta = game_meta(sol) | {
         "agent": agent,
-        "encoding": ENCODING[agent],
+        "encoding": encoding(agent, sol.grid.moves),
         "features": ["e_y", "e_x", "p_y", "p_x"],
         "count": int(len(labels)),
-        "label_counts": np.bincount(labels, minlength=N_ACTIONS[agent]).tolist(),
+        "label_counts": np.bincount(labels, minlength=len(encoding(agent, sol.grid.moves))).tolist(),
         "version": DATASET_VERSION,
     }
     return Dataset(features, labels.astype(np.int64), e, p, meta)
@@ -144,7 +145,7 @@ def build_offset_dataset(sol: Solution, agent: str, games: int, seed: int = 1, s
     labels = np.concatenate([d.labels for d in parts])
     meta = dict(parts[0].meta) | {
         "count": int(len(labels)),
-        "label_counts": np.bincount(labels, minlength=N_ACTIONS[agent]).tolist(),
+        "label_counts": np.bincount(labels, minlength=len(encoding(agent, sol.grid.moves))).tolist(),
         "offset_games": games,
         "offset_seed": seed,
         "offset_sd": sd,
@@ -178,9 +179,10 @@ def _digest(ds_arrays: Mapping[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
-def dataset_path(out_dir: str | Path, game_map: str, res: int, agent: str) -> Path:
-    """Where ``pe-game dataset`` writes a set: ``OUT/{map}/res{r}/{agent}.npz``."""
-    return Path(out_dir) / game_map / f"res{res}" / f"{agent}.npz"
+def dataset_path(out_dir: str | Path, game_map: str, res: int, agent: str, suffix: str = "") -> Path:
+    """Where ``pe-game dataset`` writes a set: ``OUT/{map}/res{r}{suffix}/{agent}.npz`` (``suffix``:
+    :meth:`pe_game.rules.Rules.suffix`, empty for the default game)."""
+    return Path(out_dir) / game_map / f"res{res}{suffix}" / f"{agent}.npz"
 
 
 def save_dataset(path: str | Path, ds: Dataset) -> Path:
@@ -228,8 +230,9 @@ def load_dataset(path: str | Path, expect: Mapping | None = None) -> Dataset:
         raise DatasetError(
             f"{path}: features have shape {arrays['features'].shape}, expected ({n}, 4) float32"
         )
-    if n and not (0 <= arrays["labels"].min() and arrays["labels"].max() < N_ACTIONS[agent]):
-        raise DatasetError(f"{path}: labels outside 0..{N_ACTIONS[agent] - 1}")
+    n_act = len(encoding(agent, meta.get("moves", 4)))
+    if n and not (0 <= arrays["labels"].min() and arrays["labels"].max() < n_act):
+        raise DatasetError(f"{path}: labels outside 0..{n_act - 1}")
     meta.pop("sha256")
     return Dataset(
         arrays["features"],
@@ -248,7 +251,7 @@ def distribution_table(datasets: Mapping[str, Dataset]) -> str:
         total = max(int(counts.sum()), 1)
         for a, count in enumerate(counts):
             lines.append(
-                f"| {agent} | {a} | {ENCODING[agent][a]} | {int(count)} | {100 * count / total:.2f} |"
+                f"| {agent} | {a} | {encoding(agent, ds.meta.get('moves', 4))[a]} | {int(count)} | {100 * count / total:.2f} |"
             )
     return "\n".join(lines)
 
@@ -266,7 +269,7 @@ def plot_distribution(datasets: Mapping[str, Dataset], path: str | Path, title: 
             np.arange(len(pct)), pct, color="tab:red" if agent == "evader" else "tab:blue"
         )
         ax.bar_label(bars, fmt="%.1f", fontsize=8)
-        ax.set_xticks(np.arange(len(pct)), [f"{a}\n{n}" for a, n in enumerate(ENCODING[agent])])
+        ax.set_xticks(np.arange(len(pct)), [f"{a}\n{n}" for a, n in enumerate(encoding(agent, ds.meta.get("moves", 4)))])
         ax.set_xlabel("action")
         ax.set_ylabel("% of states")
         ax.set_title(f"{agent} ({len(ds)} states)")

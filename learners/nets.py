@@ -55,6 +55,18 @@ ENCODING: dict[str, list[str]] = {
     "evader": [a.name.lower() for a in EvaderAction],
     "pursuer": [a.name.lower() for a in PursuerAction],
 }
+#: The diagonal actions that follow them with 8-connectivity (see :mod:`pe_game.grid`).
+DIAGONAL_NAMES = ["up_right", "up_left", "down_left", "down_right"]
+
+
+def encoding(agent: str, moves: int = 4) -> list[str]:
+    """Action names by index of ``agent`` with ``moves``-connectivity (4: :data:`ENCODING`)."""
+    return ENCODING[agent] + (DIAGONAL_NAMES if moves == 8 else [])
+
+
+#: Identity fields of a game variant and their values in the default game: a checkpoint or data
+#: set without the field was made for the default.
+VARIANT_DEFAULTS = {"moves": 4, "range": None}
 #: ``raw``: the thesis input as it is; ``relative``: each coordinate scaled to ``[-1, 1]`` by the
 #: map extent, plus the evader-minus-pursuer offset ``(e - p) / extent`` (6 features).
 INPUT_MODES = ("raw", "relative")
@@ -263,11 +275,20 @@ def game_fields(
     rule: str = "thesis",
     pursuer_stay: bool = True,
     agent: str | None = None,
+    *,
+    rules=None,
 ) -> dict:
     """The fields a checkpoint (or data set) of this game must hold: map digest, res, rule,
-    pursuer_stay, and the agent if given. The map is identified by its geometry digest, not its
-    name, so a renamed copy of a map file still accepts the checkpoint."""
-    out = GameSpec(load_map(game_map), int(res), rule, bool(pursuer_stay)).identity()
+    pursuer_stay, ``moves`` / ``range`` when they differ from the default (``rules``, a
+    :class:`~pe_game.rules.Rules`, replaces ``rule`` / ``pursuer_stay`` when given), and the
+    agent if given. The map is identified by its geometry digest, not its name, so a renamed copy
+    of a map file still accepts the checkpoint."""
+    game_map = load_map(game_map)
+    if rules is None:
+        spec = GameSpec(game_map, int(res), rule, bool(pursuer_stay))
+    else:
+        spec = GameSpec.of(game_map, int(res), rules)
+    out = spec.identity()
     del out["map"]
     if agent is not None:
         out["agent"] = agent
@@ -275,14 +296,23 @@ def game_fields(
 
 
 #: The order in which :func:`check_fields` reports a mismatch.
-CHECKED_FIELDS = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent")
+CHECKED_FIELDS = ("map", "map_digest", "res", "rule", "pursuer_stay", "moves", "range", "agent")
 
 
 def check_fields(meta: Mapping, expect: Mapping | None, source: str, error: type[ValueError]) -> None:
     """Raise ``error`` naming the first field of ``expect`` (in :data:`CHECKED_FIELDS` order,
-    then the rest) whose value differs from ``meta``."""
+    then the rest) whose value differs from ``meta``. The variant fields
+    (:data:`VARIANT_DEFAULTS`) are compared even where one side leaves them out (then it holds
+    the default), so a default-game checkpoint never loads into a variant nor the reverse."""
     if not expect:
         return
+    if "map_digest" in expect:
+        for key, default in VARIANT_DEFAULTS.items():
+            have, want = meta.get(key, default), expect.get(key, default)
+            if have != want:
+                raise error(
+                    f"{source}: field {key!r} = {have!r}, expected {want!r} (made for another game variant?)"
+                )
     order = [k for k in CHECKED_FIELDS if k in expect] + [k for k in expect if k not in CHECKED_FIELDS]
     for key in order:
         if key not in meta:
@@ -319,16 +349,16 @@ def save_checkpoint(path: str | Path, model: ThesisMLP, metadata: Mapping) -> Pa
     meta.update(
         format=FORMAT,
         version=CHECKPOINT_VERSION,
-        encoding=ENCODING[agent],
+        encoding=encoding(agent, meta.get("moves", 4)),
         architecture=model.architecture(),
         sha256=tensors_digest(tensors),
     )
     missing = [k for k in REQUIRED_FIELDS if k not in meta]
     if missing:
         raise CheckpointError(f"{path}: metadata lacks field {missing[0]!r}")
-    if model.architecture()["n_actions"] != len(ENCODING[agent]):
+    if model.architecture()["n_actions"] != len(meta["encoding"]):
         raise CheckpointError(
-            f"{path}: model has {model.architecture()['n_actions']} outputs, the {agent} has {len(ENCODING[agent])} actions"
+            f"{path}: model has {model.architecture()['n_actions']} outputs, the {agent} has {len(meta['encoding'])} actions"
         )
     blob = st_save(tensors, metadata={META_KEY: json.dumps(meta, sort_keys=True)})
     return write_bytes_atomic(path, blob)
@@ -452,7 +482,8 @@ def load_checkpoint(path: str | Path, expect: Mapping | None = None) -> tuple[Th
         raise CheckpointError(
             f"{path}: weights do not fit field 'architecture' = {meta['architecture']!r} ({first})"
         ) from None
-    if meta["architecture"].get("n_actions") != len(ENCODING.get(meta["agent"], ())):
+    wanted = encoding(meta["agent"], meta.get("moves", 4)) if meta.get("agent") in ENCODING else ()
+    if meta["architecture"].get("n_actions") != len(wanted):
         raise CheckpointError(
             f"{path}: field 'agent' = {meta['agent']!r} does not match the network's outputs"
         )
@@ -488,13 +519,15 @@ class NetPolicy:
     """A network as a :class:`~pe_game.policies.Policy`: :func:`greedy_actions` on the thesis
     input of its agent. Memoryless and deterministic, so exact analyses read it as a table."""
 
-    def __init__(self, net: nn.Module, agent: str, name: str | None = None, masked: bool = True):
+    def __init__(self, net: nn.Module, agent: str, name: str | None = None, masked: bool = True,
+                 n_actions: int | None = None):
         if agent not in AGENTS:
             raise PolicyError(f"agent {agent!r}: must be one of {', '.join(AGENTS)}")
         n_out = getattr(net, "n_actions", None)
-        if n_out is not None and n_out != N_ACTIONS[agent]:
+        wanted = N_ACTIONS[agent] if n_actions is None else int(n_actions)
+        if n_out is not None and n_out != wanted:
             raise PolicyError(
-                f"a network with {n_out} outputs cannot play the {agent} ({N_ACTIONS[agent]} actions)"
+                f"a network with {n_out} outputs cannot play the {agent} ({wanted} actions)"
             )
         self.net = net.eval()
         self.agent = agent
@@ -570,7 +603,7 @@ def network_policy(kind: str, params: Mapping, ctx: PolicyContext) -> NetPolicy:
         how = spec["train"].format(map=ctx.game_map.name, agent=ctx.agent, res=ctx.res)
         raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: {path} not found; train it with '{how}'")
     try:
-        expect = game_fields(ctx.game_map, ctx.res, ctx.rule, ctx.pursuer_stay, ctx.agent)
+        expect = game_fields(ctx.game_map, ctx.res, agent=ctx.agent, rules=ctx.game_rules)
         if "pursuer_stay" not in read_metadata(path):
             del expect["pursuer_stay"]
         net, meta = load_checkpoint(path, expect=expect)
@@ -581,7 +614,8 @@ def network_policy(kind: str, params: Mapping, ctx: PolicyContext) -> NetPolicy:
             f"{ctx.source}: {path} was trained with the removed option actions = "
             f"{meta['settings']['actions']!r}; retrain it with 'pe-game train rl'"
         )
-    return NetPolicy(net, ctx.agent, params.get("name") or _default_name(kind, ctx.agent, meta, masked), masked)
+    return NetPolicy(net, ctx.agent, params.get("name") or _default_name(kind, ctx.agent, meta, masked), masked,
+                     len(encoding(ctx.agent, ctx.game_rules.moves)))
 
 
 def make_smp_policy(params: dict, ctx: PolicyContext) -> NetPolicy:

@@ -464,6 +464,7 @@ def summarize(ds: Dataset, cfg: TrainConfig, data: TrainSplit, model: nn.Module,
     seconds = run["seconds"]
     return {
         **{k: meta[k] for k in ("map", "map_digest", "res", "rule", "pursuer_stay")},
+        **{k: meta[k] for k in ("moves", "range") if k in meta},
         "agent": ds.agent,
         "fit": cfg.fit,
         "variant": cfg.label,
@@ -502,7 +503,8 @@ def thesis_training(meta: Mapping, agent: str) -> dict | None:
     from pe_game.maps import builtin_map_names, load_map
 
     row = thesis.smp_training().get((meta.get("map"), meta.get("res"), agent))
-    if row is None or meta.get("rule") != "thesis" or meta["map"] not in builtin_map_names():
+    variant = "moves" in meta or "range" in meta
+    if row is None or variant or meta.get("rule") != "thesis" or meta["map"] not in builtin_map_names():
         return None
     return dict(row) if load_map(meta["map"]).digest() == meta.get("map_digest") else None
 
@@ -553,9 +555,17 @@ def plot_curves(history: Sequence[Mapping], path: Path, title: str) -> Path:
 def checkpoint_metadata(result: TrainResult) -> dict:
     """Metadata stored with an SMP checkpoint (game identity + training summary)."""
     s = result.summary
-    keys = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent")
+    keys = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent") + tuple(k for k in ("moves", "range") if k in s)
     training = {k: v for k, v in s.items() if k not in keys and k != "thesis"}
     return {k: s[k] for k in keys} | {"kind": "smp", "training": training, "config": result.config.to_dict()}
+
+
+def variant_checkpoint(game: Mapping, out_root: str | Path) -> Path:
+    """:func:`learners.runs.smp_checkpoint` of a game's identity fields; a variant's folder
+    carries :meth:`pe_game.rules.Rules.suffix` (``res1-m8``), the default game's is unchanged."""
+    path = smp_checkpoint(game["map"], game["res"], game["agent"], out_root)
+    suffix = "".join(f"-{'m' if k == 'moves' else 'R'}{game[k]}" for k in ("moves", "range") if k in game)
+    return path.parent.with_name(path.parent.name + suffix) / path.name if suffix else path
 
 
 def write_outputs(result: TrainResult, out_root: str | Path) -> dict[str, Path]:
@@ -566,7 +576,7 @@ def write_outputs(result: TrainResult, out_root: str | Path) -> dict[str, Path]:
     and the deployment run keep separate metrics). Every file is written atomically.
     """
     s = result.summary
-    checkpoint = smp_checkpoint(s["map"], s["res"], s["agent"], out_root)
+    checkpoint = variant_checkpoint(s, out_root)
     folder, stem = checkpoint.parent, f"{s['agent']}.{s['fit']}"
     paths = {
         "checkpoint": checkpoint,

@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 
 from learners.runs import SMP_ROOT, smp_checkpoint
-from pe_game.cli.base import add_game_arguments
+from pe_game.cli.base import add_game_arguments, rules_from_args
 
 DEFAULT_OUT = SMP_ROOT
 PRESETS = Path(__file__).parent / "presets" / "smp.toml"
@@ -132,9 +132,11 @@ def _check_options(args) -> tuple[str, ...]:
     return agents
 
 
-def state_path(out: Path, map_name: str, res: int, agent: str, fit: str) -> Path:
-    """Where an unfinished run of one agent keeps its training state."""
-    return smp_checkpoint(map_name, res, agent, out).with_name(f"{agent}.{fit}.state.safetensors")
+def state_path(out: Path, map_name: str, res: int, agent: str, fit: str, suffix: str = "") -> Path:
+    """Where an unfinished run of one agent keeps its training state (``suffix``: the variant's
+    folder suffix, :meth:`pe_game.rules.Rules.suffix`)."""
+    path = smp_checkpoint(map_name, res, agent, out)
+    return path.parent.with_name(path.parent.name + suffix) / f"{agent}.{fit}.state.safetensors"
 
 
 def check_states(paths: list[Path], resume: bool, overwrite: bool) -> None:
@@ -166,19 +168,23 @@ def run(args) -> int:
     cfg = config_from_args(TrainConfig, args).validated()
     torch.set_num_threads(args.threads)
     progress = not args.json and sys.stderr.isatty()
-    grid = Grid(args.map, args.res)
+    from pe_game.maps import load_map
+
+    game_map = load_map(args.map)
+    rules = rules_from_args(args, game_map)
+    grid = Grid(game_map, args.res, rules.moves)
     # every set is loaded or built first: bad input fails before anything is written
     if args.data is not None:
-        expect = game_fields(grid.map, grid.res, args.rule, args.pursuer_stay, agents[0])
+        expect = game_fields(grid.map, grid.res, agent=agents[0], rules=rules)
         datasets = [load_dataset(args.data, expect=expect)]
     else:
-        sol = solve(grid, rule=args.rule, pursuer_stay=args.pursuer_stay, progress=progress)
+        sol = solve(grid, rules=rules, progress=progress)
         rows = (args.offset_games + 1) * int(sol.pursuer_set.sum())
         check_memory(rows * ROW_BYTES, f"--offset-games {args.offset_games} ({rows:,} training rows)",
                      "give fewer --offset-games")
         datasets = [training_dataset(sol, agent, args.offset_games) for agent in agents]
-    check_writable(args.out / grid.map.name / f"res{grid.res}", "--out")
-    states = [state_path(args.out, grid.map.name, grid.res, ds.agent, cfg.fit) for ds in datasets]
+    check_writable(args.out / grid.map.name / f"res{grid.res}{rules.suffix()}", "--out")
+    states = [state_path(args.out, grid.map.name, grid.res, ds.agent, cfg.fit, rules.suffix()) for ds in datasets]
     check_states(states, args.resume, args.overwrite)
     summaries = []
     for ds, state in zip(datasets, states, strict=True):

@@ -112,6 +112,11 @@ class Rules:
             parts.append(f"R{self.sight_range}")
         return " ".join(parts)
 
+    def suffix(self) -> str:
+        """``""`` for the default game, else e.g. ``-m8-R3``: appended to run folders
+        (``res1-m8``) so a variant's data sets and networks never overwrite the default's."""
+        return "".join(f"-{'m' if k == 'moves' else 'R'}{v}" for k, v in self.variant().items())
+
     def with_(self, **changes) -> Rules:
         """A copy with fields changed."""
         return replace(self, **changes)
