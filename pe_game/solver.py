@@ -172,14 +172,35 @@ def literal_algorithm2(visible: np.ndarray, evader_next: np.ndarray, replies: np
     return np.array(E, dtype=np.int32)
 
 
+def literal_move_tables(grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """``(evader_next, pursuer_next)`` of ``grid`` by plain loops: each delta of its connectivity
+    from each free subcell is legal when the target is a free subcell and the segment between
+    the centres does not enter an obstacle's open interior (the exact ``interior`` test of
+    :mod:`pe_game.visibility`, move by move). The slow twin of :class:`~pe_game.grid.Grid`'s tables."""
+    from pe_game.visibility import prepare_polygons, segments_blocked
+
+    polygons = prepare_polygons(grid.map, 2 * grid.res)
+    pts = grid.scaled_centres
+
+    def table(deltas):
+        out = np.full((grid.n, len(deltas)), -1, dtype=np.int64)
+        for i, (y, x) in enumerate(grid.cells.tolist()):
+            for a, (dy, dx) in enumerate(deltas.tolist()):
+                j = int(grid.index_of_cells(np.array([y + dy, x + dx])))
+                if j >= 0 and not segments_blocked(pts[i : i + 1], pts[j : j + 1], polygons, "interior", eps=0)[0]:
+                    out[i, a] = j
+        return out
+
+    return table(grid.evader_deltas), table(grid.pursuer_deltas)
+
+
 def literal_solution(game_map: GameMap | str, res: int = 1, rules: Rules | None = None) -> Solution:
     """Every table of a rule set by plain loops, the slow twin of :func:`solve` (small maps only).
 
-    Moves: each delta of the rule set is tried from each free subcell; a move is legal when its
-    target is a free subcell and the segment between the centres does not enter an obstacle's
-    open interior (the exact ``interior`` test, pair by pair). Visibility: the exact segment test
-    of the rule pair by pair, and the squared distance against the range in Python integers.
-    ``E``: :func:`literal_algorithm2`.
+    Moves: :func:`literal_move_tables`. Visibility: the exact segment test of the rule pair by
+    pair, and the squared distance against the range in Python integers (``Fraction``). ``E``:
+    :func:`literal_algorithm2` on those tables (a cell without moves stays; without
+    ``pursuer_stay`` the pursuer must move unless it has no move).
     """
     from fractions import Fraction
 
@@ -189,28 +210,16 @@ def literal_solution(game_map: GameMap | str, res: int = 1, rules: Rules | None 
     grid = Grid(game_map, res, rules.moves)
     scale = 2 * grid.res
     polygons = prepare_polygons(grid.map, scale)
-    pts = [tuple(int(v) for v in c) for c in grid.scaled_centres]
-
-    def clear(a, b, rule):
-        return not segments_blocked(np.array([a]), np.array([b]), polygons, rule, eps=0)[0]
-
-    def table(deltas):
-        out = np.full((grid.n, len(deltas)), -1, dtype=np.int64)
-        for i, (y, x) in enumerate(grid.cells.tolist()):
-            for a, (dy, dx) in enumerate(deltas.tolist()):
-                j = grid.index_of_cells(np.array([y + dy, x + dx]))
-                if j >= 0 and clear(pts[i], pts[int(j)], "interior"):
-                    out[i, a] = int(j)
-        return out
-
-    evader_next, pursuer_next = table(grid.evader_deltas), table(grid.pursuer_deltas)
+    pts = grid.scaled_centres
+    evader_next, pursuer_next = literal_move_tables(grid)
     limit = None if rules.sight_range is None else Fraction(str(rules.sight_range)) * scale
     visible = np.zeros((grid.n, grid.n), dtype=bool)
     for e in range(grid.n):
         for p in range(grid.n):
-            d2 = (pts[e][0] - pts[p][0]) ** 2 + (pts[e][1] - pts[p][1]) ** 2
-            near = limit is None or d2 <= limit * limit
-            visible[e, p] = e == p or (near and clear(pts[p], pts[e], rules.rule))
+            dy, dx = int(pts[e][0] - pts[p][0]), int(pts[e][1] - pts[p][1])
+            near = limit is None or dy * dy + dx * dx <= limit * limit
+            clear = not segments_blocked(pts[p : p + 1], pts[e : e + 1], polygons, rules.rule, eps=0)[0]
+            visible[e, p] = e == p or (near and clear)
     stuck = (evader_next < 0).all(axis=1)
     evader_next[stuck, 0] = np.flatnonzero(stuck)
     replies = pursuer_next.copy()
