@@ -53,21 +53,25 @@ def _legal_tables(n_actions: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def random_legal(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Uniform random legal actions for a ``(N, A)`` bool mask, ``A <= 8`` (a row without a legal
+    """Uniform random legal actions for a ``(N, A)`` bool mask, ``A <= 9`` (a row without a legal
     action gets 0): the row's bit pattern indexes its list of legal actions."""
     n, a = mask.shape
     pick, count = _legal_tables(a)
-    bits = mask.astype(np.uint8, copy=False) @ (1 << np.arange(a, dtype=np.uint8))
+    if a <= 8:
+        bits = mask.astype(np.uint8, copy=False) @ (1 << np.arange(a, dtype=np.uint8))
+    else:
+        bits = mask.astype(np.uint16) @ (1 << np.arange(a, dtype=np.uint16))
     bits = bits.astype(np.int64)
     choice = (rng.random(n) * np.take(count, bits)).astype(np.int64)
     return np.take(pick.reshape(-1), bits * a + choice)
 
 
-def bench_parallel(seconds: float) -> dict:
-    """Time steps per second of the ParallelEnv with random legal actions."""
+def bench_parallel(seconds: float, game_map=MAP, rules=None) -> dict:
+    """Time steps per second of the ParallelEnv with random legal actions (``rules``: a
+    :class:`~pe_game.rules.Rules`, default the default game)."""
     from pe_game.envs.parallel import EVADER, PURSUER, TrackingEnv
 
-    env = TrackingEnv(map=MAP, horizon=HORIZON)
+    env = TrackingEnv(map=game_map, horizon=HORIZON, rules=rules)
     rng = np.random.default_rng(0)
     u = rng.random(1 << 16).tolist()
     obs, infos = env.reset(seed=0)
@@ -97,7 +101,7 @@ def bench_parallel(seconds: float) -> dict:
     }
 
 
-def bench_batched(seconds: float, batch: int = BATCH) -> dict:
+def bench_batched(seconds: float, batch: int = BATCH, game_map=MAP, rules=None) -> dict:
     """Game time steps per second of the batched torchrl env (``step_and_maybe_reset``)."""
     import torch
 
@@ -106,7 +110,7 @@ def bench_batched(seconds: float, batch: int = BATCH) -> dict:
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        env = BatchedTrackingEnv(MAP, num_envs=batch, horizon=HORIZON, seed=0)
+        env = BatchedTrackingEnv(game_map, num_envs=batch, horizon=HORIZON, seed=0, rules=rules)
         rng = np.random.default_rng(0)
         td = env.reset()
         idle = {

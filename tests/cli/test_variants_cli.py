@@ -72,3 +72,11 @@ def test_scenario_rules_bad_input_and_overrides():
         load_scenario(path, parse_overrides(["rules.range=-1"]))
     with pytest.raises(ScenarioError, match=r"key 'rules.rule' = 'interior' conflicts with rule = 'thesis'"):
         load_scenario(path, parse_overrides(["rules.rule=interior"]))
+
+
+def test_bench_rules_quick(capsys):
+    assert main(["bench", "rules", "--quick", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {r["variant"] for r in out["rows"]} == {"default", "moves8", "range3", "moves8+range3"}
+    assert all(r["batched_time_steps_per_s"] > 0 and r["parallel_time_steps_per_s"] > 0 for r in out["env_rows"])
+    assert out["solver_target"] == 2.0 and isinstance(out["solver_meets_target"], bool)
