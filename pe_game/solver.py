@@ -82,8 +82,9 @@ def escape_table(
     subcell grid (blocked subcells never done). A pursuer-to-move node ``(e', p)`` is lost for the
     pursuer when every reply ``p'`` has ``done[p', e']`` (a gather of whole rows); a visible state
     ``(e, p)`` gets ``E = k + 1`` when one evader move reaches a lost node (one shifted slice per
-    evader move, four or eight: a move into a blocked subcell or off the map never reaches a lost
-    node, and every move into a free subcell is legal, diagonals included, see :mod:`pe_game.grid`). Each level costs a
+    evader move, or with 8-connectivity one separable pass over the 3 x 3 neighbourhood: a move
+    into a blocked subcell or off the map never reaches a lost node, and every move into a free
+    subcell is legal, diagonals included, see :mod:`pe_game.grid`). Each level costs a
     dozen passes over ``n^2`` bytes; there are ``max finite E + 1`` levels.
 
     Args:
@@ -109,15 +110,20 @@ def escape_table(
     stuck[rows, cols] = (grid.evader_next < 0).all(axis=1)
     lost = np.empty((n, H, W), dtype=bool)
     reach = np.empty((n, H, W), dtype=bool)
+    square = grid.moves == 8 and min(H, W) >= 2
+    rows3 = np.empty((n, H, W), dtype=bool) if square else None
     bar = _progress(progress, total=int(visible.sum()), desc="solve E")
     k = 0
     while True:
         np.logical_and(done[rep[:, 0]], done[rep[:, 1]], out=lost)
         for col in range(2, rep.shape[1]):
             lost &= done[rep[:, col]]
-        reach.fill(False)
-        for dy, dx in grid.evader_deltas.tolist():  # reach[:, y, x] |= lost[:, y + dy, x + dx]
-            reach[:, _part(-dy, H), _part(-dx, W)] |= lost[:, _part(dy, H), _part(dx, W)]
+        if square:
+            _square_ring(lost, reach, rows3)
+        else:
+            reach.fill(False)
+            for dy, dx in grid.evader_deltas.tolist():  # reach[:, y, x] |= lost[:, y + dy, x + dx]
+                reach[:, _part(-dy, H), _part(-dx, W)] |= lost[:, _part(dy, H), _part(dx, W)]
         if stuck.any():
             reach[:, stuck] |= lost[:, stuck]
         reach &= undecided
@@ -132,6 +138,20 @@ def escape_table(
         bar.set_postfix(level=k, refresh=False)
     bar.close()
     return np.ascontiguousarray(E_grid[:, rows, cols].T)
+
+
+def _square_ring(lost: np.ndarray, out: np.ndarray, rows3: np.ndarray) -> None:
+    """``out[:, y, x]`` = OR of ``lost`` over the eight neighbours of ``(y, x)`` (the 3 x 3
+    square without its centre, off-map = False): the eight evader moves of 8-connectivity as a
+    separable pass, the horizontal pair ``h`` first, then ``h | (h | lost)`` one row up and down
+    (five array passes instead of eight shifted ones). Needs ``H, W >= 2``."""
+    h = out  # the horizontal neighbours, built in ``out``
+    np.logical_or(lost[:, :, :-2], lost[:, :, 2:], out=h[:, :, 1:-1])
+    h[:, :, 0] = lost[:, :, 1]
+    h[:, :, -1] = lost[:, :, -2]
+    np.logical_or(h, lost, out=rows3)  # the whole row triple x - 1 .. x + 1
+    out[:, 1:] |= rows3[:, :-1]
+    out[:, :-1] |= rows3[:, 1:]
 
 
 def _part(shift: int, size: int) -> slice:

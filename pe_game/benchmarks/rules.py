@@ -1,8 +1,9 @@
 """``pe-game bench rules``: each game variant against the default rules, on the same map, in one run.
 
 For each rule set of :data:`VARIANTS` (the default first) and each (map, resolution) of
-:data:`CASES`: the solver's time from scratch (visibility table + ``E``, no cache, best of
-:data:`REPEATS`) and its ratio to the default's (the target is at most :data:`SOLVER_TARGET`);
+:data:`CASES`: the solver's time from scratch (visibility table + ``E``, no cache, least of
+:data:`REPEATS` interleaved runs, wall and process CPU) and its ratio to the default's CPU time
+(the target is at most :data:`SOLVER_TARGET`);
 then, on :data:`ENV_MAP` at resolution 1, the ParallelEnv's and the batched env's time steps per
 second with random legal actions (:mod:`pe_game.benchmarks.env`), and their ratio to the default.
 Random play escapes sooner under a sight range, so the ParallelEnv resets more often (a reset
@@ -32,38 +33,41 @@ VARIANTS = {
 CASES = [("env1", 2), ("env2", 2), ("env3", 1), ("env3", 2), ("env4", 2)]
 QUICK_CASES = [("env1", 1)]
 ENV_MAP = "env3"
-REPEATS = 3
+REPEATS = 5
 SOLVER_TARGET = 2.0
 
 
-def solver_seconds(map_name: str, res: int, rules: Rules, repeats: int = REPEATS) -> dict:
-    """Best-of-``repeats`` seconds of the visibility table and of ``E`` from scratch."""
+def solver_seconds(map_name: str, res: int, rules: Rules) -> dict:
+    """Seconds (wall and process CPU) of the visibility table and of ``E``, from scratch."""
     grid = Grid(map_name, res, rules.moves)
     replies = pursuer_replies(grid, rules.pursuer_stay)
-    best_vis = best_solve = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        vt = visibility_table(grid, rules.rule, rules.sight_range)
-        t1 = time.perf_counter()
-        escape_table(vt.visible, grid, replies)
-        t2 = time.perf_counter()
-        best_vis, best_solve = min(best_vis, t1 - t0), min(best_solve, t2 - t1)
-    return {"visibility_s": best_vis, "solve_s": best_solve, "total_s": best_vis + best_solve}
+    w0, c0 = time.perf_counter(), time.process_time()
+    vt = visibility_table(grid, rules.rule, rules.sight_range)
+    w1, c1 = time.perf_counter(), time.process_time()
+    escape_table(vt.visible, grid, replies)
+    w2, c2 = time.perf_counter(), time.process_time()
+    return {"visibility_s": w1 - w0, "solve_s": w2 - w1, "total_s": w2 - w0,
+            "visibility_cpu_s": c1 - c0, "solve_cpu_s": c2 - c1, "total_cpu_s": c2 - c0}
 
 
 def solver_rows(cases, repeats: int = REPEATS) -> list[dict]:
-    """One row per (map, res, variant): seconds and the ratio of totals to the default's."""
+    """One row per (map, res, variant): the least seconds of ``repeats`` runs, the variants
+    interleaved (so a busy machine slows them alike), and the ratios to the default's process
+    CPU seconds (less sensitive to other work on the machine than wall time)."""
     rows = []
     for map_name, res in cases:
-        base = None
-        for name, rules in VARIANTS.items():
-            t = solver_seconds(map_name, res, rules, repeats)
-            base = base or t
+        best: dict[str, dict] = {}
+        for _ in range(repeats):
+            for name, rules in VARIANTS.items():
+                t = solver_seconds(map_name, res, rules)
+                best[name] = {k: min(v, best.get(name, t)[k]) for k, v in t.items()}
+        base = best["default"]
+        for name, t in best.items():
             rows.append({
                 "map": map_name, "res": res, "variant": name,
                 **{k: round(v, 4) for k, v in t.items()},
-                "total_vs_default": round(t["total_s"] / base["total_s"], 2),
-                "solve_vs_default": round(t["solve_s"] / base["solve_s"], 2),
+                "total_cpu_vs_default": round(t["total_cpu_s"] / base["total_cpu_s"], 2),
+                "solve_cpu_vs_default": round(t["solve_cpu_s"] / base["solve_cpu_s"], 2),
             })
     return rows
 
@@ -91,10 +95,10 @@ def run(args) -> dict:
     out: dict = {"benchmark": "rules"}
     if hasattr(os, "getloadavg"):
         out["load_average_1min_before"] = round(os.getloadavg()[0], 2)
-    solver_seconds("env1", 1, Rules(), 1)  # first-call imports and allocations out of the timings
+    solver_seconds("env1", 1, Rules())  # first-call imports and allocations out of the timings
     solver = solver_rows(QUICK_CASES, 1) if quick else solver_rows(CASES)
     envs = env_rows(0.05 if quick else 2.0, 64 if quick else 4096)
-    worst = max(r["total_vs_default"] for r in solver)
+    worst = max(r["total_cpu_vs_default"] for r in solver)
     out.update(
         solver_target=SOLVER_TARGET,
         solver_worst_ratio=worst,

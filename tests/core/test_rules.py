@@ -179,3 +179,26 @@ def test_offset_games_refuse_eight_moves_and_keep_the_range():
     assert games.solution(np.zeros(2), np.zeros(2)).sight_range == 3
     shifted = games.solution(np.array([0.1, 0.0]), np.zeros(2))
     assert shifted.sight_range == 3 and shifted.visible.sum() <= games.base.visible.sum() * 1.2
+
+
+def test_a_pursuer_without_moves_stays_under_eight_moves():
+    """A free subcell walled in on all eight sides: without the stay move its pursuer still stays
+    (the replies' one special case), in the fast erosion as in the literal reference."""
+    m = parse_map({"name": "cell", "height": 3, "width": 5, "obstacles": [
+        [[0, 0], [0, 3], [1, 3], [1, 0]], [[2, 0], [2, 3], [3, 3], [3, 0]],
+        [[1, 0], [1, 1], [2, 1], [2, 0]], [[1, 2], [1, 3], [2, 3], [2, 2]]]}, "cell.toml")
+    rules = Rules(moves=8, pursuer_stay=False)
+    lone = Grid(m, 1, 8).index_of_cells(np.array([1, 1]))
+    assert (Grid(m, 1, 8).pursuer_next[lone, 1:] < 0).all()
+    fast = solve(m, 1, rules=rules, cache=False)
+    assert np.array_equal(fast.E, literal_solution(m, 1, rules).E)
+    assert fast.E[lone, lone] == INF
+
+
+@pytest.mark.parametrize("height,width", [(1, 4), (3, 1), (2, 2)])
+def test_eight_moves_on_thin_maps(height, width):
+    """Maps one subcell thin take the shifted-slice path, others the separable pass: both equal
+    the literal reference."""
+    m = parse_map({"height": height, "width": width}, "thin.toml")
+    for rules in (Rules(moves=8), Rules(moves=8, pursuer_stay=False)):
+        assert np.array_equal(solve(m, 1, rules=rules, cache=False).E, literal_solution(m, 1, rules).E)
