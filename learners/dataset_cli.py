@@ -51,9 +51,8 @@ def run(args) -> int:
     )
     from learners.smp_cli import check_writable
     from pe_game.grid import Grid
-    from pe_game.solver import solve
-
     from pe_game.maps import load_map
+    from pe_game.solver import solve
 
     game_map = load_map(args.map)
     rules = rules_from_args(args, game_map)

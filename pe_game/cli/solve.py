@@ -30,9 +30,8 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from pe_game.cache import atomic_savez
     from pe_game.grid import Grid
-    from pe_game.solver import solve
-
     from pe_game.maps import load_map
+    from pe_game.solver import solve
 
     game_map = load_map(args.map)
     rules = rules_from_args(args, game_map)

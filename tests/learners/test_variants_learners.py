@@ -10,7 +10,14 @@ import pytest
 import torch
 
 from learners.datasets import DatasetError, build_datasets, game_meta, load_dataset, save_dataset
-from learners.nets import CheckpointError, ThesisMLP, encoding, game_fields, load_checkpoint, save_checkpoint
+from learners.nets import (
+    CheckpointError,
+    ThesisMLP,
+    encoding,
+    game_fields,
+    load_checkpoint,
+    save_checkpoint,
+)
 from pe_game.analysis.exploit import exploitability
 from pe_game.cli import main
 from pe_game.game import Game
