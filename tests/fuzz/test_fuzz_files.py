@@ -132,6 +132,10 @@ scenario_values = {
     "res": mostly(st.integers(1, 2), st.one_of(st.sampled_from([0, -1, 65, 10**9, True, 1.0]), junk)),
     "rule": mostly(st.sampled_from(["thesis", "interior"]), st.one_of(st.just("evil"), junk)),
     "pursuer_stay": mostly(st.booleans(), junk),
+    "rules": mostly(st.fixed_dictionaries({}, optional={"moves": st.sampled_from([4, 8]), "range": st.sampled_from([1, 2.5, 3]),
+                                                        "rule": st.sampled_from(["thesis", "interior"])}),
+                    st.one_of(st.fixed_dictionaries({"moves": st.sampled_from([6, 0, True, "8"])}),
+                              st.fixed_dictionaries({"range": bad_numbers}), st.fixed_dictionaries({"slip": junk}), junk)),
     "games": mostly(st.one_of(st.integers(1, 5), st.just("thesis")),
                     st.one_of(st.sampled_from([0, -1, 10**6 + 1, 10**12, True, "all"]), junk)),
     "horizon": mostly(st.integers(1, 100_000), st.one_of(st.sampled_from([0, -1, 100_001, 10**12, True]), junk)),
@@ -175,6 +179,7 @@ def test_a_drawn_scenario_is_valid_or_a_one_line_error(tmp_path_factory, data):
         _one_line(exc)
         return
     assert isinstance(scenario, Scenario)
+    assert (scenario.rules.rule, scenario.rules.pursuer_stay) == (scenario.rule, scenario.pursuer_stay)
     assert 1 <= scenario.res <= 64 and 1 <= scenario.horizon <= 100_000 and scenario.seed >= 0
     assert scenario.games == "thesis" or 1 <= scenario.games <= 1_000_000
     for key in ("sd", "distance"):
