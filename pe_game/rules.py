@@ -104,8 +104,9 @@ class Rules:
         return {"rule": self.rule, "pursuer_stay": bool(self.pursuer_stay), **self.variant()}
 
     def label(self) -> str:
-        """A short text for titles, e.g. ``thesis``, ``thesis m8 R3``, ``interior no-stay``."""
-        parts = [self.rule] + ([] if self.pursuer_stay else ["no-stay"])
+        """A short text for titles, e.g. ``thesis``, ``thesis m8 R3`` (the visibility rule and the
+        variant; the default game's title is the rule alone, as it always was)."""
+        parts = [self.rule]
         if self.moves != 4:
             parts.append(f"m{self.moves}")
         if self.sight_range is not None:

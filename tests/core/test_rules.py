@@ -24,6 +24,10 @@ from pe_game.spec import GameSpec
 from pe_game.visibility import ContinuousVisibility, visibility_table
 from tests.core.test_visibility import small_maps
 
+def _id(rules: Rules) -> str:
+    return rules.label() + ("" if rules.pursuer_stay else " no-stay")
+
+
 VARIANTS = [
     Rules(moves=8),
     Rules(sight_range=3),
@@ -62,7 +66,7 @@ def test_diagonal_tables_equal_the_exact_interior_test(name, res):
     assert np.array_equal(ev, grid.evader_next) and np.array_equal(pu, grid.pursuer_next)
 
 
-@pytest.mark.parametrize("rules", VARIANTS, ids=Rules.label)
+@pytest.mark.parametrize("rules", VARIANTS, ids=_id)
 @pytest.mark.parametrize("game_map", ["env1", "corner"])
 def test_fast_solve_equals_the_literal_reference(game_map, rules):
     m = _corner_map() if game_map == "corner" else game_map
@@ -80,7 +84,7 @@ def test_fast_solve_equals_the_literal_reference_on_random_maps(game_map, rules)
     assert np.array_equal(fast.visible, slow.visible) and np.array_equal(fast.E, slow.E)
 
 
-@pytest.mark.parametrize("rules", VARIANTS[:3], ids=Rules.label)
+@pytest.mark.parametrize("rules", VARIANTS[:3], ids=_id)
 def test_theorem1_dmp_vs_dmp_escapes_after_exactly_E(rules):
     sol = solve("env1", 2 if rules.moves == 8 else 1, rules=rules, cache=False)
     e, p = np.nonzero(sol.visible)
