@@ -24,6 +24,7 @@ from pe_game.spec import GameSpec
 from pe_game.visibility import ContinuousVisibility, visibility_table
 from tests.core.test_visibility import small_maps
 
+
 def _id(rules: Rules) -> str:
     return rules.label() + ("" if rules.pursuer_stay else " no-stay")
 
