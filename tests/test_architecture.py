@@ -14,7 +14,7 @@ PACKAGES = ("pe_game", "learners")
 LAYERS = {
     "core": ("atomic", "resources", "thesis", "maps", "grid", "visibility", "cache", "solver", "dmp",
             "offset_game", "states", "game", "spec", "limits", "policies", "mapgen",
-            "two_pursuers"),
+            "two_pursuers", "rules"),
     "render": ("render",),
     "envs": ("envs",),
     "analysis": ("analysis",),

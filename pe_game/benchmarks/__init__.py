@@ -10,4 +10,5 @@ BENCHMARKS = {
     "exploit": "pe_game.benchmarks.exploit:run",
     "env": "pe_game.benchmarks.env:run",
     "two-pursuers": "pe_game.benchmarks.two_pursuers:run",
+    "rules": "pe_game.benchmarks.rules:run",
 }
