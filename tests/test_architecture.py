@@ -12,7 +12,7 @@ PACKAGES = ("pe_game", "learners")
 
 #: ``pe_game`` layers, bottom up: a module of a layer imports only from the layers listed for it.
 LAYERS = {
-    "core": ("atomic", "resources", "thesis", "maps", "grid", "visibility", "cache", "solver", "dmp",
+    "core": ("atomic", "resources", "thesis", "maps", "grid", "visibility", "cache", "solver", "dmp", "slip",
              "offset_game", "states", "game", "spec", "limits", "policies"),
     "render": ("render",),
     "envs": ("envs",),

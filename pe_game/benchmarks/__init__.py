@@ -9,4 +9,5 @@ BENCHMARKS = {
     "evaluate": "pe_game.benchmarks.evaluate:run",
     "exploit": "pe_game.benchmarks.exploit:run",
     "env": "pe_game.benchmarks.env:run",
+    "slip": "pe_game.benchmarks.slip:run",
 }
