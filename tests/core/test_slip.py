@@ -135,6 +135,26 @@ def test_dmp_play_realises_the_value_in_expectation():
     assert np.array_equal(played, simulate(slip, e, p, np.random.default_rng(7)))  # same seed, same games
 
 
+def test_dmp_actions_are_greedy_on_the_values_with_one_step_less():
+    """With k steps left each player's action attains the best one-step look-ahead on ``V_{k-1}``
+    (computed here from the full tables, to float rounding)."""
+    slip = solve_slip(solve("env1", 1), 0.3, horizon=6)
+    game, q = slip.game, 0.3
+    e, p = np.nonzero(game.visible)
+    for k in (1, 3, 6):
+        V = slip.values(k - 1)
+        reps = game.replies[p]
+        G = np.where(reps[:, None, :] >= 0, V[np.maximum(game.moves[e], 0)[:, :, None], np.maximum(reps, 0)[:, None, :]], np.nan)
+        W = (1 - q) * np.nanmax(G, axis=2) + q * np.nanmean(G, axis=2)
+        W = np.where(game.moves[e] >= 0, W, np.inf)
+        a = evader_dmp(slip, e, p, k)
+        assert np.allclose(W[np.arange(len(e)), a], W.min(axis=1), rtol=0, atol=1e-12)
+        e2 = game.moves[e, a]
+        Y = np.where(reps >= 0, V[e2[:, None], np.maximum(reps, 0)], -np.inf)
+        b = pursuer_dmp(slip, e2, p, k)
+        assert np.allclose(Y[np.arange(len(e)), b], Y.max(axis=1), rtol=0, atol=1e-12)
+
+
 def _flat(game: SlipGame, horizon: int) -> SlipSolution:
     vectors = np.zeros((horizon + 1, game.sweep.size + 1))
     return SlipSolution(game, horizon, vectors, never_escape(game), 0.0, 0.0)
