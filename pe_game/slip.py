@@ -90,6 +90,19 @@ def check_slip_horizon(horizon) -> int:
     return int(horizon)
 
 
+def _legal_first(table: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(fill, count)``: each row's legal entries first (in column order), padded with its first
+    legal entry, and the number of legal entries per row."""
+    legal = table >= 0
+    count = legal.sum(axis=1)
+    if (count == 0).any():
+        raise SlipError(f"slip {what}: cell {int(np.argmin(count))} has no move (a table row of -1 only)")
+    order = np.argsort(~legal, axis=1, kind="stable")
+    ordered = np.take_along_axis(table, order, axis=1)
+    fill = np.where(np.arange(table.shape[1]) < count[:, None], ordered, ordered[:, :1])
+    return fill, count
+
+
 def _filled(table: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
     """``(fill, weight)``: ``-1`` entries replaced by the row's first legal entry, and ``1/k`` on
     the legal entries (0 elsewhere), ``k`` legal entries in the row."""
@@ -132,10 +145,6 @@ class SlipGame:
         return len(self.visible)
 
     @cached_property
-    def _moves(self) -> tuple[np.ndarray, np.ndarray]:
-        return _filled(self.moves, "evader moves")
-
-    @cached_property
     def _replies(self) -> tuple[np.ndarray, np.ndarray]:
         return _filled(self.replies, "pursuer replies")
 
@@ -145,7 +154,8 @@ class SlipGame:
         return Sweep.build(self)
 
     def bellman(self, V: np.ndarray, reward: float) -> np.ndarray:
-        """One backward sweep on a full ``(n, n)`` table (entries off the visible states count as 0): ``reward + (1 - q) min_a W[e_a, p] +
+        """One backward sweep on a full ``(n, n)`` table of values >= 0 (entries off the visible states
+        count as 0): ``reward + (1 - q) min_a W[e_a, p] +
         q mean_a W[e_a, p]`` on visible states (``W[e', p] = (1 - q) max_b V[e', p_b] +
         q mean_b V[e', p_b]``), 0 elsewhere."""
         sw = self.sweep
@@ -154,14 +164,17 @@ class SlipGame:
 
 @dataclass(frozen=True, eq=False)
 class Sweep:
-    """A Bellman sweep on compressed value vectors.
+    """A Bellman sweep on compressed value vectors (values are never negative).
 
-    A value vector holds the ``N`` visible states in row-major ``(e, p)`` order and one trailing
-    0 for every other state (the game is over there). ``middle`` are the pursuer-to-move states
-    ``(e_a, p)`` that some evader move from a visible state reaches; ``moved[a, i]`` is the
-    position in ``middle`` of visible state ``i``'s move ``a``, ``reply[b, j]`` the value-vector
-    index of middle state ``j``'s reply ``b``; the weights are ``q / k`` on legal entries, 0 on
-    the padding (a row's missing entries repeat its first legal one, which changes no min or max).
+    A value vector (length ``N + 2``) holds the ``N`` visible states in row-major ``(e, p)``
+    order, then 0 for every state not visible (the game is over there) and 0 for "no reply".
+    ``middle`` are the pursuer-to-move states
+    ``(e_a, p)`` that some evader move from a visible state reaches; ``reply[b, j]`` is the
+    value-vector index of middle state ``j``'s ``b``-th reply (padding: "no reply", whose 0
+    changes no maximum of values >= 0 and no sum); ``moved[a, i]`` is the position in ``middle``
+    of visible state ``i``'s ``a``-th legal move, legal moves first (padding: the first one
+    again, which changes no minimum; the sum subtracts it ``pad`` times). ``reply_scale`` and
+    ``move_scale`` are ``q / k``, ``k`` the number of legal entries.
     """
 
     q: float
@@ -169,18 +182,20 @@ class Sweep:
     index: np.ndarray  # (n, n) int64: value-vector index, N where not visible
     states: np.ndarray  # (N,) int64 flat e * n + p of the visible states
     moved: np.ndarray  # (A, N) int64
-    move_weight: np.ndarray  # (A, N) float64
+    move_pad: np.ndarray  # (N,) float64
+    move_scale: np.ndarray  # (N,) float64
     reply: np.ndarray  # (B, M) int64
-    reply_weight: np.ndarray  # (B, M) float64
+    reply_scale: np.ndarray  # (M,) float64
 
     @classmethod
     def build(cls, game: SlipGame) -> Sweep:
         n, q = game.n, game.q
-        mfill, mweight = game._moves
-        rfill, rweight = game._replies
+        mfill, mcount = _legal_first(game.moves, "evader moves")
+        rcount = _legal_first(game.replies, "pursuer replies")[1]
         states = np.flatnonzero(game.visible.ravel())
-        index = np.full(n * n, len(states), dtype=np.int64)
+        index = np.full(n * n + 1, len(states), dtype=np.int64)
         index[states] = np.arange(len(states))
+        index[n * n] = len(states) + 1  # "no reply"
         e, p = np.divmod(states, n)
         target = mfill[e] * n + p[:, None]  # (N, A) flat (e_a, p)
         mark = np.zeros(n * n, dtype=bool)
@@ -188,38 +203,47 @@ class Sweep:
         position = np.cumsum(mark) - 1
         middle = np.flatnonzero(mark)
         me, mp = np.divmod(middle, n)
-        reply = index[me[:, None] * n + rfill[mp]]  # (M, B)
-        return cls(q, n, index.reshape(n, n), states, np.ascontiguousarray(position[target].T),
-                   np.ascontiguousarray(q * mweight[e].T), np.ascontiguousarray(reply.T),
-                   np.ascontiguousarray(q * rweight[mp].T))
+        rep = game.replies[mp]
+        reply = index[np.where(rep >= 0, me[:, None] * n + rep, n * n)]  # (M, B)
+        return cls(q, n, index[: n * n].reshape(n, n), states, np.ascontiguousarray(position[target].T),
+                   (game.moves.shape[1] - mcount[e]).astype(np.float64), q / mcount[e],
+                   np.ascontiguousarray(reply.T), q / rcount[mp])
 
     @property
     def size(self) -> int:
         """``N``, the number of visible states."""
         return len(self.states)
 
+    @property
+    def length(self) -> int:
+        """``N + 2``, the length of a value vector."""
+        return len(self.states) + 2
+
     def step(self, V: np.ndarray, reward: float) -> np.ndarray:
-        """One backward sweep of a value vector (length ``N + 1``)."""
+        """One backward sweep of a value vector."""
         G = V[self.reply]  # (B, M): G[b, j] = V of middle state j's reply b
         W = G.max(axis=0)
         W *= 1.0 - self.q
-        W += np.einsum("bm,bm->m", G, self.reply_weight)
+        W += G.sum(axis=0) * self.reply_scale
         X = W[self.moved]  # (A, N): X[a, i] = W of visible state i's move a
-        out = np.empty(self.size + 1)
+        out = np.empty(self.length)
         body = out[: self.size]
         np.min(X, axis=0, out=body)
         body *= 1.0 - self.q
-        body += np.einsum("an,an->n", X, self.move_weight)
+        total = X.sum(axis=0)
+        total -= self.move_pad * X[0]
+        total *= self.move_scale
+        body += total
         body += reward
-        out[self.size] = 0.0
+        out[self.size :] = 0.0
         return out
 
     def compress(self, V: np.ndarray) -> np.ndarray:
         """A full ``(n, n)`` table as a value vector (entries off the visible states dropped)."""
-        return np.append(np.asarray(V, dtype=np.float64).ravel()[self.states], 0.0)
+        return np.append(np.asarray(V, dtype=np.float64).ravel()[self.states], [0.0, 0.0])
 
     def expand(self, V: np.ndarray) -> np.ndarray:
-        """A value vector (or a stack of them, ``(..., N + 1)``) as full ``(..., n, n)`` tables."""
+        """A value vector (or a stack of them, ``(..., N + 2)``) as full ``(..., n, n)`` tables."""
         return V[..., self.index]
 
 
@@ -241,12 +265,12 @@ def _check_size(game: SlipGame, vectors: int) -> None:
 
 
 def value_vectors(game: SlipGame, horizon: int = DEFAULT_HORIZON) -> np.ndarray:
-    """``(horizon + 1, N + 1)`` value vectors ``V_0 .. V_H`` (``V_k``: ``k`` steps left) of the
+    """``(horizon + 1, N + 2)`` value vectors ``V_0 .. V_H`` (``V_k``: ``k`` steps left) of the
     capped expected escape time; :meth:`Sweep.expand` turns them into full tables."""
     horizon = check_slip_horizon(horizon)
     _check_size(game, horizon + 1)
     sweep = game.sweep
-    out = np.zeros((horizon + 1, sweep.size + 1))
+    out = np.zeros((horizon + 1, sweep.length))
     for h in range(1, horizon + 1):
         out[h] = sweep.step(out[h - 1], 1.0)
     return out
@@ -258,7 +282,7 @@ def expected_escape(game: SlipGame, horizon: int = DEFAULT_HORIZON) -> np.ndarra
     horizon = check_slip_horizon(horizon)
     _check_size(game, 2)
     sweep = game.sweep
-    V = np.zeros(sweep.size + 1)
+    V = np.zeros(sweep.length)
     for _ in range(horizon):
         V = sweep.step(V, 1.0)
     return sweep.expand(V)
@@ -268,7 +292,7 @@ def safe_set(game: SlipGame) -> tuple[np.ndarray, int]:
     """The largest set of visible states closed under every joint move (bool ``(n, n)``), and the
     number of boolean sweeps that found it."""
     sweep = game.sweep
-    S = np.ones(sweep.size + 1, dtype=bool)
+    S = np.ones(sweep.length, dtype=bool)  # "no reply" stays True: it vetoes nothing
     S[sweep.size] = False
     sweeps = 0
     while True:
@@ -324,8 +348,8 @@ def never_escape(
     _check_size(game, 4)
     sweep = game.sweep
     safe, safe_sweeps = safe_set(game)
-    upper = np.ones(sweep.size + 1)
-    upper[sweep.size] = 0.0
+    upper = np.ones(sweep.length)
+    upper[sweep.size :] = 0.0
     lower = sweep.compress(safe)
     track_lower = bool(safe.any())  # otherwise the lower sequence stays 0
     result, count = None, 0
@@ -354,7 +378,7 @@ class SlipSolution:
 
     game: SlipGame
     horizon: int
-    vectors: np.ndarray  # (H + 1, N + 1) float64
+    vectors: np.ndarray  # (H + 1, N + 2) float64
     hold: NeverEscape
     value_seconds: float
     hold_seconds: float

@@ -25,26 +25,40 @@ QUICK = [("env1", 1)]
 LITERAL_HORIZON = 8
 
 
-def _best(repeats: int, fn):
-    best, out = float("inf"), None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+def _timed(fn):
+    """``((wall s, CPU s of this process), result)`` of one call."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return (time.perf_counter() - w0, time.process_time() - c0), out
 
 
-def measure(map_name: str, res: int, repeats: int = 3) -> dict:
-    """One row: deterministic ``E``, then the slip game's value and never-escape probability."""
+def _best(times: list[tuple[float, float]]) -> tuple[float, float]:
+    return min(t[0] for t in times), min(t[1] for t in times)
+
+
+def measure(map_name: str, res: int, repeats: int = 5) -> dict:
+    """One row: deterministic ``E``, then the slip game's value and never-escape probability, each
+    timed from the tables (the slip timings include building the sweep tables); the three are
+    timed in turn ``repeats`` times, so that they share the machine's load, and the best wall and
+    best CPU time of each kept."""
     grid = Grid(map_name, res)
     visible = visibility_table(grid, "thesis").visible
     replies = pursuer_replies(grid, True)
-    t_det, E = _best(repeats, lambda: escape_table(visible, grid, replies))
-    sol = Solution(grid, "thesis", True, visible, E, 0.0, t_det)
-    game = SlipGame.from_solution(sol, Q)
-    t_value, V = _best(repeats, lambda: expected_escape(game, HORIZON))
-    t_hold, hold = _best(repeats, lambda: never_escape(game))
-    t_plain, plain = _best(1, lambda: never_escape(game, certificate=False))
+    E = escape_table(visible, grid, replies)
+    sol = Solution(grid, "thesis", True, visible, E, 0.0, 0.0)
+
+    def fresh() -> SlipGame:  # a new game per timing, so each one builds its sweep tables
+        return SlipGame.from_solution(sol, Q)
+
+    det, value, hold_t = [], [], []
+    for _ in range(repeats):
+        det.append(_timed(lambda: escape_table(visible, grid, replies))[0])
+        dt, V = _timed(lambda: expected_escape(fresh(), HORIZON))
+        value.append(dt)
+        dt, hold = _timed(lambda: never_escape(fresh()))
+        hold_t.append(dt)
+    (t_det, c_det), (t_value, c_value), (t_hold, c_hold) = _best(det), _best(value), _best(hold_t)
+    (t_plain, _), plain = _timed(lambda: never_escape(fresh(), certificate=False))
     zero = SlipGame.from_solution(sol, 0.0)
     q0_equal = bool(
         np.array_equal(expected_escape(zero, HORIZON), np.minimum(E, HORIZON).astype(np.float64))
@@ -56,6 +70,7 @@ def measure(map_name: str, res: int, repeats: int = 3) -> dict:
         "map": map_name, "res": res, "free_cells": grid.n, "states": grid.n**2,
         "deterministic_s": round(t_det, 5), "slip_value_s": round(t_value, 5), "slip_hold_s": round(t_hold, 5),
         "slip_total_s": round(total, 5), "ratio": round(total / t_det, 1),
+        "ratio_cpu": round((c_value + c_hold) / c_det, 1),
         "within_target": total <= TARGET_RATIO * t_det,
         "mean_value": round(float(V[vis].mean()), 4), "mean_E_capped": round(float(np.minimum(E, HORIZON)[vis].mean()), 4),
         "never_escape_states": int((hold.prob >= 1).sum()), "infinite_E_states": int((E == INF).sum()),
@@ -69,8 +84,8 @@ def literal_row() -> dict:
     grid = Grid("env1", 1)
     visible = visibility_table(grid, "thesis").visible
     game = SlipGame(visible, evader_moves(grid), pursuer_replies(grid, True), grid.cells, Q)
-    t_fast, fast = _best(3, lambda: expected_escape(game, LITERAL_HORIZON))
-    t_lit, lit = _best(1, lambda: literal_values(visible, game.moves, game.replies, Q, LITERAL_HORIZON))
+    (t_fast, _), fast = _timed(lambda: expected_escape(game, LITERAL_HORIZON))
+    (t_lit, _), lit = _timed(lambda: literal_values(visible, game.moves, game.replies, Q, LITERAL_HORIZON))
     return {
         "map": "env1", "res": 1, "horizon": LITERAL_HORIZON, "fast_s": round(t_fast, 5),
         "literal_s": round(t_lit, 4), "max_abs_difference": float(np.abs(fast - lit).max()),
@@ -88,8 +103,9 @@ def run(args) -> dict:
         "slip": Q, "horizon": HORIZON, "target_ratio": TARGET_RATIO,
         "note": "deterministic_s: escape_table (E) alone; slip_value_s: the capped expected escape time"
         " (HORIZON backward sweeps); slip_hold_s: the never-escape probability (safe set, then value"
-        " iteration with the certified stop); ratio = slip_total_s / deterministic_s; best of 3 wall"
-        " times each, same run; plain_vi_*: value iteration to the tolerance without the certificate.",
+        " iteration with the certified stop); ratio = slip_total_s / deterministic_s"
+        " (ratio_cpu: the same with this process' CPU seconds, less sensitive to a shared machine);"
+        " best of 5 wall times each, measured in turn in the same run; plain_vi_*: value iteration to the tolerance without the certificate.",
         "rows": rows,
         "literal": literal_row(),
     }

@@ -156,7 +156,7 @@ def test_dmp_actions_are_greedy_on_the_values_with_one_step_less():
 
 
 def _flat(game: SlipGame, horizon: int) -> SlipSolution:
-    vectors = np.zeros((horizon + 1, game.sweep.size + 1))
+    vectors = np.zeros((horizon + 1, game.sweep.length))
     return SlipSolution(game, horizon, vectors, never_escape(game), 0.0, 0.0)
 
 
