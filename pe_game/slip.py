@@ -173,7 +173,7 @@ class Sweep:
     value-vector index of middle state ``j``'s ``b``-th reply (padding: "no reply", whose 0
     changes no maximum of values >= 0 and no sum); ``moved[a, i]`` is the position in ``middle``
     of visible state ``i``'s ``a``-th legal move, legal moves first (padding: the first one
-    again, which changes no minimum; the sum subtracts it ``pad`` times). ``reply_scale`` and
+    again, which changes no minimum; the sum counts it once, ``move_pad`` = the padding entries). ``reply_scale`` and
     ``move_scale`` are ``q / k``, ``k`` the number of legal entries.
     """
 
@@ -220,18 +220,27 @@ class Sweep:
         return len(self.states) + 2
 
     def step(self, V: np.ndarray, reward: float) -> np.ndarray:
-        """One backward sweep of a value vector."""
-        G = V[self.reply]  # (B, M): G[b, j] = V of middle state j's reply b
-        W = G.max(axis=0)
+        """One backward sweep of a value vector (one gather per reply and per move, each reduced
+        into running max / min and sum vectors, so that the working set stays small)."""
+        W = V[self.reply[0]]  # W[j]: the pursuer's best reply value at middle state j
+        total = W.copy()
+        for row in self.reply[1:]:
+            G = V[row]
+            np.maximum(W, G, out=W)
+            total += G
         W *= 1.0 - self.q
-        W += G.sum(axis=0) * self.reply_scale
-        X = W[self.moved]  # (A, N): X[a, i] = W of visible state i's move a
+        total *= self.reply_scale
+        W += total
         out = np.empty(self.length)
         body = out[: self.size]
-        np.min(X, axis=0, out=body)
+        X = W[self.moved[0]]
+        body[:] = X
+        total = X * (1.0 - self.move_pad)  # the padding repeats move 0: count it once
+        for row in self.moved[1:]:
+            X = W[row]
+            np.minimum(body, X, out=body)
+            total += X
         body *= 1.0 - self.q
-        total = X.sum(axis=0)
-        total -= self.move_pad * X[0]
         total *= self.move_scale
         body += total
         body += reward
