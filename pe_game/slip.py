@@ -478,6 +478,18 @@ def slipped_actions(legal: np.ndarray, chosen: np.ndarray, u: np.ndarray, q: flo
     return np.where((u[0] < q) & (count > 0), column, chosen).astype(np.int64)
 
 
+def slipped_probs(probs: np.ndarray, legal: np.ndarray, q: float, cell_axis: int) -> np.ndarray:
+    """The distribution of the actions carried out, for a policy table ``probs`` (``(A, ...)``,
+    action first): ``(1 - q) probs + q / k`` on each of the ``k`` legal actions of the mover's
+    cell. ``legal`` is ``(n, A)`` bool by cell; ``cell_axis`` is the axis of ``probs`` that holds
+    the mover's cell (1 for an evader table ``[a, e, p]``, 2 for a pursuer table ``[b, e', p]``)."""
+    q = check_slip(q)
+    uniform = (legal / legal.sum(axis=1, keepdims=True)).T  # (A, n)
+    shape = [1] * probs.ndim
+    shape[0], shape[cell_axis] = uniform.shape
+    return (1.0 - q) * probs + q * uniform.reshape(shape)
+
+
 def simulate(
     sol: SlipSolution,
     e0: np.ndarray,

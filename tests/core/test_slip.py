@@ -22,6 +22,7 @@ from pe_game.slip import (
     safe_set,
     simulate,
     slipped_actions,
+    slipped_probs,
     solve_slip,
 )
 from pe_game.solver import INF, solve
@@ -183,6 +184,16 @@ def test_slipped_actions():
     assert slipped_actions(legal, chosen, u, 0.1).tolist() == [2, 1, 2]  # 2nd of 3 legal; the only one; none
     assert slipped_actions(legal, chosen, u, 0.05).tolist() == [3, 1, 2]  # u >= q: the chosen action
     assert slipped_actions(legal, chosen, np.array([[0.0] * 3, [0.0, 0.0, 0.0]]), 0.5).tolist() == [0, 1, 2]
+
+
+def test_slipped_probs():
+    legal = np.array([[True, False, True], [True, True, True]])
+    probs = np.zeros((3, 2, 2))
+    probs[2] = 1.0  # always action 2
+    ev = slipped_probs(probs, legal, 0.3, cell_axis=1)  # the mover's cell on axis 1
+    assert np.allclose(ev[:, 0, :].T, [[0.15, 0.0, 0.85]] * 2) and np.allclose(ev[:, 1, :].T, [[0.1, 0.1, 0.8]] * 2)
+    pu = slipped_probs(probs, legal, 0.3, cell_axis=2)
+    assert np.allclose(pu[:, :, 0], ev[:, 0, :][:, [0]]) and np.allclose(pu.sum(axis=0), 1.0)
 
 
 @pytest.mark.parametrize("q", [1.0, -0.1, float("nan"), 2, "0.1", True, None])
