@@ -34,7 +34,12 @@ joint move keeps inside: sight is kept there whatever happens). The iteration st
 set each state reaches an escape with positive probability and the fixed point between the two
 boundary sets is unique: ``L`` is the value, exactly), or (c) ``max(U - L) <= tol``. At ``q = 0``
 (a) happens after ``max finite E + 1`` sweeps and the probability is 1 exactly where ``E`` is
-infinite, 0 elsewhere.
+infinite, 0 elsewhere. When every move can be undone (4- and 8-connected grids), a state outside
+the safe set never reaches it, so at ``q > 0`` the probability is 0 or 1 -- 1 exactly on the safe
+set -- and (b) stops after one sweep.
+
+**Cost.** A sweep is one gather per move and per reply over the ``N`` visible states (and the
+pursuer-to-move states they lead to): ``O(H N (A + B))`` for the capped value.
 
 **Players.** :func:`evader_dmp` and :func:`pursuer_dmp` act greedily on the values with ``k`` steps
 left (``V_{k-1}``), ties broken as :mod:`pe_game.dmp` breaks them in the finite case: the evader

@@ -1,11 +1,12 @@
 """Slip-game benchmark: the slip solver against the deterministic ``E`` solver on the same map, in
-one run (best wall time of a few repeats each; the visibility table, shared by both, is not
-timed), with the plain value iteration's sweeps beside the certified stop."""
+one run (best wall and best CPU time of 5 repeats taken in turn; the visibility table, shared by
+both, is not timed), with the plain value iteration's sweeps beside the certified stop."""
 
 from __future__ import annotations
 
 import platform
 import time
+from functools import partial
 
 import numpy as np
 
@@ -38,7 +39,8 @@ def _best(times: list[tuple[float, float]]) -> tuple[float, float]:
 
 def measure(map_name: str, res: int, repeats: int = 5) -> dict:
     """One row: deterministic ``E``, then the slip game's value and never-escape probability, each
-    timed from the tables (the slip timings include building the sweep tables); the three are
+    timed from the tables (the value's timing includes building the sweep tables, which the
+    never-escape computation then shares, as in :func:`~pe_game.slip.solve_slip`); the three are
     timed in turn ``repeats`` times, so that they share the machine's load, and the best wall and
     best CPU time of each kept."""
     grid = Grid(map_name, res)
@@ -47,15 +49,16 @@ def measure(map_name: str, res: int, repeats: int = 5) -> dict:
     E = escape_table(visible, grid, replies)
     sol = Solution(grid, "thesis", True, visible, E, 0.0, 0.0)
 
-    def fresh() -> SlipGame:  # a new game per timing, so each one builds its sweep tables
+    def fresh() -> SlipGame:  # a new game per timing: its first use builds the sweep tables
         return SlipGame.from_solution(sol, Q)
 
     det, value, hold_t = [], [], []
     for _ in range(repeats):
         det.append(_timed(lambda: escape_table(visible, grid, replies))[0])
-        dt, V = _timed(lambda: expected_escape(fresh(), HORIZON))
+        game = fresh()
+        dt, V = _timed(partial(expected_escape, game, HORIZON))
         value.append(dt)
-        dt, hold = _timed(lambda: never_escape(fresh()))
+        dt, hold = _timed(partial(never_escape, game))
         hold_t.append(dt)
     (t_det, c_det), (t_value, c_value), (t_hold, c_hold) = _best(det), _best(value), _best(hold_t)
     (t_plain, _), plain = _timed(lambda: never_escape(fresh(), certificate=False))
