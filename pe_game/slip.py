@@ -198,21 +198,23 @@ class Sweep:
         mfill, mcount = _legal_first(game.moves, "evader moves")
         rcount = _legal_first(game.replies, "pursuer replies")[1]
         states = np.flatnonzero(game.visible.ravel())
-        index = np.full(n * n + 1, len(states), dtype=np.int64)
-        index[states] = np.arange(len(states))
-        index[n * n] = len(states) + 1  # "no reply"
+        size = len(states)
+        cell_index = np.full(n * n, size, dtype=np.int64)
+        cell_index[states] = np.arange(size)
+        index = np.empty((n, n + 1), dtype=np.int64)  # column n: "no reply"
+        index[:, :n] = cell_index.reshape(n, n)
+        index[:, n] = size + 1
         e, p = np.divmod(states, n)
-        target = mfill[e] * n + p[:, None]  # (N, A) flat (e_a, p)
+        target = np.ascontiguousarray(mfill.T * n)[:, e] + p  # (A, N) flat (e_a, p)
         mark = np.zeros(n * n, dtype=bool)
         mark[target] = True
         position = np.cumsum(mark) - 1
         middle = np.flatnonzero(mark)
         me, mp = np.divmod(middle, n)
-        rep = game.replies[mp]
-        reply = index[np.where(rep >= 0, me[:, None] * n + rep, n * n)]  # (M, B)
-        return cls(q, n, index[: n * n].reshape(n, n), states, np.ascontiguousarray(position[target].T),
-                   (game.moves.shape[1] - mcount[e]).astype(np.float64), q / mcount[e],
-                   np.ascontiguousarray(reply.T), q / rcount[mp])
+        replies = np.ascontiguousarray(np.where(game.replies >= 0, game.replies, n).T)
+        reply = index.ravel()[replies[:, mp] + me * (n + 1)]  # (B, M)
+        return cls(q, n, cell_index.reshape(n, n), states, position[target],
+                   (game.moves.shape[1] - mcount[e]).astype(np.float64), q / mcount[e], reply, q / rcount[mp])
 
     @property
     def size(self) -> int:
