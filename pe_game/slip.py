@@ -173,13 +173,13 @@ class Sweep:
 
     A value vector (length ``N + 2``) holds the ``N`` visible states in row-major ``(e, p)``
     order, then 0 for every state not visible (the game is over there) and 0 for "no reply".
-    ``middle`` are the pursuer-to-move states
-    ``(e_a, p)`` that some evader move from a visible state reaches; ``reply[b, j]`` is the
-    value-vector index of middle state ``j``'s ``b``-th reply (padding: "no reply", whose 0
-    changes no maximum of values >= 0 and no sum); ``moved[a, i]`` is the position in ``middle``
-    of visible state ``i``'s ``a``-th legal move, legal moves first (padding: the first one
-    again, which changes no minimum; the sum counts it once, ``move_pad`` = the padding entries). ``reply_scale`` and
-    ``move_scale`` are ``q / k``, ``k`` the number of legal entries.
+    The *middle* states are the pursuer-to-move states ``(e_a, p)`` that an evader move from a
+    visible state reaches. ``reply[b, j]`` is the value-vector index of middle state ``j``'s
+    ``b``-th reply (padding: "no reply", whose 0 changes no maximum of values >= 0 and no sum).
+    ``moved[a, i]`` is the position among the middle states of visible state ``i``'s ``a``-th
+    legal move, legal moves first (padding: the first one again, which changes no minimum;
+    ``move_pad`` counts the padding entries, so that the sum counts the first move once).
+    ``reply_scale`` and ``move_scale`` are ``q / k``, ``k`` the number of legal entries.
     """
 
     q: float
