@@ -313,9 +313,14 @@ def safe_set(game: SlipGame) -> tuple[np.ndarray, int]:
     sweeps = 0
     while True:
         sweeps += 1
-        keep = S[sweep.reply].all(axis=0)  # every reply keeps the middle state's successor in S
+        keep = S[sweep.reply[0]]  # keep[j]: every reply from middle state j stays in S
+        for row in sweep.reply[1:]:
+            keep &= S[row]
         new = S.copy()
-        new[: sweep.size] = keep[sweep.moved].all(axis=0)
+        body = new[: sweep.size]
+        body[:] = keep[sweep.moved[0]]
+        for row in sweep.moved[1:]:
+            body &= keep[row]
         if np.array_equal(new, S):
             return sweep.expand(S), sweeps
         S = new
