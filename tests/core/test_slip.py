@@ -214,14 +214,13 @@ def test_bad_horizon_and_tolerance():
         never_escape(game, tol=0)
 
 
-def test_bench_registered_and_quick():
-    from types import SimpleNamespace
+def test_bench_slip_quick(capsys):
+    import json
 
-    from pe_game.benchmarks import BENCHMARKS
-    from pe_game.benchmarks.slip import run
+    from pe_game.cli import main
 
-    assert BENCHMARKS["slip"] == "pe_game.benchmarks.slip:run"
-    out = run(SimpleNamespace(quick=True))
+    assert main(["bench", "slip", "--quick", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
     (row,) = out["rows"]
     assert row["map"] == "env1" and row["q0_equal"] and row["hold_method"] == "certificate"
     assert out["literal"]["max_abs_difference"] < 1e-12
