@@ -14,7 +14,7 @@ connectivity: 4- or 8-connected tables alike.
 
 **Values.** Time is counted in time steps. :func:`expected_escape` gives ``V_H[e, p]``, the
 minimax value of ``E[min(T, H)]`` (``T`` the escape time, ``H`` the horizon), by ``H`` exact
-backward Bellman sweeps over all states (float64: exact up to rounding)::
+backward Bellman sweeps, each over all visible states at once (float64: exact up to rounding)::
 
     V_0 = 0,  W_h[e', p] = (1 - q) max_b V_h[e', p_b] + q mean_b V_h[e', p_b]
     V_{h+1}[e, p] = 0 if p does not see e, else 1 + (1 - q) min_a W_h[e_a, p] + q mean_a W_h[e_a, p]
