@@ -11,4 +11,5 @@ BENCHMARKS = {
     "env": "pe_game.benchmarks.env:run",
     "two-pursuers": "pe_game.benchmarks.two_pursuers:run",
     "rules": "pe_game.benchmarks.rules:run",
+    "slip": "pe_game.benchmarks.slip:run",
 }
