@@ -1,24 +1,30 @@
 """``pe-game sweep SWEEP.toml``: a grid of training runs on the pipeline, and its mean +- sd table.
 
-A sweep file names a trainer of :data:`TRAINERS` and the values of each grid axis::
+A sweep file names a trainer of :data:`learners.reproduce.trainers.TRAINERS` and the values of
+each grid axis::
 
-    trainer = "smp"                  # smp or rl
+    trainer = "smp"                  # smp, rl, distill or minimax
     maps = ["env1", "env2"]
-    res = [1]                        # smp only (default [1])
+    res = [1]                        # smp, distill, minimax (default [1])
     agents = ["evader", "pursuer"]   # smp only (default both)
     algos = ["rmp", "irmp"]          # rl only (default ["rmp"]; wins over a preset's algo)
-    presets = ["thesis"]             # presets of learners/presets/TRAINER.toml (default ["thesis"])
+    presets = ["thesis"]             # presets of learners/presets/TRAINER.toml (default: the
+                                     # defaults, "thesis" for smp and rl, "defaults" for the others)
     seeds = [0, 1, 2]                # default [0]
+    test_games = 32                  # distill, minimax: held-out offset games measured (default 32)
     [set]                            # settings of every run, as with --set (optional)
     epochs = 5
 
 Every (map, resolution, agent or algorithm, preset, seed) is one step of a
-:class:`learners.reproduce.pipeline.Pipeline` in ``OUT/steps/TRAINER/...`` -- cached by digest,
-resumable, run inline, in processes or on Ray like ``pe-game reproduce``. The report groups the
-runs by grid cell (every axis but the seed): ``report.md`` and ``report.json`` hold each metric's
-n, mean, sample standard deviation (0 for one run), min and max per cell; ``runs.csv`` one row
-per run. A trainer is a table entry (:class:`Trainer`): its step function, extra axes, presets
-file, configuration class and metrics, so other trainers join by adding an entry.
+:class:`learners.reproduce.pipeline.Pipeline` in ``OUT/steps/TRAINER/...``, made by the same
+builder and step functions as ``pe-game reproduce``'s training runs
+(:func:`learners.reproduce.trainers.training_step`) -- cached by digest, resumable, run inline, in
+processes or on Ray. The report groups the runs by grid cell (every axis but the seed):
+``report.md`` and ``report.json`` hold each metric's n, mean, sample standard deviation (0 for
+one run), min and max per cell; ``runs.csv`` one row per run. The two-sided trainers' metrics
+are the greedy pair's exact NashConv on the cell game and its mean over the held-out offset
+games, the pursuer's held share of the infinite-``E`` states (cell game, mean over the offset
+games), the share of offset games it holds >= 99 % in, and the training seconds.
 """
 
 from __future__ import annotations
@@ -28,102 +34,18 @@ import io
 import itertools
 import statistics
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from learners.executors import add_executor_arguments, executor_from_args, run_failures
+from learners.reproduce.trainers import TRAINERS, configure, training_step
 
-PRESETS = Path(__file__).resolve().parent / "presets"
-HERE = "learners.sweep"
+#: The keys of every sweep file (each trainer adds its axes and options).
+COMMON = ("trainer", "maps", "presets", "seeds", "set")
 
 
 class SweepError(ValueError):
     """A sweep file is unreadable or has an unknown key, a wrong value or an empty grid axis."""
-
-
-@dataclass(frozen=True)
-class Trainer:
-    """A trainer a sweep can run.
-
-    Attributes:
-        step: ``"module:function"`` called as ``function(out, map=..., preset=..., seed=...,
-            settings=..., **axes)`` returning ``{metric: number}``.
-        axes: the trainer's own grid axes -> (the step's keyword, the default values, the allowed
-            values or None for any).
-        presets: the presets file (``[NAME]`` tables of settings).
-        config: ``"module:Class"`` of the configuration the settings apply to.
-        metrics: the metrics of the report, in order.
-    """
-
-    step: str
-    axes: dict
-    presets: Path
-    config: str
-    metrics: tuple[str, ...]
-
-
-TRAINERS: dict[str, Trainer] = {
-    "smp": Trainer(f"{HERE}:sweep_smp", {"res": ("res", (1,), (1, 2, 3, 4)),
-                                               "agents": ("agent", ("evader", "pursuer"), ("evader", "pursuer"))},
-                   PRESETS / "smp.toml", "learners.smp:TrainConfig",
-                   ("val_acc", "train_acc", "epochs_run", "seconds")),
-    "rl": Trainer(f"{HERE}:sweep_rl", {"algos": ("algo", ("rmp",), ("rmp", "irmp", "mrmp"))}, PRESETS / "rl.toml",
-                  "learners.rl.config:RLConfig", ("mean_time_in_view", "best_test_reward", "train_seconds")),
-}
-COMMON = ("trainer", "maps", "presets", "seeds", "set")
-
-
-def _config(trainer: Trainer, preset: str, settings: dict, source: str, preset_settings: dict | None = None):
-    """The trainer's configuration: defaults, then the preset (``preset_settings``, else read from
-    the presets file), then ``settings``."""
-    import importlib
-
-    from learners.config import load_presets, with_settings
-
-    module, _, name = trainer.config.partition(":")
-    cls = getattr(importlib.import_module(module), name)
-    if preset_settings is None:
-        preset_settings = load_presets(trainer.presets)[preset]
-    cfg = with_settings(cls(), preset_settings, f"{source}: preset {preset}:")
-    return with_settings(cfg, settings, f"{source}: [set]")
-
-
-def sweep_smp(out: Path, map: str, res: int, agent: str, preset: str, seed: int, settings: dict,
-              preset_settings: dict | None = None) -> dict:
-    """One SMP network (:func:`learners.smp.train_smp`) written under ``out``; its metrics."""
-    import torch
-
-    from learners.datasets import training_dataset
-    from learners.smp import train_smp, write_outputs
-    from pe_game.solver import solve
-
-    torch.set_num_threads(1)
-    cfg = replace(_config(TRAINERS["smp"], preset, settings, "sweep", preset_settings), seed=seed).validated()
-    result = train_smp(training_dataset(solve(map, res), agent), cfg)
-    write_outputs(result, out)
-    s = result.summary
-    return {"val_acc": s.get("val_acc"), "train_acc": s["train_acc"], "epochs_run": s["epochs_run"],
-            "seconds": round(s["seconds"], 3)}
-
-
-def sweep_rl(out: Path, map: str, algo: str, preset: str, seed: int, settings: dict,
-             preset_settings: dict | None = None) -> dict:
-    """One pursuer-RL run (:func:`learners.rl.train.train`) in ``out/run``, then its mean time in
-    view from the continuous evaluation states (as ``pe-game rl-eval``); its metrics."""
-    import torch
-
-    from learners.rl.evaluate import evaluate, pursuer_from_checkpoint
-    from learners.rl.task import evaluation_states, load_task
-    from learners.rl.train import train
-
-    torch.set_num_threads(1)
-    cfg = replace(_config(TRAINERS["rl"], preset, settings, "sweep", preset_settings), algo=algo, seed=seed)
-    task = load_task(map)
-    result = train(task, cfg, out / "run", overwrite=True, progress=False)
-    pursuer = pursuer_from_checkpoint(task, out / "run" / "best.safetensors", "rl", algo.upper())
-    scores = evaluate(task, {"rl": pursuer}, evaluation_states(task, positions="continuous"))
-    return {"mean_time_in_view": float(scores["rl"].mean()), "best_test_reward": float(result.best_test),
-            "train_seconds": round(result.seconds, 3)}
 
 
 # -- the sweep file ------------------------------------------------------------------------------
@@ -131,12 +53,14 @@ def sweep_rl(out: Path, map: str, algo: str, preset: str, seed: int, settings: d
 
 @dataclass(frozen=True)
 class Sweep:
-    """A parsed sweep file: the trainer's name, each axis' values (file keys), the settings."""
+    """A parsed sweep file: the trainer's name, each axis' values (file keys), the settings and
+    the trainer's options (file keys -> value)."""
 
     path: Path
     trainer: str
     axes: dict
     settings: dict
+    options: dict = field(default_factory=dict)
 
     def cells(self) -> list[dict]:
         """Every grid point (file keys -> one value each), seeds last."""
@@ -155,11 +79,57 @@ def _values(path: Path, key: str, value, kind: type) -> tuple:
     return tuple(value)
 
 
-def load_sweep(path: str | Path) -> Sweep:
-    """Read and check a sweep file (every preset and setting is applied once, so a bad key fails
-    here, in one line naming the file and key)."""
-    from learners.config import load_presets
+def _axes(path: Path, data: dict, name: str) -> dict:
+    """Each grid axis' values: maps, the trainer's own axes, presets, seeds."""
+    trainer = TRAINERS[name]
+    if "maps" not in data:
+        raise SweepError(f"{path}: maps is missing (e.g. maps = [\"env1\"])")
+    axes = {"maps": _values(path, "maps", data["maps"], str)}
+    for key, (_, default, allowed) in trainer.axes.items():
+        axes[key] = _values(path, key, data.get(key, list(default)), type(default[0]))
+        bad = [v for v in axes[key] if v not in allowed]
+        if bad:
+            raise SweepError(f"{path}: {key}: {bad[0]!r} is not one of {', '.join(map(str, allowed))}")
+    axes["presets"] = _values(path, "presets", data.get("presets", [trainer.base]), str)
+    axes["seeds"] = _values(path, "seeds", data.get("seeds", [0]), int)
+    presets = trainer.preset_table()
+    for preset in axes["presets"]:
+        if preset not in presets:
+            raise SweepError(f"{path}: presets: {preset!r} is not in {trainer.presets.name} "
+                             f"(presets: {', '.join(sorted(presets))})")
+    return axes
 
+
+def _options(path: Path, data: dict, name: str) -> dict:
+    options = {}
+    for key, (_, default, least) in TRAINERS[name].options.items():
+        value = data.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise SweepError(f"{path}: {key} = {value!r}: expected an integer >= {least}")
+        options[key] = value
+    return options
+
+
+def _check_maps(path: Path, name: str, maps: tuple[str, ...]) -> None:
+    """Every map loads (an RL map is a task file: ``scenarios/rl``)."""
+    for m in maps:
+        try:
+            if name == "rl":
+                from learners.rl.task import load_task
+
+                load_task(m)
+            else:
+                from pe_game.maps import load_map
+
+                load_map(m)
+        except ValueError as exc:
+            raise SweepError(f"{path}: maps: {exc}") from None
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and check a sweep file: its keys, axes, options and maps, and every run's
+    configuration (built and checked as its step will, so a bad key or value fails here, in one
+    line naming the file and key, before anything runs)."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -169,30 +139,37 @@ def load_sweep(path: str | Path) -> Sweep:
     if name not in TRAINERS:
         raise SweepError(f"{path}: trainer = {name!r}: expected one of {', '.join(TRAINERS)}")
     trainer = TRAINERS[name]
-    known = COMMON + tuple(trainer.axes)
+    known = COMMON + tuple(trainer.axes) + tuple(trainer.options)
     for key in data:
         if key not in known:
             raise SweepError(f"{path}: unknown key {key!r} for trainer {name!r} (known: {', '.join(known)})")
-    if "maps" not in data:
-        raise SweepError(f"{path}: maps is missing (e.g. maps = [\"env1\"])")
-    axes = {"maps": _values(path, "maps", data["maps"], str)}
-    for key, (_, default, allowed) in trainer.axes.items():
-        axes[key] = _values(path, key, data.get(key, list(default)), type(default[0]))
-        bad = [v for v in axes[key] if allowed is not None and v not in allowed]
-        if bad:
-            raise SweepError(f"{path}: {key}: {bad[0]!r} is not one of {', '.join(map(str, allowed))}")
-    axes["presets"] = _values(path, "presets", data.get("presets", ["thesis"]), str)
-    axes["seeds"] = _values(path, "seeds", data.get("seeds", [0]), int)
+    axes = _axes(path, data, name)
     settings = data.get("set", {})
     if not isinstance(settings, dict):
         raise SweepError(f"{path}: set = {settings!r}: expected a table ([set])")
-    presets = load_presets(trainer.presets)
-    for preset in axes["presets"]:
-        if preset not in presets:
-            raise SweepError(f"{path}: presets: {preset!r} is not in {trainer.presets.name} "
-                             f"(presets: {', '.join(sorted(presets))})")
-        _config(trainer, preset, settings, str(path))
-    return Sweep(path, name, axes, settings)
+    sweep = Sweep(path, name, axes, settings, _options(path, data, name))
+    _check_maps(path, name, axes["maps"])
+    _check_configs(sweep)
+    return sweep
+
+
+def _check_configs(sweep: Sweep) -> None:
+    """Build each distinct run configuration (the grid values that are configuration fields
+    applied last) and check it; a bad setting is one line naming the file."""
+    trainer = TRAINERS[sweep.trainer]
+    names = {f.name for f in fields(trainer.config_class())}
+    seen = set()
+    for step in sweep_steps(sweep):
+        kw = step.kwargs
+        given = tuple(sorted((k, v) for k, v in kw.items() if k in names))
+        if (kw["preset"], given) in seen:
+            continue
+        seen.add((kw["preset"], given))
+        cfg = configure(sweep.trainer, kw["preset"], sweep.settings, kw["preset_settings"], str(sweep.path))
+        try:
+            trainer.check(replace(cfg, **dict(given)))
+        except ValueError as exc:
+            raise SweepError(f"{sweep.path}: run {step.name}: {exc}") from None
 
 
 # -- steps and report ----------------------------------------------------------------------------
@@ -208,20 +185,19 @@ def _label(sweep: Sweep, cell: dict) -> tuple[str, ...]:
 
 
 def sweep_steps(sweep: Sweep) -> list:
-    """One pipeline step per grid point, named ``TRAINER/MAP/.../PRESET/sSEED``; the preset's
-    settings are in its keyword arguments, so editing a preset redoes the runs that use it."""
-    from learners.config import load_presets
-    from learners.reproduce.pipeline import Step
-
+    """One pipeline step per grid point (:func:`learners.reproduce.trainers.training_step`), named
+    ``TRAINER/MAP/.../PRESET/sSEED``; the preset's settings are in its keyword arguments, so
+    editing a preset redoes the runs that use it."""
     trainer = TRAINERS[sweep.trainer]
-    presets = load_presets(trainer.presets)
+    presets = trainer.preset_table()
     steps = []
     for cell in sweep.cells():
         kwargs = {"map": cell["maps"], "preset": cell["presets"], "seed": cell["seeds"], "settings": sweep.settings,
                   "preset_settings": presets[cell["presets"]]}
         kwargs |= {trainer.axes[key][0]: cell[key] for key in trainer.axes}
+        kwargs |= {trainer.options[key][0]: value for key, value in sweep.options.items()}
         name = "/".join((sweep.trainer, *_label(sweep, cell), f"s{cell['seeds']}"))
-        steps.append(Step(name, trainer.step, kwargs))
+        steps.append(training_step(sweep.trainer, name, kwargs))
     return steps
 
 
@@ -232,11 +208,14 @@ def _stats(values: list[float]) -> dict:
 
 
 def build_report(sweep: Sweep, results: dict) -> dict:
-    """``{"trainer", "grid", "settings", "cells": [...], "runs": [...]}`` from the step results."""
-    metrics = TRAINERS[sweep.trainer].metrics
+    """``{"trainer", "file", "grid", "settings", "options", "cells": [...], "runs": [...]}`` from the
+    step results (each run's metrics: :attr:`learners.reproduce.trainers.Trainer.measure`)."""
+    trainer = TRAINERS[sweep.trainer]
+    metrics = trainer.metrics
     runs, cells = [], {}
     for step, cell in zip(sweep_steps(sweep), sweep.cells(), strict=True):
-        row = {k: v for k, v in cell.items()} | {m: results[step.name].get(m) for m in metrics}
+        measured = trainer.measure(results[step.name])
+        row = {k: v for k, v in cell.items()} | {m: measured.get(m) for m in metrics}
         runs.append(row)
         cells.setdefault(_label(sweep, cell), []).append(row)
     table = []
@@ -247,7 +226,7 @@ def build_report(sweep: Sweep, results: dict) -> dict:
                             if all(isinstance(r[m], int | float) for r in rows)}
         table.append(entry)
     return {"trainer": sweep.trainer, "file": str(sweep.path), "grid": {k: list(v) for k, v in sweep.axes.items()},
-            "settings": sweep.settings, "cells": table, "runs": runs}
+            "settings": sweep.settings, "options": sweep.options, "cells": table, "runs": runs}
 
 
 def _number(x: float) -> str:
@@ -260,6 +239,7 @@ def render_markdown(report: dict) -> str:
     axes = [k for k in report["grid"] if k != "seeds"]
     lines = [f"# Sweep: {report['trainer']} ({report['file']})", "",
              f"{len(report['runs'])} runs; settings: {report['settings'] or 'none'}; "
+             + "".join(f"{k} = {v}; " for k, v in report.get("options", {}).items()) +
              "each metric is mean +- sample sd [min, max] over the seeds.", "",
              "| " + " | ".join(axes + ["seeds"] + list(metrics)) + " |",
              "|" + "---|" * (len(axes) + 1 + len(metrics))]
@@ -275,9 +255,9 @@ def render_markdown(report: dict) -> str:
 
 def render_csv(report: dict) -> str:
     """One row per run: the grid values and the metrics."""
-    fields = list(report["grid"]) + list(TRAINERS[report["trainer"]].metrics)
+    columns = list(report["grid"]) + list(TRAINERS[report["trainer"]].metrics)
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
+    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
     writer.writeheader()
     writer.writerows(report["runs"])
     return buf.getvalue()

@@ -26,6 +26,7 @@ from learners.reproduce.budget import RL_ALGOS, Budget
 from learners.reproduce.pipeline import Pipeline, Step
 from learners.reproduce.publish import PUBLISH_ROOT, publish_message, publish_smps
 from learners.reproduce.report import build_report, write_report_folder
+from learners.reproduce.trainers import training_step
 
 STEPS = "learners.reproduce.steps"
 
@@ -59,21 +60,19 @@ def plan(budget: Budget, maps: list[str] | None) -> list[Step]:
             kwargs = _smp_kwargs(budget, m, r, agent, **extra)
             if budget.smp_thesis_optimizer:
                 kwargs["optimizer"] = _thesis_optimizer(m, r, agent)
-            steps.append(Step(f"smp/{m}/res{r}/{agent}", f"{STEPS}:step_smp", kwargs, deps=(f"solve/{m}/res{r}",)))
+            steps.append(training_step("smp", f"smp/{m}/res{r}/{agent}", kwargs, (f"solve/{m}/res{r}",)))
     for m, r in pairs:
         if (m, r) not in budget.smp_deploy_pairs:
             continue
         for agent in ("evader", "pursuer"):
             kwargs = _smp_kwargs(budget, m, r, agent, fit="all", lr_schedule="cosine")
-            steps.append(Step(f"smp-all/{m}/res{r}/{agent}", f"{STEPS}:step_smp", kwargs,
-                              deps=(f"solve/{m}/res{r}",)))
+            steps.append(training_step("smp", f"smp-all/{m}/res{r}/{agent}", kwargs, (f"solve/{m}/res{r}",)))
         if (m, r) in budget.smp_offset_pursuers:
             games, epochs, optimizer = budget.smp_offset_pursuers[(m, r)]
             kwargs = {"map": m, "res": r, "agent": "pursuer", "epochs": epochs, "patience": None,
                       "batch": budget.smp_batch, "lr_schedule": "cosine", "offset_games": games,
                       "optimizer": optimizer}
-            steps.append(Step(f"smp-offsets/{m}/res{r}/pursuer", f"{STEPS}:step_smp", kwargs,
-                              deps=(f"solve/{m}/res{r}",)))
+            steps.append(training_step("smp", f"smp-offsets/{m}/res{r}/pursuer", kwargs, (f"solve/{m}/res{r}",)))
     return steps
 
 
@@ -119,12 +118,12 @@ def _policy_steps(results: dict, budget: Budget, m: str) -> list[Step]:
                 kw = {"map": m, "algo": algo, "episodes": budget.rl_episodes.get(m), "smp_checkpoint": pu}
                 if seed:  # seed 0 is the step function's default
                     kw["seed"] = seed
-                steps.append(Step(f"rl/{m}/{algo}" + (f"/s{seed}" if seed else ""), f"{STEPS}:step_rl", kw,
-                                  (f"smp/{m}/res1/pursuer",)))
+                steps.append(training_step("rl", f"rl/{m}/{algo}" + (f"/s{seed}" if seed else ""), kw,
+                                           (f"smp/{m}/res1/pursuer",)))
         if budget.rl_best_variant:
-            steps.append(Step(f"rl/{m}/best", f"{STEPS}:step_rl",
-                              {"map": m, "algo": "rmp", "episodes": None, "smp_checkpoint": pu, "preset": "best"},
-                              (f"smp/{m}/res1/pursuer",)))
+            steps.append(training_step("rl", f"rl/{m}/best", {"map": m, "algo": "rmp", "episodes": None,
+                                                              "smp_checkpoint": pu, "preset": "best"},
+                                       (f"smp/{m}/res1/pursuer",)))
     return steps
 
 
@@ -140,13 +139,13 @@ def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step
         kwargs = {"map": m, "res": r, **smp, "preset": budget.distill_preset, "test_games": budget.two_sided_games}
         if budget.distill_settings:
             kwargs["settings"] = dict(budget.distill_settings)
-        steps.append(Step(f"distill/{m}/res{r}", f"{STEPS}:step_distill", kwargs, deps))
+        steps.append(training_step("distill", f"distill/{m}/res{r}", kwargs, deps))
     for map_name, res, preset in budget.minimax_runs:
         if (map_name, res) == (m, r):
             kwargs = {"map": m, "res": r, **smp, "preset": preset, "test_games": budget.two_sided_games}
             if budget.minimax_settings:
                 kwargs["settings"] = dict(budget.minimax_settings)
-            steps.append(Step(f"minimax/{m}/res{r}", f"{STEPS}:step_minimax", kwargs, deps))
+            steps.append(training_step("minimax", f"minimax/{m}/res{r}", kwargs, deps))
     return steps
 
 

@@ -1,6 +1,8 @@
-"""The steps of ``pe-game reproduce``: one function per kind of step.
+"""The steps of ``pe-game reproduce`` and ``pe-game sweep``: one function per kind of step.
 
-Each is called as ``step(out_dir, **kwargs)`` and returns a JSON-able summary; they live at module
+The training steps (``step_smp``, ``step_rl``, ``step_distill``, ``step_minimax``) are the
+entries of :data:`learners.reproduce.trainers.TRAINERS`, planned by both commands through
+:func:`learners.reproduce.trainers.training_step`. Each is called as ``step(out_dir, **kwargs)`` and returns a JSON-able summary; they live at module
 level because :class:`learners.reproduce.pipeline.Pipeline` may run them in worker processes. Each
 imports what it needs (torch, the trainers) inside, so that planning a run stays light.
 """
@@ -8,6 +10,7 @@ imports what it needs (torch, the trainers) inside, so that planning a run stays
 from __future__ import annotations
 
 import math
+from dataclasses import fields, replace
 from pathlib import Path
 
 from learners.reproduce.budget import SCENARIO_KINDS
@@ -22,28 +25,34 @@ def step_solve(out: Path, map: str, res: int) -> dict:
     return sol.summary()
 
 
-def step_smp(out: Path, map: str, res: int, agent: str, epochs: int, patience: int | str | None, batch: int,
-             seed: int = 0, max_steps: int | None = None, optimizer: str = "adam", fit: str = "train",
-             lr_schedule: str = "constant", offset_games: int = 0) -> dict:
-    """One SMP network; ``max_steps`` caps the epochs so that at most that many gradient steps run
-    (deterministic, unlike a wall-clock budget). ``fit="all"`` is the deployment variant (every
-    state, until every DMP decision is reproduced); ``lr_schedule="cosine"`` anneals the learning
-    rate; ``offset_games`` adds that many exactly
-    labelled shifted-lattice sets (:func:`learners.datasets.build_offset_dataset`)."""
+def step_smp(out: Path, map: str, res: int, agent: str, seed: int | None = None, batch: int | None = None,
+             max_steps: int | None = None, offset_games: int = 0, preset: str | None = None,
+             settings: dict | None = None, preset_settings: dict | None = None, **config) -> dict:
+    """One SMP network (``pe-game train smp``): :class:`learners.smp.TrainConfig` from ``preset`` and
+    ``settings`` (:func:`learners.reproduce.trainers.configure`), then ``config`` (its fields, e.g.
+    ``epochs``, ``patience``, ``optimizer``, ``fit``, ``lr_schedule``), ``batch`` (``batch_size``) and
+    ``seed``. ``max_steps`` caps the epochs so that at most that many gradient steps run
+    (deterministic, unlike a wall-clock budget); ``offset_games`` adds that many exactly labelled
+    shifted-lattice sets (:func:`learners.datasets.build_offset_dataset`)."""
     import torch
 
     from learners.datasets import training_dataset
-    from learners.smp import TrainConfig, train_smp, write_outputs
+    from learners.reproduce.trainers import configure
+    from learners.smp import TrainError, train_smp, write_outputs
     from pe_game.solver import solve
 
     torch.set_num_threads(1)
+    cfg = configure("smp", preset, settings, preset_settings)
+    known = {f.name for f in fields(cfg)}
+    if set(config) - known:
+        raise TrainError(f"step_smp: no setting {sorted(set(config) - known)[0]!r} (known: {', '.join(sorted(known))})")
+    given = {"batch_size": batch, "seed": seed}
+    cfg = replace(cfg, **config, **{k: v for k, v in given.items() if v is not None}).validated()
     sol = solve(map, res)
     ds = training_dataset(sol, agent, offset_games)
     if max_steps is not None:
-        n_train = len(ds.labels) - (0 if fit == "all" else math.ceil(0.2 * len(ds.labels)))
-        epochs = max(1, min(epochs, max_steps // math.ceil(n_train / batch)))
-    cfg = TrainConfig(epochs=epochs, patience=patience, batch_size=batch, seed=seed, optimizer=optimizer,
-                      fit=fit, lr_schedule=lr_schedule)
+        n_train = len(ds.labels) - (0 if cfg.fit == "all" else math.ceil(cfg.val_fraction * len(ds.labels)))
+        cfg = replace(cfg, epochs=max(1, min(cfg.epochs, max_steps // math.ceil(n_train / cfg.batch_size))))
     result = train_smp(ds, cfg)
     paths = write_outputs(result, out)
     summary = {k: v for k, v in result.summary.items() if k != "thesis"}
@@ -114,15 +123,20 @@ def step_exploit(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_
     return {"map": map, "res": res, "pairs": {k: v["metrics"] for k, v in rows.items()}}
 
 
-def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint: str, seed: int = 0,
-            preset: str = "thesis") -> dict:
-    """One pursuer-RL algorithm on the thesis task (generalized states), then the thesis'
-    complementary evaluation of SMP / this policy / DMP / the exact ceiling. ``preset="best"``
-    trains our best variant (the ``best`` preset of ``learners/presets/rl.toml``) instead."""
+def step_rl(out: Path, map: str, algo: str, episodes: int | None = None, smp_checkpoint: str | None = None,
+            seed: int | None = None, preset: str = "thesis", settings: dict | None = None,
+            preset_settings: dict | None = None) -> dict:
+    """One pursuer-RL run (``pe-game train rl``) on the map's task: :class:`learners.rl.config.RLConfig`
+    from ``preset`` of ``learners/presets/rl.toml`` (``thesis``: the defaults, the thesis' algorithm
+    on generalized states; ``best``: our best variant) and ``settings``, then ``algo``, ``seed``,
+    ``episodes`` (None: the preset's, else the task file's) and ``smp_checkpoint`` (the SMP pursuer
+    irmp / mrmp start from; None: ``runs/smp/MAP/res1/pursuer.safetensors``). Then the thesis'
+    complementary evaluation from the continuous states of this policy, the DMP, the exact
+    ceiling and, given ``smp_checkpoint``, the SMP pursuer. The policy's name is the algorithm in
+    capitals under the thesis preset, else the preset's name."""
     import torch
 
-    from learners.rl.cli import preset_config
-    from learners.rl.config import HyperOverrides, RLConfig
+    from learners.reproduce.trainers import TRAINERS, configure
     from learners.rl.evaluate import evaluate, pursuer_from_checkpoint
     from learners.rl.task import evaluation_states, load_task
     from learners.rl.train import train
@@ -130,22 +144,21 @@ def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint
 
     torch.set_num_threads(1)
     task = load_task(map)
-    if preset == "best":
-        cfg, name = preset_config("best", seed=seed), "best"
-    else:
-        cfg = RLConfig(algo=algo, states="generalized", seed=seed, smp=smp_checkpoint,
-                       hyper=HyperOverrides(episodes=episodes))
-        name = algo.upper()
+    cfg = configure("rl", preset, settings, preset_settings)
+    hyper = cfg.hyper if episodes is None else replace(cfg.hyper, episodes=episodes)
+    cfg = replace(cfg, algo=algo, hyper=hyper, seed=cfg.seed if seed is None else seed,
+                  smp=smp_checkpoint or cfg.smp)
+    name = algo.upper() if preset == TRAINERS["rl"].base else preset
     result = train(task, cfg, out / "run", overwrite=True, progress=False)
     hyper = result.config.hyper
     best = out / "run" / "best.safetensors"
-    pursuers = {"SMP": pursuer_from_checkpoint(task, smp_checkpoint, "smp"),
-                name: pursuer_from_checkpoint(task, best, "rl", name)}
+    pursuers = {"SMP": pursuer_from_checkpoint(task, smp_checkpoint, "smp")} if smp_checkpoint else {}
+    pursuers[name] = pursuer_from_checkpoint(task, best, "rl", name)
     states = evaluation_states(task, positions="continuous")
     scores = evaluate(task, pursuers, states)
     means = {k: float(v.mean()) for k, v in scores.items()}
     numbers = thesis.rl(map)
-    return {"map": map, "algo": algo, "name": name, "seed": seed, "label": cfg.label, "episodes": hyper.episodes,
+    return {"map": map, "algo": algo, "name": name, "seed": cfg.seed, "label": cfg.label, "episodes": hyper.episodes,
             "batch_size": hyper.batch_size, "train_seconds": round(result.seconds, 1),
             "best_test_reward": result.best_test, "evaluation_states": len(states), "cap": task.cap,
             "means": means, "thesis_means": dict(numbers.get("mean_escape", {})),
@@ -153,11 +166,12 @@ def step_rl(out: Path, map: str, algo: str, episodes: int | None, smp_checkpoint
             "curve_png": str((out / "run" / "curve.png").resolve())}
 
 
-def _two_sided_figures(out: Path, map: str, res: int, nets: dict, label: str, evader_checkpoint: str,
-                       pursuer_checkpoint: str, sol, horizon: int, test_games: int) -> tuple[dict, str]:
-    """The trained pair's two-sided figures beside the SMP pair's on the same games (centre and
-    ``test_games`` held-out offset games, :func:`learners.distill.pair_figures`), and
-    ``held_region.png``: the held region before (SMP pursuer) and after (the trained pursuer)."""
+def _two_sided_figures(out: Path, map: str, res: int, nets: dict, label: str, evader_checkpoint: str | None,
+                       pursuer_checkpoint: str | None, sol, horizon: int, test_games: int) -> tuple[dict, str]:
+    """The trained pair's two-sided figures on the cell game and ``test_games`` held-out offset
+    games (:func:`learners.distill.pair_figures`), beside the SMP pair's on the same games when
+    both checkpoints are given; ``held_region.png``: the held region of the SMP pursuer (if any)
+    and of the trained one."""
     from learners.distill import pair_figures
     from learners.nets import NetPolicy
     from pe_game.analysis.exploit import exploitability
@@ -166,64 +180,66 @@ def _two_sided_figures(out: Path, map: str, res: int, nets: dict, label: str, ev
     from pe_game.maps import load_map
     from pe_game.policies import PolicyContext, make_policy
 
+    if (evader_checkpoint is None) != (pursuer_checkpoint is None):
+        raise ValueError("evader_checkpoint and pursuer_checkpoint: give both SMPs or neither")
     game_map = load_map(map)
-    pairs = {"policy": {a: NetPolicy(net, a, f"{label}-{a}") for a, net in nets.items()},
-             "smp": {a: make_policy({"kind": "smp", "checkpoint": ck}, PolicyContext(a, game_map, res))
-                     for a, ck in (("evader", evader_checkpoint), ("pursuer", pursuer_checkpoint))}}
+    pairs = {"policy": {a: NetPolicy(net, a, f"{label}-{a}") for a, net in nets.items()}}
+    if evader_checkpoint is not None:
+        pairs["smp"] = {a: make_policy({"kind": "smp", "checkpoint": ck}, PolicyContext(a, game_map, res))
+                        for a, ck in (("evader", evader_checkpoint), ("pursuer", pursuer_checkpoint))}
     figures = {k: pair_figures(sol, p["evader"], p["pursuer"], test_games, horizon) for k, p in pairs.items()}
-    held = [exploitability(sol, pairs[k]["evader"], pairs[k]["pursuer"], horizon=horizon) for k in ("smp", "policy")]
-    png = save_figure(plot_held_region(held, ["SMP pursuer", f"{label} pursuer"]), out / "held_region.png")
+    shown = [k for k in ("smp", "policy") if k in pairs]
+    held = [exploitability(sol, pairs[k]["evader"], pairs[k]["pursuer"], horizon=horizon) for k in shown]
+    names = {"smp": "SMP pursuer", "policy": f"{label} pursuer"}
+    png = save_figure(plot_held_region(held, [names[k] for k in shown]), out / "held_region.png")
     write_json_atomic(out / "figures.json", figures)
     return figures, str(png.resolve())
 
 
-def _preset_config(config, presets: Path, preset: str | None, settings: dict | None):
-    from learners.config import load_presets, with_settings
-
-    if preset is not None:
-        config = with_settings(config, load_presets(presets)[preset], f"preset {preset}:")
-    return with_settings(config, settings or {}, "settings:")
-
-
-def step_distill(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str,
-                 preset: str | None = None, test_games: int = 32, settings: dict | None = None) -> dict:
-    """Both players distilled from the exact solution (``pe-game train distill``, settings of
-    ``preset`` in ``learners/presets/distill.toml``, None = the defaults, then ``settings``), then the two-sided
-    figures of the distilled pair beside the SMP pair of the same game (:func:`_two_sided_figures`)."""
+def step_distill(out: Path, map: str, res: int, evader_checkpoint: str | None = None,
+                 pursuer_checkpoint: str | None = None, preset: str | None = None, test_games: int = 32,
+                 settings: dict | None = None, seed: int | None = None, preset_settings: dict | None = None) -> dict:
+    """Both players distilled from the exact solution (``pe-game train distill``: settings of
+    ``preset`` in ``learners/presets/distill.toml``, None = the defaults, then ``settings``, then
+    ``seed``), then the distilled pair's two-sided figures, beside the SMP pair of the same game
+    when its checkpoints are given (:func:`_two_sided_figures`)."""
     import torch
 
-    from learners.distill import DistillConfig, train
-    from learners.distill.cli import PRESETS
+    from learners.distill import train
+    from learners.reproduce.trainers import configure
 
     torch.set_num_threads(1)
-    cfg = _preset_config(DistillConfig(map=map, res=res), PRESETS, preset, settings)
+    cfg = configure("distill", preset, settings, preset_settings, map=map, res=res)
+    cfg = cfg if seed is None else replace(cfg, seed=seed)
     result = train(cfg, out / "run", overwrite=True, progress=False)
     figures, png = _two_sided_figures(out, map, res, result.nets, "distilled", evader_checkpoint, pursuer_checkpoint,
                                       result.solution, cfg.horizon, test_games)
     return {"map": map, "res": res, "trainer": "distill", "preset": preset, "seconds": round(result.seconds, 1),
             "epochs": result.summary["epochs"], "best_epoch": result.best["epoch"], "test_games": test_games,
-            "policy": figures["policy"], "smp": figures["smp"],
+            "policy": figures["policy"], "smp": figures.get("smp"),
             "figures": {"held_region": png, "curve": str((out / "run" / "curve.png").resolve())}}
 
 
-def step_minimax(out: Path, map: str, res: int, evader_checkpoint: str, pursuer_checkpoint: str,
-                 preset: str | None = None, test_games: int = 32, settings: dict | None = None) -> dict:
-    """Both players from play alone (``pe-game train minimax``, ``preset`` of
-    ``learners/presets/minimax.toml``, then ``settings``); its ``best/`` pair (the measured round of
-    least exact NashConv) gets the same two-sided figures as the distilled one."""
+def step_minimax(out: Path, map: str, res: int, evader_checkpoint: str | None = None,
+                 pursuer_checkpoint: str | None = None, preset: str | None = None, test_games: int = 32,
+                 settings: dict | None = None, seed: int | None = None, preset_settings: dict | None = None) -> dict:
+    """Both players from play alone (``pe-game train minimax``: ``preset`` of
+    ``learners/presets/minimax.toml``, then ``settings``, then ``seed``); its ``best/`` pair (the
+    measured round of least exact NashConv) gets the same two-sided figures as the distilled one."""
     import torch
 
-    from learners.minimax import MinimaxConfig, train
-    from learners.minimax.cli import PRESETS
+    from learners.minimax import train
+    from learners.reproduce.trainers import configure
     from pe_game.solver import solve
 
     torch.set_num_threads(1)
-    cfg = _preset_config(MinimaxConfig(map=map, res=res), PRESETS, preset, settings)
+    cfg = configure("minimax", preset, settings, preset_settings, map=map, res=res)
+    cfg = cfg if seed is None else replace(cfg, seed=seed)
     result = train(cfg, out / "run", overwrite=True, progress=False)
     sol = solve(map, res, rule=cfg.rule, pursuer_stay=cfg.pursuer_stay)
     figures, png = _two_sided_figures(out, map, res, result.best_nets, "minimax", evader_checkpoint,
                                       pursuer_checkpoint, sol, cfg.horizon, test_games)
     return {"map": map, "res": res, "trainer": "minimax", "preset": preset, "seconds": round(result.seconds, 1),
             "rounds": cfg.rounds, "best_round": result.best["round"], "test_games": test_games,
-            "policy": figures["policy"], "smp": figures["smp"],
+            "policy": figures["policy"], "smp": figures.get("smp"),
             "figures": {"held_region": png, "curve": str((out / "run" / "curve.png").resolve())}}
