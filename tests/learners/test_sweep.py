@@ -6,12 +6,14 @@ import json
 
 import pytest
 
+from learners.reproduce.trainers import TRAINERS
 from learners.sweep import (
     SweepError,
     build_report,
     load_sweep,
     render_csv,
     render_markdown,
+    run_sweep,
     sweep_steps,
 )
 from pe_game.cli import main
@@ -32,6 +34,17 @@ def _file(tmp_path, text: str):
     ('trainer = "smp"\nmaps = ["env1"]\n[set]\nepoch = 3\n', r"\[set\] epoch = 3: no setting 'epoch'"),
     ('trainer = "smp"\nmaps = ["env1"]\npresets = ["fast"]\n', r"presets: 'fast' is not in smp.toml"),
     ('trainer = "smp"\nmaps = ["env1"]\nseeds = [0, 0]\n', r"seeds = \[0, 0\]: a value is repeated"),
+    ('trainer = "smp"\nmaps = ["env9"]\n', r"maps: unknown map 'env9': built-in maps are env1, "),
+    ('trainer = "rl"\nmaps = ["env2"]\n', r"maps: .*env2"),
+    ('trainer = "distill"\nmaps = ["env1"]\nagents = ["evader"]\n', r"unknown key 'agents' for trainer 'distill'"),
+    ('trainer = "distill"\nmaps = ["env1"]\npresets = ["thesis"]\n',
+     r"presets: 'thesis' is not in distill.toml \(presets: defaults, many-offsets, quick\)"),
+    ('trainer = "minimax"\nmaps = ["env1"]\ntest_games = 0\n', r"test_games = 0: expected an integer >= 1"),
+    ('trainer = "distill"\nmaps = ["env1"]\nres = [2]\n[set]\nepochs = 0\n',
+     r"run distill/env1/res2/defaults/s0: epochs 0: must be an integer in \[1, 100000\]"),
+    ('trainer = "minimax"\nmaps = ["env1"]\npresets = ["quick"]\n[set]\nlr = -1.0\n',
+     r"run minimax/env1/res1/quick/s0: lr -1.0: must be a positive number"),
+    ('trainer = "rl"\nmaps = ["env1"]\n[set]\nhidden = 0\n', r"run rl/env1/rmp/thesis/s0: field 'hidden' = 0"),
 ])
 def test_a_bad_sweep_file_is_one_line_naming_the_key(tmp_path, capsys, text, message):
     path = _file(tmp_path, text)
@@ -91,3 +104,29 @@ def test_a_tiny_sweep_runs_and_comes_from_the_cache_again(tmp_path, capsys):
     assert "--force 'smp/env2': no run of" in capsys.readouterr().err
     assert main(["sweep", str(path), "--out", str(out), "--force", "smp/env1/res1/evader/thesis/s1"]) == 0
     assert capsys.readouterr().out.count("cached (skipped)") == 1
+
+
+TINY_TWO_SIDED = {
+    "distill": "epochs = 1\nsteps = 5\nhidden = 16\noffset_games = 1\nval_games = 1\ndagger_games = 0\n",
+    "minimax": "rounds = 2\nsteps = 2\nhidden = 16\ngames = 8\nmeasure_every = 1\noffset_games = 1\noffset_every = 1\n",
+}
+
+
+@pytest.mark.parametrize("trainer, seeds", [("distill", [1]), ("minimax", [3])])
+def test_a_tiny_two_sided_sweep_reports_exact_nash_conv_and_held_share(tmp_path, trainer, seeds):
+    path = _file(tmp_path, f'trainer = "{trainer}"\nmaps = ["env1"]\nseeds = {seeds}\ntest_games = 2\n'
+                           f"[set]\n{TINY_TWO_SIDED[trainer]}")
+    sweep = load_sweep(path)
+    out = tmp_path / "out"
+    report = run_sweep(sweep, out, log=lambda _: None)
+    (cell,) = report["cells"]
+    assert (cell["maps"], cell["res"], cell["presets"], cell["seeds"]) == ("env1", 1, "defaults", seeds)
+    assert list(cell["metrics"]) == list(TRAINERS[trainer].metrics)
+    for run in report["runs"]:
+        step = out / "steps" / trainer / "env1/res1/defaults" / f"s{run['seeds']}"
+        result = json.loads((step / "result.json").read_text())["result"]
+        assert result["smp"] is None and result["policy"]["offsets"]["games"] == 2 and result["test_games"] == 2
+        assert run["nash_conv"] == result["policy"]["centre"]["nash_conv"] > 0  # a tiny run is far from optimal
+        assert 0 <= run["held_share"] <= 1 and 0 <= run["offset_held_share"] <= 1
+        assert (step / "held_region.png").is_file() and (step / "run/curve.csv").is_file()
+    assert "| env1 | 1 | defaults | " in render_markdown(report) and "test_games = 2; " in render_markdown(report)

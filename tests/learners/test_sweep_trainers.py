@@ -1,0 +1,68 @@
+"""The one table of trainers and its step builder, shared by ``pe-game reproduce`` and ``pe-game sweep``."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import inspect
+import json
+from dataclasses import fields
+from pathlib import Path
+
+import pytest
+
+from learners.reproduce.budget import FULL, QUICK
+from learners.reproduce.pipeline import Pipeline
+from learners.reproduce.plan import checkpoint_steps, plan
+from learners.reproduce.trainers import TRAINERS, configure
+from learners.sweep import load_sweep, sweep_steps
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "sweeps"
+
+
+def _plan(budget) -> list:
+    first = plan(budget, None)
+    placeholders = {s.name: {"checkpoint": f"/ck/{s.name}", "free_cells": 100} for s in first}
+    return first + checkpoint_steps(placeholders, budget, None)
+
+
+def _fingerprint(steps, root: Path) -> str:
+    pipe = Pipeline(root)
+    for s in steps:
+        pipe.digests[s.name] = pipe.digest(s)
+    text = json.dumps([[s.name, pipe.digests[s.name]] for s in steps])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def test_the_plans_keep_their_digests_so_earlier_run_folders_are_reused(tmp_path):
+    # Every step's digest (its function, keywords and dependencies) as pe-game 2026-12-15 planned
+    # them: a changed keyword, name or function makes every cached run of the plan run again.
+    assert _fingerprint(_plan(QUICK), tmp_path) == "dca1d712b66133b3"
+    assert _fingerprint(_plan(FULL), tmp_path) == "4854d596a31da467"
+
+
+def _training_steps():
+    steps = [s for b in (QUICK, FULL) for s in _plan(b)]
+    steps += [s for path in sorted(EXAMPLES.glob("*.toml")) for s in sweep_steps(load_sweep(path))]
+    funcs = {t.func for t in TRAINERS.values()}
+    return [s for s in steps if s.func in funcs]
+
+
+def test_every_training_step_of_both_commands_binds_to_its_step_function():
+    steps = _training_steps()
+    assert {s.func.rpartition(":")[2] for s in steps} == {t.step for t in TRAINERS.values()}
+    for s in steps:
+        module, _, name = s.func.partition(":")
+        fn = getattr(importlib.import_module(module), name)
+        bound = inspect.signature(fn).bind(Path("."), **s.kwargs)
+        extra = bound.arguments.get("config", {})  # step_smp: TrainConfig fields
+        assert not set(extra) - {f.name for f in fields(TRAINERS["smp"].config_class())}, s.name
+
+
+def test_configure_applies_defaults_then_the_preset_then_the_settings():
+    cfg = configure("distill", "quick", {"epochs": 7}, map="env2", res=2)
+    assert (cfg.map, cfg.res, cfg.epochs, cfg.offset_games, cfg.val_games) == ("env2", 2, 7, 16, 4)
+    assert configure("minimax", "defaults") == TRAINERS["minimax"].config_class()()
+    assert configure("rl", "best").hyper.episodes == 32000
+    with pytest.raises(ValueError, match=r"^settings: preset 'fast' is not in smp.toml \(presets: deployment, thesis\)$"):
+        configure("smp", "fast")
