@@ -261,16 +261,65 @@ def run_packed_step(spec: dict, *dep_files: dict[str, bytes]) -> dict:
         shutil.rmtree(scratch, ignore_errors=True)
 
 
+#: An HTTP/2 client's opening (preface and an empty SETTINGS frame): Ray's GCS and Ray Client
+#: servers speak gRPC, so they answer it with a SETTINGS frame of their own.
+_HTTP2_OPENING = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+
+
+def _answers_http2(sock: socket.socket) -> bool:
+    """Whether the server on ``sock`` answers an HTTP/2 opening with a SETTINGS frame (within the
+    socket's timeout)."""
+    try:
+        sock.sendall(_HTTP2_OPENING)
+        head = b""
+        while len(head) < 9:
+            chunk = sock.recv(9 - len(head))
+            if not chunk:
+                return False
+            head += chunk
+    except OSError:
+        return False
+    return head[3] == 4
+
+
 def _check_reachable(address: str) -> None:
-    """A one-line :class:`ExecutorError` unless something listens at ``HOST:PORT``."""
+    """A one-line :class:`ExecutorError` unless a gRPC server (as Ray's is) answers at ``HOST:PORT``:
+    nothing listening, no answer within 5 s, or a server of another kind there (e.g. the
+    dashboard's HTTP port, where joining would wait for ever)."""
     target = address.split("://", 1)[-1]
     host, _, port = target.rpartition(":")
     if not host or not port.isdigit():
         raise ExecutorError(f"--ray {address!r}: expected auto, HOST:PORT or ray://HOST:PORT")
     try:
-        socket.create_connection((host, int(port)), timeout=5).close()
+        sock = socket.create_connection((host, int(port)), timeout=5)
     except OSError as exc:
         raise ExecutorError(f"--ray {address!r}: no Ray cluster answers there ({exc.strerror or exc})") from None
+    with sock:
+        if not _answers_http2(sock):
+            raise ExecutorError(f"--ray {address!r}: a server answers there, but not Ray's (give the head's "
+                                "address as 'ray start --head' prints it, e.g. HEAD_IP:6379)")
+
+
+@contextmanager
+def _held_stderr(hold: bool) -> Iterator[None]:
+    """While joining a cluster, Ray's C++ client writes a line to the process' stderr (file
+    descriptor 2) per failed try, e.g. for a port where something else than Ray answers; hold
+    those lines back so that a failure stays one line (they are dropped)."""
+    if not hold:
+        yield
+        return
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with tempfile.TemporaryFile() as held:
+            os.dup2(held.fileno(), 2)
+            try:
+                yield
+            finally:
+                sys.stderr.flush()
+                os.dup2(saved, 2)
+    finally:
+        os.close(saved)
 
 
 class RayExecutor(Executor):
@@ -301,8 +350,9 @@ class RayExecutor(Executor):
         local = self.address in (None, "local")
         extra = {"include_dashboard": False} if local else {}
         try:
-            ray.init(address="local" if local else self.address, log_to_driver=False,
-                     logging_level="warning", **extra)
+            with _held_stderr(not local):
+                ray.init(address="local" if local else self.address, log_to_driver=False,
+                         logging_level="warning", **extra)
         except (ConnectionError, RuntimeError) as exc:
             shown = self.address or "local"
             raise ExecutorError(f"--ray {shown}: cannot join a Ray cluster ({str(exc).splitlines()[0]})") from None

@@ -271,8 +271,10 @@ def run_sweep(sweep: Sweep, out: Path, executor=1, force: tuple[str, ...] = (), 
 
     pipe = Pipeline(out, force=force, jobs=executor, log=log)
     try:
+        steps = sweep_steps(sweep)
+        pipe.check(steps)  # too few CPUs on a cluster: refused before the folder is written
         pipe.log(f"sweep {sweep.path}: {len(sweep.cells())} runs of {sweep.trainer}")
-        results = pipe.run(sweep_steps(sweep))
+        results = pipe.run(steps)
         report = build_report(sweep, results)
         write_json_atomic(out / "report.json", report)
         write_text_atomic(out / "report.md", render_markdown(report))

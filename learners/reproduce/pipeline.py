@@ -176,6 +176,13 @@ class Pipeline:
             return None
         return saved["result"]
 
+    def check(self, steps: list[Step]) -> None:
+        """Start the executor and refuse (:class:`~learners.executors.ExecutorError`, one line) a
+        step that no worker could ever run, before anything is written into the run folder."""
+        self.executor.start()
+        for s in steps:
+            self.executor.check_step(s.name, s.cpus)
+
     def run(self, steps: list[Step]) -> dict[str, dict]:
         """Run (or skip) every step; returns the results by step name, in the order of ``steps``
         (then those of earlier runs). Raises :class:`StepFailed` (after the running steps

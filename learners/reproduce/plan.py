@@ -160,11 +160,17 @@ def checkpoint_steps(results: dict, budget: Budget, maps: list[str] | None) -> l
     return out
 
 
-def step_names(budget: Budget, maps: list[str] | None) -> list[str]:
-    """Every step name of the plan, in order (the later steps planned with placeholder results)."""
+def planned_steps(budget: Budget, maps: list[str] | None) -> list[Step]:
+    """Every step of the plan, in order, the later steps planned with placeholder results (their
+    names and CPUs are the real ones, their keywords are not)."""
     first = plan(budget, maps)
     placeholders = {s.name: {"checkpoint": "", "free_cells": 0} for s in first}
-    return [s.name for s in first + checkpoint_steps(placeholders, budget, maps)]
+    return first + checkpoint_steps(placeholders, budget, maps)
+
+
+def step_names(budget: Budget, maps: list[str] | None) -> list[str]:
+    """Every step name of the plan, in order."""
+    return [s.name for s in planned_steps(budget, maps)]
 
 
 def check_force(force: tuple[str, ...], budget: Budget, maps: list[str] | None) -> None:
@@ -186,6 +192,7 @@ def reproduce(budget: Budget, out: Path, maps: list[str] | None = None, force: t
     publish the thesis SMPs under ``publish`` (:func:`learners.reproduce.publish.publish_smps`; None: not)."""
     t0 = time.perf_counter()
     pipe = Pipeline(out, force=force, jobs=jobs, log=log)
+    pipe.check(planned_steps(budget, maps))  # too few CPUs on a cluster: refused before the folder is written
     pipe.log(f"reproduce --{budget.name}: {budget.note}")
     first = plan(budget, maps)
     results = pipe.run(first)

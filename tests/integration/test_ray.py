@@ -8,9 +8,11 @@ process it started outlives it.
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -139,6 +141,9 @@ def test_bad_address_too_few_cpus_and_a_failing_step_are_named(cluster, tmp_path
     c, _ = cluster
     with pytest.raises(ExecutorError, match=r"--ray '127.0.0.1:1': no Ray cluster answers there"):
         RayExecutor("127.0.0.1:1").start()
+    with _http_listener() as port:  # e.g. the dashboard's port: joining it would wait for ever
+        with pytest.raises(ExecutorError, match=rf"--ray '127.0.0.1:{port}': a server answers there, but not Ray's"):
+            RayExecutor(f"127.0.0.1:{port}").start()
     executor = RayExecutor(c.address)
     try:
         pipe = Pipeline(tmp_path, jobs=executor, log=lambda _: None)
@@ -155,6 +160,29 @@ def test_bad_address_too_few_cpus_and_a_failing_step_are_named(cluster, tmp_path
         assert (tmp_path / "calls").read_text() == "x"
     finally:
         executor.close()
+
+
+@contextmanager
+def _http_listener():
+    """A local server that answers every connection as an HTTP/1.1 server does; yields its port."""
+    server = socket.create_server(("127.0.0.1", 0))
+
+    def answer():
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                return
+            with conn:
+                conn.recv(1024)
+                conn.sendall(b"HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\n\r\n")
+
+    thread = threading.Thread(target=answer, daemon=True)
+    thread.start()
+    try:
+        yield server.getsockname()[1]
+    finally:
+        server.close()
 
 
 def broken(out: Path, counter: str) -> dict:

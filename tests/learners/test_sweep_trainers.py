@@ -11,11 +11,12 @@ from pathlib import Path
 
 import pytest
 
+from learners.executors import ExecutorError, InlineExecutor
 from learners.reproduce.budget import FULL, QUICK
 from learners.reproduce.pipeline import Pipeline
 from learners.reproduce.plan import checkpoint_steps, plan
 from learners.reproduce.trainers import TRAINERS, configure
-from learners.sweep import load_sweep, sweep_steps
+from learners.sweep import load_sweep, run_sweep, sweep_steps
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "sweeps"
 
@@ -66,3 +67,21 @@ def test_configure_applies_defaults_then_the_preset_then_the_settings():
     assert configure("rl", "best").hyper.episodes == 32000
     with pytest.raises(ValueError, match=r"^settings: preset 'fast' is not in smp.toml \(presets: deployment, thesis\)$"):
         configure("smp", "fast")
+
+
+class _NoRoom(InlineExecutor):
+    """An executor on which no step fits (as a cluster whose nodes have too few CPUs)."""
+
+    def check_step(self, name, cpus):
+        raise ExecutorError(f"step {name}: needs num_cpus={cpus}, but the largest node of the Ray cluster has 0 CPUs")
+
+
+def test_both_commands_refuse_a_step_that_fits_no_node_before_writing_anything(tmp_path):
+    from learners.reproduce.plan import reproduce
+
+    sweep = load_sweep(EXAMPLES / "minimax-seeds.toml")
+    with pytest.raises(ExecutorError, match=r"^step minimax/env1/res1/quick/s0: needs num_cpus=1, but the largest"):
+        run_sweep(sweep, tmp_path / "sweep", _NoRoom(), log=lambda _: None)
+    with pytest.raises(ExecutorError, match=r"^step solve/env1/res1: needs num_cpus=1"):
+        reproduce(QUICK, tmp_path / "rep", jobs=_NoRoom(), log=lambda _: None, publish=None)
+    assert not list(tmp_path.iterdir())
