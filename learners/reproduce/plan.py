@@ -15,6 +15,8 @@ Steps (each cached by a content digest, see :mod:`learners.reproduce.pipeline`):
 
 Steps 1-2 are planned up front (:func:`plan`); steps 3-6 take the SMP checkpoints' paths from the
 results of step 2 (:func:`checkpoint_steps`), so they are planned once those ran.
+The training steps (2, 5, 6) are made by :func:`learners.reproduce.trainers.training_step`, the
+builder of ``pe-game sweep``'s runs, from its table of trainers.
 """
 
 from __future__ import annotations
@@ -116,7 +118,7 @@ def _policy_steps(results: dict, budget: Budget, m: str) -> list[Step]:
         for algo in RL_ALGOS:
             for seed in budget.rl_seeds:
                 kw = {"map": m, "algo": algo, "episodes": budget.rl_episodes.get(m), "smp_checkpoint": pu}
-                if seed:  # seed 0 is the step function's default
+                if seed:  # seed 0 is the configuration's default, left out as plans always did
                     kw["seed"] = seed
                 steps.append(training_step("rl", f"rl/{m}/{algo}" + (f"/s{seed}" if seed else ""), kw,
                                            (f"smp/{m}/res1/pursuer",)))
