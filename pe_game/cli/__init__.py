@@ -27,6 +27,7 @@ COMMAND_MODULES = [
     "pe_game.cli.exploit",
     "pe_game.cli.evaluate",
     "pe_game.cli.watch",
+    "pe_game.cli.league",
 ]
 
 

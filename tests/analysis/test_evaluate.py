@@ -16,7 +16,7 @@ from pe_game.resources import scenarios_dir
 DMP_BOTH = parse_overrides(["evader.kind=dmp", "pursuer.kind=dmp"])
 CELL_SCENARIOS = sorted(
     p for p in scenarios_dir().rglob("*.toml")
-    if p.parent.name in ("res1", "res2") and p.stem != "generalization" and "maps" not in p.parts
+    if p.parent.name in ("res1", "res2") and p.stem not in ("generalization", "league") and "maps" not in p.parts
 )
 
 

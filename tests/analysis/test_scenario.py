@@ -17,7 +17,8 @@ from pe_game.policies import policy_kinds
 from pe_game.resources import scenarios_dir
 from pe_game.solver import solve
 
-BUILTIN = sorted(p for p in scenarios_dir().rglob("*.toml") if "maps" not in p.parts and p.parent.name.startswith("res"))
+BUILTIN = sorted(p for p in scenarios_dir().rglob("*.toml")
+                 if "maps" not in p.parts and p.parent.name.startswith("res") and p.stem != "league")  # league: not a scenario
 
 
 def test_there_are_builtin_scenarios():
