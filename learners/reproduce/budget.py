@@ -53,6 +53,9 @@ class Budget:
             (``learners/presets/minimax.toml``).
         minimax_settings: further settings of those runs (``MinimaxConfig`` keys), applied after the preset.
         two_sided_games: held-out shifted-lattice games of the two-sided section.
+        league_maps: maps whose built-in resolution-1 league is played with the run's networks
+            (:mod:`learners.reproduce.league`).
+        league_settings: dotted league-file keys replaced in those leagues (e.g. ``games``).
         note: the budget in words, printed at the top of the report.
     """
 
@@ -77,6 +80,8 @@ class Budget:
     minimax_runs: tuple[tuple[str, int, str | None], ...] = ()
     minimax_settings: dict = field(default_factory=dict)
     two_sided_games: int = 32
+    league_maps: tuple[str, ...] = ()
+    league_settings: dict = field(default_factory=dict)
     note: str = ""
 
 
@@ -94,6 +99,7 @@ QUICK = Budget(
     distill_pairs=(("env1", 1),),
     distill_preset="quick",
     minimax_runs=(("env1", 1, "quick"),),
+    league_maps=("env1",),
     note="env1 at resolution 1 only (the other maps and resolutions are --full); SMPs: thesis "
     "architecture and optimiser (Adam, lr 1e-3, batch 256), up to 1000 epochs with early stopping after "
     "100 epochs without a better validation accuracy; pursuer RL on env1: thesis episodes (12000) and "
@@ -123,6 +129,7 @@ FULL = Budget(
                          ("env1", 2): (32, 15, "adam")},
     distill_pairs=tuple((m, r) for m, r in THESIS_PAIRS if r <= 2),
     minimax_runs=(("env1", 1, "quick"),),
+    league_maps=("env1", "env3"),
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
     "network's thesis optimiser (Table 4.5 / C.1; Adam where the thesis gives none), up to 1000 epochs "
     "and at most 15000 gradient steps at resolution 1 (about 2 minutes on one core), all of them run "

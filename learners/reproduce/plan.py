@@ -11,7 +11,9 @@ Steps (each cached by a content digest, see :mod:`learners.reproduce.pipeline`):
 4. ``exploit/{map}/res{r}`` -- exact exploitability of the DMPs and the SMPs (beyond the thesis);
 5. ``rl/{map}/{algo}`` -- pursuer deep RL, Algorithms 3-5 (Tables 5.2-5.6, Figs. 5.15, 5.25);
 6. ``distill/{map}/res{r}`` -- both players distilled from the exact solution, measured on the cell
-   game and on held-out offset games beside the SMP pair (the two-sided section, beyond the thesis).
+   game and on held-out offset games beside the SMP pair (the two-sided section, beyond the thesis);
+7. ``league/{map}/res1`` -- the map's built-in league with the run's networks
+   (:mod:`learners.reproduce.league`), planned once the networks' steps ran.
 
 Steps 1-2 are planned up front (:func:`plan`); steps 3-6 take the SMP checkpoints' paths from the
 results of step 2 (:func:`checkpoint_steps`), so they are planned once those ran.
@@ -23,6 +25,7 @@ import time
 from pathlib import Path
 
 from learners.reproduce.budget import RL_ALGOS, Budget
+from learners.reproduce.league import league_step_names, league_steps
 from learners.reproduce.pipeline import Pipeline, Step
 from learners.reproduce.publish import PUBLISH_ROOT, publish_message, publish_smps
 from learners.reproduce.report import build_report, write_report_folder
@@ -165,7 +168,7 @@ def step_names(budget: Budget, maps: list[str] | None) -> list[str]:
     """Every step name of the plan, in order (the later steps planned with placeholder results)."""
     first = plan(budget, maps)
     placeholders = {s.name: {"checkpoint": "", "free_cells": 0} for s in first}
-    return [s.name for s in first + checkpoint_steps(placeholders, budget, maps)]
+    return [s.name for s in first + checkpoint_steps(placeholders, budget, maps)] + league_step_names(budget, maps)
 
 
 def check_force(force: tuple[str, ...], budget: Budget, maps: list[str] | None) -> None:
@@ -190,7 +193,9 @@ def reproduce(budget: Budget, out: Path, maps: list[str] | None = None, force: t
     pipe.log(f"reproduce --{budget.name}: {budget.note}")
     first = plan(budget, maps)
     results = pipe.run(first)
-    results = pipe.run(first + checkpoint_steps(results, budget, maps))
+    steps = first + checkpoint_steps(results, budget, maps)
+    results = pipe.run(steps)
+    results = pipe.run(steps + league_steps(results, budget, maps))  # the networks' paths are known now
     report, folder = write_report_folder(build_report(budget, results, pipe.status, time.perf_counter() - t0), out)
     if publish is not None:
         pipe.log(publish_message(*publish_smps(results, out, publish)))

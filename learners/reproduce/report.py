@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from learners.reproduce import league
 from learners.reproduce.budget import SCENARIO_KINDS, Budget
 from pe_game import thesis
 from pe_game.analysis.report import environment_info
@@ -238,7 +239,8 @@ def build_report(budget: Budget, results: dict, status: dict, seconds: float) ->
     rl, rl_seeds = rl_sections(results)
     sections = {"datasets_and_E": solve_rows(results), "smp": smp_rows(results),
                 "scenarios": scenario_rows(results), "exploitability": exploit_rows(results),
-                "rl": rl, "rl_seeds": rl_seeds, "two_sided": two_sided_rows(results)}
+                "rl": rl, "rl_seeds": rl_seeds, "two_sided": two_sided_rows(results),
+                "league": league.league_rows(results)}
     step_seconds = sum(r.get("step_seconds", 0.0) for r in results.values())
     return {
         "title": "pe-game reproduction of the thesis 'Game based deep reinforcement learning for target tracking'",
@@ -356,9 +358,11 @@ SECTION_TITLES = {
     "rl": "Pursuer deep RL (Tables 5.2-5.6, Figs. 5.15, 5.25)",
     "rl_seeds": "Pursuer deep RL over training seeds (the thesis reports one run)",
     "two_sided": "Both players learned: from the exact solution, and from play alone, beside the SMP pair (beyond the thesis)",
+    "league": league.TITLE,
 }
 #: A paragraph under a section's title: what its less obvious columns mean.
 SECTION_NOTES = {
+    "league": league.NOTE,
     "exploitability": "The SMP row plays the unmasked argmax (as the `smp` policy kind acts in the scenarios).",
     "two_sided": "Each row: a trainer of both players (`distill`: `pe-game train distill`, networks trained on the "
                  "exact solution; `minimax`: `pe-game train minimax`, min-max RL from play alone, whose kept round "
@@ -398,6 +402,7 @@ LEGEND = [
      "Y+Z: lower is better)"),
 ]
 SECTION_COLUMNS = {
+    "league": league.COLUMNS,
     "datasets_and_E": [("map", "map"), ("res", "res"), ("free_cells", "free cells"), ("evader_set", "evader set"),
                        ("thesis_evader_set", "thesis"), ("evader_label", "vs thesis"), ("pursuer_set", "pursuer set"),
                        ("thesis_pursuer_set", "thesis"), ("pursuer_label", "vs thesis"), ("E_seconds", "E time (s)"),

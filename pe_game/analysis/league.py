@@ -131,17 +131,28 @@ class League:
         return self.evaders if agent == "evader" else self.pursuers
 
 
-def load_league(path: str | Path, checkpoints: dict | None = None, allow_python: bool | None = None) -> League:
+def load_league(path: str | Path, checkpoints: dict | None = None, allow_python: bool | None = None,
+                overrides: dict | None = None) -> League:
     """Read and validate a league file.
 
     ``checkpoints`` maps each side (``"evader"``, ``"pursuer"``) to ``{label: path}``: checkpoint paths
     that replace the file's (a pipeline that trained them); a label mapped to None is *untrained*:
     reported missing with its ``train`` hint. Each label must be one of that side's entries with a
-    checkpoint. ``allow_python``: as :func:`pe_game.analysis.scenario.load_scenario`."""
+    checkpoint. ``overrides`` maps dotted keys to values that replace the file's (``games``,
+    ``exploit.offsets``), validated as the file's own. ``allow_python``: as :func:`pe_game.analysis.scenario.load_scenario`."""
     path = Path(path)
     if not path.is_file():
         raise LeagueError(f"{path}: league file not found")
-    league = parse_league(read_toml(path, LeagueError), path, checkpoints)
+    data = read_toml(path, LeagueError)
+    for key, value in (overrides or {}).items():
+        *tables, last = key.split(".")
+        node = data
+        for part in tables:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise LeagueError(f"{path}: override {key!r}: {part!r} is not a table")
+        node[last] = value
+    league = parse_league(data, path, checkpoints)
     league.base = replace(league.base, allow_python=python_allowed(allow_python))
     return league
 

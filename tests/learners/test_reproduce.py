@@ -18,7 +18,8 @@ TINY = dataclasses.replace(QUICK, smp_epochs=3, smp_patience=None, rl_episodes={
                            distill_settings={"epochs": 1, "steps": 5, "hidden": 16, "offset_games": 1,
                                              "val_games": 1, "dagger_games": 0}, two_sided_games=2,
                            minimax_settings={"rounds": 2, "steps": 2, "hidden": 16, "games": 8, "measure_every": 1,
-                                             "offset_games": 1, "offset_every": 1})
+                                             "offset_games": 1, "offset_every": 1},
+                           league_settings={"games": 12, "horizon": 40, "exploit.offsets": 1})
 
 
 def _images(md: str) -> list[str]:
@@ -82,8 +83,8 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
     assert html.count('src="data:image/png;base64,') == len(images)
     ran = [line for line in logs if line.endswith(": running")]
     # solve, 2 SMPs, 2 deployment SMPs, 1 offset-trained pursuer, 3 x scenarios, exploit,
-    # 3 RL algorithms x 2 seeds, distill, minimax
-    assert len(ran) == 18
+    # 3 RL algorithms x 2 seeds, distill, minimax, the league
+    assert len(ran) == 19
     assert all(r["step_seconds"] >= 0 for r in json_results(out))
     # the thesis SMPs are published where the scenarios and train rl look
     smp = tmp_path / "runs" / "smp" / "env1" / "res1"
