@@ -53,8 +53,9 @@ it, says how to train it (its ``train`` key, else the policy kind's own hint), a
 
 **Cache.** Each pair and each policy's exploitability is cached in ``OUT/cache/`` by a digest of
 what determines it (the game, the games, the specs with each checkpoint file's SHA-256 in place
-of its path, :data:`LEAGUE_VERSION`), each file written atomically as it is done: a killed run
-resumes from there, a changed checkpoint replays exactly its pairs.
+of its path, a ``python`` kind's ``.py`` file by its SHA-256 too, :data:`LEAGUE_VERSION`), each file
+written atomically as it is done: a killed run resumes from there, a changed checkpoint replays
+exactly its pairs. (A ``python`` kind's installed module is keyed by its name only.)
 
 Every problem with the file is one :class:`LeagueError` line naming the file, the field and the value.
 """
@@ -309,6 +310,9 @@ def build_player(league: League, entry: Entry, game) -> Player:
     identity = dict(entry.spec)
     if path is not None:
         identity["checkpoint"] = {"sha256": file_digest(path)}
+    code = str(entry.spec.get("callable", "")).rpartition(":")[0]
+    if entry.spec["kind"] == "python" and code.endswith(".py"):  # a file's code is part of the policy
+        identity["callable"] = {"target": entry.spec["callable"], "sha256": file_digest(ctx.resolve(code))}
     return Player(entry, policy, None, identity)
 
 

@@ -195,3 +195,17 @@ def test_bad_keys_name_the_key(tmp_path, edit, message):
 def test_a_missing_league_file_is_one_line(tmp_path):
     with pytest.raises(LeagueError, match="league file not found"):
         load_league(tmp_path / "nope.toml")
+
+
+def test_python_policies_run_only_when_allowed_and_their_file_keys_the_cache(tmp_path, capsys):
+    code = tmp_path / "mine.py"
+    code.write_text("from pe_game.policies.builtin import RandomPolicy\n\n\ndef make(params, ctx):\n"
+                    "    return RandomPolicy(ctx, seed=1)\n")
+    mine = '[[evaders]]\nlabel = "mine"\nkind = "python"\ncallable = "mine.py:make"\n'
+    path = _league(tmp_path, mine + '[[pursuers]]\nlabel = "DMP"\nkind = "dmp"\n', games=10, horizon=20)
+    assert main(["league", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "--allow-python" in capsys.readouterr().err
+    assert run_league(load_league(path, allow_python=True), tmp_path / "c").played == 1
+    assert run_league(load_league(path, allow_python=True), tmp_path / "c").played == 0
+    code.write_text(code.read_text().replace("seed=1", "seed=2"))
+    assert run_league(load_league(path, allow_python=True), tmp_path / "c").played == 1
