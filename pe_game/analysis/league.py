@@ -328,12 +328,13 @@ def build_players(league: League, game) -> dict[str, list[Player]]:
 class Starts:
     """The start states every pair plays: ``states`` ``(N, 4)``, ``origin`` ``(N, 2)`` cells,
     ``truth`` ``E`` of the origin cells and ``value`` the exact value of each start (both ``(N,)``,
-    -1 = infinite)."""
+    -1 = infinite); ``at_centres``: every start lies on the centres of its origin cells."""
 
     states: np.ndarray
     origin: np.ndarray
     truth: np.ndarray
     value: np.ndarray
+    at_centres: bool = True
 
 
 def league_starts(league: League, game) -> Starts:
@@ -352,7 +353,7 @@ def league_starts(league: League, game) -> Starts:
         from pe_game.offset_game import exact_escape_lengths
 
         value = exact_escape_lengths(game.solution, states[:, 0:2], states[:, 2:4])
-    return Starts(states, origin, truth, value)
+    return Starts(states, origin, truth, value, bool(at_centres))
 
 
 def capped(lengths: np.ndarray, horizon: int) -> np.ndarray:

@@ -27,7 +27,8 @@ DEFINITIONS = [
      "the horizon, averaged over the league's start states (time steps); the pursuer wants it high, the evader low"),
     ("escape rate", "share of the games that end in an escape within the horizon"),
     ("value", "the same average under optimal play of both (the DMP pair): min(E, horizon) of each start, with E "
-     "of the start's cells, or of the exact shifted-lattice game for a start off its cell centre"),
+     "of the start's cells, or of the exact shifted-lattice game for a start off its cell centre (where the "
+     "optimal DMPs are `dmp` with `offsets = \"exact\"`)"),
     ("best / worst opponent", "the opponent a policy scores best / worst against: the lowest / highest mean time "
      "in view for an evader, the highest / lowest for a pursuer"),
     ("mean gap", "exact exploitability: the mean over the visible cell states of what a best-responding opponent "
@@ -125,17 +126,20 @@ def thesis_cells(run: LeagueRun) -> list[dict]:
     return out
 
 
-def _is_plain_dmp(spec: dict) -> bool:
-    return spec.get("kind") == "dmp" and spec.get("offsets", "cell") == "cell"
+def _optimal(spec: dict, at_centres: bool) -> bool:
+    """A ``dmp`` spec plays optimally from the league's starts: the exact one anywhere, the cell one
+    (the default) when every start lies on cell centres."""
+    return spec.get("kind") == "dmp" and (spec.get("offsets", "cell") == "exact" or at_centres)
 
 
 def checks(run: LeagueRun) -> dict:
-    """Two facts of optimal play, game by game against the value of each start: a DMP evader
-    against a DMP pursuer scores the value; no pursuer scores above it against a DMP evader
-    (None where the league has no plain ``dmp`` policy on that side)."""
+    """Two facts of optimal play, game by game against the value of each start: an optimal (DMP)
+    evader against an optimal pursuer scores the value; no pursuer scores above it against an
+    optimal evader (None where the league has no optimal policy on that side; see :func:`_optimal`)."""
     H = run.league.base.horizon
     value = capped(run.starts.value, H)
-    dmp = {a: {p.label for p in run.players[a] if p.policy is not None and _is_plain_dmp(p.entry.spec)} for a in SIDES}
+    dmp = {a: {p.label for p in run.players[a] if p.policy is not None and _optimal(p.entry.spec, run.starts.at_centres)}
+           for a in SIDES}
     on_value, below = [], []
     for (ev, pu), rec in run.pairs.items():
         if ev not in dmp["evader"]:
@@ -337,8 +341,9 @@ def report_blocks(summary: dict) -> list[tuple]:
         blocks.append(("p", "No cell of this league is one of the thesis' scenarios of this map and resolution "
                             "(the generalization scenario starts off the centres: `[initial] mode = \"perturbed\"`)."))
     blocks += [("h2", "Checks"),
-               ("ul", [f"DMP evader vs DMP pursuer scores the value in every game: {_check_text(ch['dmp_pair_on_value'])}",
-                       "no pursuer scores above the value against the DMP evader, in any game: "
+               ("ul", ["an optimal (DMP) evader against an optimal pursuer scores the value in every game: "
+                       f"{_check_text(ch['dmp_pair_on_value'])}",
+                       "no pursuer scores above the value against an optimal evader, in any game: "
                        f"{_check_text(ch['no_pursuer_above_value_against_dmp_evader'])}"]),
                ("h2", "Definitions"), ("ul", [f"**{t}**: {text}" for t, text in DEFINITIONS])]
     return blocks

@@ -106,7 +106,8 @@ def test_off_the_centres_the_value_is_the_exact_game_and_the_exact_pair_plays_it
     run = run_league(load_league(_league(tmp_path, sides, games=30, mode="perturbed")))
     s = league_summary(run)
     assert s["payoff"][0][0] == s["value"]["mean_time_in_view"]
-    assert s["checks"]["dmp_pair_on_value"] is None  # no plain DMP evader in this league
+    assert s["checks"] == {"dmp_pair_on_value": True, "no_pursuer_above_value_against_dmp_evader": True}
+    assert s["payoff"][0][1] != s["payoff"][0][0]  # the cell DMP pursuer is not optimal off the centres
     assert not np.array_equal(run.starts.value, run.starts.truth)  # some starts differ from their cells
 
 
