@@ -74,6 +74,7 @@ from pe_game import __version__
 from pe_game.analysis.evaluate import confusion_matrix, initial_states
 from pe_game.analysis.scenario import Scenario, ScenarioError, parse_scenario, python_allowed
 from pe_game.atomic import write_json_atomic
+from pe_game.limits import MAX_HORIZON
 from pe_game.policies.base import PolicyContext, PolicyError
 from pe_game.resources import read_toml
 from pe_game.solver import INF
@@ -187,8 +188,8 @@ def _parse_exploit(table, fail) -> tuple[int, int]:
         if key not in ("horizon", "offsets"):
             fail(f"exploit.{key}", table[key], "unknown key (known: horizon, offsets)")
     horizon = table.get("horizon", DEFAULT_EXPLOIT_HORIZON)
-    if isinstance(horizon, bool) or not isinstance(horizon, int) or not 1 <= horizon <= 100_000:
-        fail("exploit.horizon", horizon, "must be an integer between 1 and 100000 (time steps)")
+    if isinstance(horizon, bool) or not isinstance(horizon, int) or not 1 <= horizon <= MAX_HORIZON:
+        fail("exploit.horizon", horizon, f"must be an integer between 1 and {MAX_HORIZON} (time steps)")
     offsets = table.get("offsets", 0)
     if isinstance(offsets, bool) or not isinstance(offsets, int) or not 0 <= offsets <= MAX_OFFSETS:
         fail("exploit.offsets", offsets, f"must be an integer between 0 and {MAX_OFFSETS} (shifted-lattice games)")
