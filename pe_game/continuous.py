@@ -12,9 +12,10 @@ inside the map (closed) and does not enter any obstacle's open interior
 (:meth:`~pe_game.visibility.ContinuousVisibility.path_clear`). ``s = 1`` when the whole segment is
 clear (one test); otherwise ``s`` is found by bisection on ``[0, 1]``, :data:`BISECTION_STEPS`
 halvings (bracket width ``2^-40`` of the segment), and the lower, clear end of the final bracket is
-taken. There is no further margin: the stop point lies on the clear side, within ``2^-40 r`` of
-the boundary, and the clear set along a segment from a free point is an interval, so bisection
-finds its end. A mover already on a boundary may slide along it (edges are not interior).
+taken. There is no further margin: the stop point lies on the clear side of the boundary as the
+float test sees it (orientation tolerance :data:`~pe_game.visibility.EPS`), within ``1e-8`` unit
+cells of the true boundary (measured ``2e-10``); the clear set along a segment from a free point is
+an interval, so bisection finds its end. A mover already on a boundary may slide along it (edges are not interior).
 
 **Box handling.** :func:`check_polar` refuses actions outside the box (NaN, ``r < 0``,
 ``r > r_max``, ``phi`` outside ``[0, 2 pi]``) with a one-line :class:`ContinuousActionError`;

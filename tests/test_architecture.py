@@ -14,7 +14,7 @@ PACKAGES = ("pe_game", "learners")
 LAYERS = {
     "core": ("atomic", "resources", "thesis", "maps", "grid", "visibility", "cache", "solver", "dmp",
             "offset_game", "states", "game", "spec", "limits", "policies", "mapgen",
-            "two_pursuers", "rules"),
+            "two_pursuers", "rules", "continuous"),
     "render": ("render",),
     "envs": ("envs",),
     "analysis": ("analysis",),

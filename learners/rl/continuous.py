@@ -20,7 +20,7 @@ Training, all seeded by ``seed``:
    truncation) for ``epochs`` passes of ``minibatches`` minibatches.
 3. **Selection.** After every ``eval_every`` updates the greedy policy plays ``select_states``
    states drawn like the evaluation states but with another seed; the best mean time in view is
-   kept (``best.safetensors``, a state file: ``mean.*`` and ``log_std`` tensors plus JSON).
+   kept (``best.safetensors``, a state file: ``mean/*`` and ``log_std`` tensors plus JSON).
 
 The score is the time in view of :mod:`learners.rl.evaluate`; the evaluation states are
 :func:`learners.rl.task.evaluation_states` (``continuous``), the set the discrete pursuers are
@@ -43,12 +43,18 @@ from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
-from learners.config import ConfigError, add_config_arguments, add_run_arguments, config_from_args, config_to_dict
+from learners.config import (
+    ConfigError,
+    add_config_arguments,
+    add_run_arguments,
+    config_from_args,
+    config_to_dict,
+)
 from learners.datasets import build_dataset
 from learners.nets import ThesisMLP, game_fields
-from learners.runs import RunFolder, module_tensors, read_state_file, write_state_file
 from learners.rl.evaluate import loop_evader
 from learners.rl.task import RLTask, evaluation_states, generalized_states, load_task
+from learners.runs import RunFolder, load_module, module_tensors, read_state_file, write_state_file
 from pe_game.continuous import default_r_max, displacement_to_polar, move_polar
 from pe_game.game import Game, evader_observation, pursuer_observation
 from pe_game.rules import Rules
@@ -305,7 +311,7 @@ def train(task: RLTask, cfg: CPPOConfig, log=None) -> CPPOResult:
 
 def save_actor(path: Path, actor: GaussianHead, task: RLTask, cfg: CPPOConfig, extra: dict) -> Path:
     """The actor as one safetensors + JSON state file (no pickle)."""
-    tensors = module_tensors("mean.", actor.mean) | {"log_std": actor.log_std.detach().clone()}
+    tensors = module_tensors("mean", actor.mean) | {"log_std": actor.log_std.detach().clone()}
     state = {"kind": "cppo", "agent": "pursuer", "task": task.name, **game_fields(task.game.map, task.res),
              "architecture": actor.mean.architecture(), "config": config_to_dict(cfg), **extra}
     return write_state_file(path, tensors, state)
@@ -317,7 +323,7 @@ def load_actor(path: str | Path) -> tuple[GaussianHead, dict]:
 
     tensors, state = read_state_file(Path(path))
     mean = build_model(state["architecture"])
-    mean.load_state_dict({k[5:]: v for k, v in tensors.items() if k.startswith("mean.")})
+    load_module(mean, "mean", tensors, path)
     actor = GaussianHead(mean, 0.0)
     actor.log_std.data.copy_(tensors["log_std"])
     return actor.eval(), state

@@ -139,4 +139,11 @@ def parallel_env(**kwargs) -> ContinuousTrackingEnv:
     return ContinuousTrackingEnv(**kwargs)
 
 
-__all__ = ["ContinuousTrackingEnv", "parallel_env"]
+def env(**kwargs):
+    """The AEC view of a :class:`ContinuousTrackingEnv` (PettingZoo module convention)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(ContinuousTrackingEnv(**kwargs))
+
+
+__all__ = ["ContinuousTrackingEnv", "env", "parallel_env"]

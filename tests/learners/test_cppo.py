@@ -1,0 +1,95 @@
+"""The continuous PPO pursuer: warm-start targets, episodes equal to the env's, a tiny seeded PPO run."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from learners.config import ConfigError
+from learners.rl.continuous import (
+    CPPOConfig,
+    GaussianHead,
+    load_actor,
+    play,
+    save_actor,
+    train,
+    warm_targets,
+)
+from learners.rl.evaluate import loop_evader
+from learners.rl.task import evaluation_states, load_task
+from pe_game.continuous import displacement_to_polar
+from pe_game.envs.continuous import ContinuousTrackingEnv
+
+TINY = CPPOConfig(updates=2, batch=4, epochs=1, minibatches=2, hidden=8, depth=1, warm_steps=3, eval_every=1,
+                  select_states=4)
+
+
+@pytest.fixture(scope="module")
+def task():
+    return load_task("env1")
+
+
+class Chase(torch.nn.Module):
+    """Straight at the evader's new position (capped at r_max by the action mapping)."""
+
+    def forward(self, obs):
+        return obs[:, :2] - obs[:, 2:], torch.ones(len(obs), 2)
+
+
+def test_warm_targets_are_8_connectivity_displacements(task):
+    x, y = warm_targets(task)
+    assert x.shape == (len(y), 4) and y.shape[1] == 2
+    rows = {tuple(r) for r in y.tolist()}
+    assert rows == {(dy, dx) for dy in (-1.0, 0.0, 1.0) for dx in (-1.0, 0.0, 1.0)}
+
+
+def test_episodes_match_the_env(task):
+    states = evaluation_states(task, 6, 7, positions="continuous")
+    scores = play(task, Chase(), states, 1.0).score
+    env = ContinuousTrackingEnv(task.game, horizon=task.cap)
+    evader = loop_evader(task)
+    deltas = task.game.grid.evader_deltas / task.res
+    for s, want in zip(states, scores, strict=True):
+        env.reset(options={"state": s.tolist()})
+        evader.reset(1, 0)
+        total = 0.0
+        while env.agents:
+            pos = env.positions[None]
+            a = int(evader.act(pos.astype(np.float32), task.game.masks(pos[:, :2], "evader").astype(np.int8))[0])
+            env.step({"evader_0": displacement_to_polar(deltas[a][None], 1.0)[0]})
+            pos = env.positions
+            _, r, *_ = env.step({"pursuer_0": displacement_to_polar((pos[:2] - pos[2:])[None], 1.0)[0]})
+            total += r["pursuer_0"]
+        assert total == want
+
+
+def test_a_tiny_run_is_deterministic_per_seed(task, tmp_path):
+    a, b = train(task, TINY), train(task, TINY)
+    def strip(curve):  # JSON text: NaN (no test this update) compares equal
+        return json.dumps([{k: v for k, v in r.items() if k != "seconds"} for r in curve])
+
+    assert strip(a.curve) == strip(b.curve)
+    assert len(a.curve) == 3 and all(torch.equal(a.actor.state_dict()[k], v) for k, v in b.actor.state_dict().items())
+    other = train(task, CPPOConfig(**{**TINY.__dict__, "seed": 1}))
+    assert not torch.equal(other.actor.log_std, a.actor.log_std) or strip(other.curve) != strip(a.curve)
+    path = save_actor(tmp_path / "best.safetensors", a.actor, task, TINY, {})
+    back, state = load_actor(path)
+    obs = torch.as_tensor(evaluation_states(task, 3, 0, positions="continuous"), dtype=torch.float32)
+    assert torch.equal(back(obs)[0], a.actor(obs)[0]) and state["kind"] == "cppo"
+    assert json.loads(json.dumps(state))["task"] == "env1"
+
+
+def test_bad_settings_are_one_line(task):
+    with pytest.raises(ConfigError, match="batch") as info:
+        train(task, CPPOConfig(batch=0))
+    assert "\n" not in str(info.value)
+
+
+def test_gaussian_head_scale():
+    head = GaussianHead(torch.nn.Linear(4, 2), math.log(0.5))
+    loc, scale = head(torch.zeros(3, 4))
+    assert loc.shape == (3, 2) and torch.allclose(scale, torch.full((3, 2), 0.5))
