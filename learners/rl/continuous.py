@@ -89,7 +89,7 @@ class CPPOConfig:
     """
 
     seed: int = 0
-    updates: int = 60
+    updates: int = 200
     batch: int = 128
     lr: float = 3e-4
     epochs: int = 4

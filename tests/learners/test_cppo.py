@@ -48,7 +48,8 @@ def test_warm_targets_are_8_connectivity_displacements(task):
 
 
 def test_episodes_match_the_env(task):
-    states = evaluation_states(task, 6, 7, positions="continuous")
+    states = evaluation_states(task, 6, 9, positions="continuous")  # one of them escapes early
+    assert (play(task, Chase(), states, 1.0).score < task.cap).any()
     scores = play(task, Chase(), states, 1.0).score
     env = ContinuousTrackingEnv(task.game, horizon=task.cap)
     evader = loop_evader(task)
