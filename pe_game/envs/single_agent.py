@@ -47,13 +47,18 @@ class SingleAgentEnv(gymnasium.Env):
     ## Arguments
 
     ``agent`` (``"evader"`` | ``"pursuer"``), ``opponent`` (a Policy playing the other side),
+    ``continuous`` (default False: the learner acts in the ``Box`` ``(r, phi)`` of
+    :class:`~pe_game.envs.continuous.ContinuousTrackingEnv`, observes ``Box(float32, (4,))`` and
+    has no :meth:`action_masks`; the opponent still plays its discrete policy, each action ``k``
+    becoming the step of length ``1 / res`` in move ``k``'s direction; ``r_max`` may be passed),
     then the arguments of :class:`~pe_game.envs.parallel.TrackingEnv` (``map``, ``res``, ``rule``,
     ``horizon``, ``render_mode``, ``reset_options``, ...).
     """
 
     metadata = TrackingEnv.metadata
 
-    def __init__(self, agent: str, opponent: Policy, render_mode: str | None = None, **env_kwargs):
+    def __init__(self, agent: str, opponent: Policy, render_mode: str | None = None, continuous: bool = False,
+                 **env_kwargs):
         if agent not in SIDES:
             raise ValueError(f"agent {agent!r}: must be one of {', '.join(SIDES)}")
         other = SIDES[1 - SIDES.index(agent)]
@@ -66,7 +71,13 @@ class SingleAgentEnv(gymnasium.Env):
             )
         self.side = agent
         self.opponent = opponent
-        self.env = TrackingEnv(render_mode=render_mode, **env_kwargs)
+        self.continuous = bool(continuous)
+        if self.continuous:
+            from pe_game.envs.continuous import ContinuousTrackingEnv
+
+            self.env = ContinuousTrackingEnv(render_mode=render_mode, **env_kwargs)
+        else:
+            self.env = TrackingEnv(render_mode=render_mode, **env_kwargs)
         self.render_mode = render_mode
         self._me = EVADER if agent == "evader" else PURSUER
         self._them = PURSUER if agent == "evader" else EVADER
@@ -82,6 +93,8 @@ class SingleAgentEnv(gymnasium.Env):
 
     def action_masks(self) -> np.ndarray:
         """Bool mask of the learner's legal actions now."""
+        if self.continuous:
+            raise ValueError("action_masks: continuous actions have no mask")
         if self._obs is None:
             raise ValueError("action_masks: call reset() first")
         return self._obs[self._me]["action_mask"].astype(bool)
@@ -104,6 +117,8 @@ class SingleAgentEnv(gymnasium.Env):
         return obs[self._me], self._info(infos)
 
     def _opponent_phase(self, obs: dict):
+        if self.continuous:
+            return self._continuous_opponent_phase()
         o = obs[self._them]
         action = self.opponent.act(o["observation"][None], o["action_mask"][None])
         a = check_action(
@@ -113,10 +128,27 @@ class SingleAgentEnv(gymnasium.Env):
         self._opp_illegal = bool(infos[self._them]["illegal"])
         return obs, rewards[self._me], terms[self._me], truncs[self._me], infos
 
+    def _continuous_opponent_phase(self):
+        """The discrete opponent's move as the polar action of the same step."""
+        from pe_game.continuous import displacement_to_polar
+
+        game, pos = self.game, self.env.positions
+        side = self._them.split("_")[0]
+        own = pos[:2] if side == "evader" else pos[2:]
+        mask = game.masks(own[None], side).astype(np.int8)
+        k = int(np.asarray(self.opponent.act(pos[None].astype(np.float32), mask)).reshape(-1)[0])
+        deltas = game.grid.evader_deltas if side == "evader" else game.grid.pursuer_deltas
+        if not 0 <= k < len(deltas):
+            raise PolicyError(f"opponent action {k}: out of range [0, {len(deltas)})")
+        polar = displacement_to_polar(deltas[k][None] / game.res, 1.0 / game.res)[0]
+        obs, rewards, terms, truncs, infos = self.env.step({self._them: polar})
+        self._opp_illegal = bool(infos[self._them]["illegal"])
+        return obs, rewards[self._me], terms[self._me], truncs[self._me], infos
+
     def step(self, action):
         if self._done:
             raise ValueError("step: the episode is over; call reset() to start a new one")
-        a = check_action(self._me, action, self.env.action_space(self._me).n)
+        a = action if self.continuous else check_action(self._me, action, self.env.action_space(self._me).n)
         obs, rewards, terms, truncs, infos = self.env.step({self._me: a})
         reward = rewards[self._me]
         term, trunc = terms[self._me], truncs[self._me]

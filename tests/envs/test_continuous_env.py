@@ -72,3 +72,35 @@ def test_actions_outside_the_box_are_refused_and_change_nothing(action):
     with pytest.raises(ContinuousActionError):  # the idle agent's action must lie in the box too
         env.step({EVADER: [0.0, 0.0], PURSUER: action})
     assert np.array_equal(env.state(), before)
+
+
+def test_single_agent_view_in_continuous_mode():
+    from gymnasium.utils.env_checker import check_env
+
+    from pe_game.envs.single_agent import SingleAgentEnv
+    from pe_game.policies import PolicyContext, make_policy
+
+    def make():
+        loop = [[1, 1], [2, 1], [3, 1], [3, 2], [3, 3], [3, 4], [3, 5], [3, 6], [3, 7], [2, 7], [1, 7], [1, 6],
+                [1, 5], [1, 4], [1, 3], [1, 2]]
+        ctx = PolicyContext("evader", "env1", 1)
+        evader = make_policy({"kind": "loop", "loop": loop}, ctx)
+        return SingleAgentEnv("pursuer", evader, continuous=True, map="env1", horizon=33,
+                              reset_options={"states": [[1.5, 1.5, 1.5, 2.5], [3.5, 3.5, 4.5, 3.5]]})
+
+    check_env(make(), skip_render_check=True)
+    env = make()
+    obs, info = env.reset(seed=0)
+    total, done = 0.0, False
+    while not done:  # chase: straight at the evader, one cell a step
+        d = obs[:2].astype(float) - obs[2:].astype(float)
+        action = [min(1.0, float(np.hypot(*d))), float(np.mod(np.arctan2(-d[0], d[1]), 2 * math.pi))]
+        obs, r, term, trunc, info = env.step(action)
+        total += r
+        done = term or trunc
+    assert total == 33.0 and not info["opponent_illegal"]
+    with pytest.raises(ValueError, match="no mask"):
+        env.action_masks()
+    with pytest.raises(ContinuousActionError):
+        env.reset(seed=1)
+        env.step([2.0, 0.0])
