@@ -94,3 +94,20 @@ def test_gaussian_head_scale():
     head = GaussianHead(torch.nn.Linear(4, 2), math.log(0.5))
     loc, scale = head(torch.zeros(3, 4))
     assert loc.shape == (3, 2) and torch.allclose(scale, torch.full((3, 2), 0.5))
+
+
+def test_cli_runs_and_refuses_in_one_line(tmp_path, capsys):
+    from pe_game.cli import main
+
+    out = tmp_path / "run"
+    args = ["train", "cppo", "env1", "--updates", "1", "--batch", "4", "--set", "warm_steps=2", "--set", "hidden=8",
+            "--set", "depth=1", "--set", "select_states=4", "--no-progress", "--json", "--out", str(out)]
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["evaluation_states"] == 160 and 0 <= summary["evaluation_mean"] <= 33
+    assert {p.name for p in out.iterdir()} >= {"best.safetensors", "curve.csv", "summary.json"}
+    assert load_actor(out / "best.safetensors")[1]["evaluation_mean"] == summary["evaluation_mean"]
+    for bad, fragment in ((["--set", "batch=0"], "batch = 0"), (["--resume"], "does not resume")):
+        assert main(["train", "cppo", "env1", "--out", str(tmp_path / "x"), *bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert fragment in err and "\n" not in err
