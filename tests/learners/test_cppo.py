@@ -1,0 +1,113 @@
+"""The continuous PPO pursuer: warm-start targets, episodes equal to the env's, a tiny seeded PPO run."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from learners.config import ConfigError
+from learners.rl.continuous import (
+    CPPOConfig,
+    GaussianHead,
+    load_actor,
+    play,
+    save_actor,
+    train,
+    warm_targets,
+)
+from learners.rl.evaluate import loop_evader
+from learners.rl.task import evaluation_states, load_task
+from pe_game.continuous import displacement_to_polar
+from pe_game.envs.continuous import ContinuousTrackingEnv
+
+TINY = CPPOConfig(updates=2, batch=4, epochs=1, minibatches=2, hidden=8, depth=1, warm_steps=3, eval_every=1,
+                  select_states=4)
+
+
+@pytest.fixture(scope="module")
+def task():
+    return load_task("env1")
+
+
+class Chase(torch.nn.Module):
+    """Straight at the evader's new position (capped at r_max by the action mapping)."""
+
+    def forward(self, obs):
+        return obs[:, :2] - obs[:, 2:], torch.ones(len(obs), 2)
+
+
+def test_warm_targets_are_8_connectivity_displacements(task):
+    x, y = warm_targets(task)
+    assert x.shape == (len(y), 4) and y.shape[1] == 2
+    rows = {tuple(r) for r in y.tolist()}
+    assert rows == {(dy, dx) for dy in (-1.0, 0.0, 1.0) for dx in (-1.0, 0.0, 1.0)}
+
+
+def test_episodes_match_the_env(task):
+    states = evaluation_states(task, 6, 9, positions="continuous")  # one of them escapes early
+    assert (play(task, Chase(), states, 1.0).score < task.cap).any()
+    scores = play(task, Chase(), states, 1.0).score
+    env = ContinuousTrackingEnv(task.game, horizon=task.cap)
+    evader = loop_evader(task)
+    deltas = task.game.grid.evader_deltas / task.res
+    for s, want in zip(states, scores, strict=True):
+        env.reset(options={"state": s.tolist()})
+        evader.reset(1, 0)
+        total = 0.0
+        while env.agents:
+            pos = env.positions[None]
+            a = int(evader.act(pos.astype(np.float32), task.game.masks(pos[:, :2], "evader").astype(np.int8))[0])
+            env.step({"evader_0": displacement_to_polar(deltas[a][None], 1.0)[0]})
+            pos = env.positions
+            _, r, *_ = env.step({"pursuer_0": displacement_to_polar((pos[:2] - pos[2:])[None], 1.0)[0]})
+            total += r["pursuer_0"]
+        assert total == want
+
+
+def test_a_tiny_run_is_deterministic_per_seed(task, tmp_path):
+    a, b = train(task, TINY), train(task, TINY)
+    def strip(curve):  # JSON text: NaN (no test this update) compares equal
+        return json.dumps([{k: v for k, v in r.items() if k != "seconds"} for r in curve])
+
+    assert strip(a.curve) == strip(b.curve)
+    assert len(a.curve) == 3 and all(torch.equal(a.actor.state_dict()[k], v) for k, v in b.actor.state_dict().items())
+    other = train(task, CPPOConfig(**{**TINY.__dict__, "seed": 1}))
+    assert not torch.equal(other.actor.log_std, a.actor.log_std) or strip(other.curve) != strip(a.curve)
+    path = save_actor(tmp_path / "best.safetensors", a.actor, task, TINY, {})
+    back, state = load_actor(path)
+    obs = torch.as_tensor(evaluation_states(task, 3, 0, positions="continuous"), dtype=torch.float32)
+    assert torch.equal(back(obs)[0], a.actor(obs)[0]) and state["kind"] == "cppo"
+    assert json.loads(json.dumps(state))["task"] == "env1"
+
+
+def test_bad_settings_are_one_line(task):
+    with pytest.raises(ConfigError, match="batch") as info:
+        train(task, CPPOConfig(batch=0))
+    assert "\n" not in str(info.value)
+
+
+def test_gaussian_head_scale():
+    head = GaussianHead(torch.nn.Linear(4, 2), math.log(0.5))
+    loc, scale = head(torch.zeros(3, 4))
+    assert loc.shape == (3, 2) and torch.allclose(scale, torch.full((3, 2), 0.5))
+
+
+def test_cli_runs_and_refuses_in_one_line(tmp_path, capsys):
+    from pe_game.cli import main
+
+    out = tmp_path / "run"
+    args = ["train", "cppo", "env1", "--updates", "1", "--batch", "4", "--set", "warm_steps=2", "--set", "hidden=8",
+            "--set", "depth=1", "--set", "select_states=4", "--no-progress", "--json", "--out", str(out)]
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["evaluation_states"] == 160 and 0 <= summary["evaluation_mean"] <= 33
+    assert {p.name for p in out.iterdir()} >= {"best.safetensors", "curve.csv", "summary.json"}
+    assert load_actor(out / "best.safetensors")[1]["evaluation_mean"] == summary["evaluation_mean"]
+    for bad, fragment in ((["--set", "batch=0"], "batch = 0"), (["--resume"], "does not resume")):
+        assert main(["train", "cppo", "env1", "--out", str(tmp_path / "x"), *bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert fragment in err and "\n" not in err
