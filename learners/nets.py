@@ -531,6 +531,8 @@ KINDS = {
         "masked": True,
         "train": "pe-game train minimax {map} --res {res}",
     },
+    # map-conditioned: its own checkpoint format and factory (learners.generalist.policy)
+    "generalist": {"agents": AGENTS, "masked": True, "train": "pe-game train generalist DATA --val MAPS"},
 }
 PARAMS = ("checkpoint", "mask_illegal", "name")
 
