@@ -132,3 +132,16 @@ def test_command_writes_the_evaluation(setup, capsys):
     row = report["sets"]["training maps"][0]
     assert 0 <= row["evader_optimal"] <= 1 and row["nash_conv"] >= 0
     assert "## training maps" in (root / "cmd" / "eval.md").read_text()
+
+
+def test_scenario_file_plays_the_generalist_on_a_map_file(setup, capsys):
+    root = setup[0]
+    (root / "sc").mkdir()
+    (root / "sc" / "m.toml").write_text(mapgen.generate_map(9, 1, sizes=[(5, 7)], density=0.2).to_toml())
+    best = root / "run" / "best"
+    (root / "sc" / "s.toml").write_text(
+        f'name = "gen"\nmap = "m.toml"\nres = 1\ngames = 12\nhorizon = 30\nseed = 0\n'
+        f'[evader]\nkind = "generalist"\ncheckpoint = "{best}"\n[pursuer]\nkind = "generalist"\ncheckpoint = "{best}"\n'
+        f'[initial]\nmode = "perturbed"\n')
+    assert main(["evaluate", str(root / "sc" / "s.toml"), "--out", str(root / "ev"), "--no-plots", "--json"]) == 0
+    assert json.loads((root / "ev" / "report.json").read_text())["games"] == 12
