@@ -1,4 +1,4 @@
-"""``pe-game`` commands contributed by the learners: ``dataset``, ``reproduce``, ``sweep``, ``rl-eval`` and ``train {smp,rl,cppo,distill,minimax}``.
+"""``pe-game`` commands contributed by the learners: ``dataset``, ``reproduce``, ``sweep``, ``rl-eval`` and ``train {smp,rl,cppo,distill,minimax,generalist}``.
 
 Each learner command module exposes ``add_arguments(parser)`` and ``run(args) -> int``; the
 table below wires them into the CLI (``pe_game`` finds this module through the
@@ -27,6 +27,7 @@ TRAIN["rl"] = ("learners.rl.cli", "pursuer deep RL against the loop evader (thes
 TRAIN["cppo"] = ("learners.rl.continuous", "pursuer PPO with continuous actions (r, phi) against the loop evader, warm-started from the 8-connectivity DMP displacements", "  pe-game train cppo env1                                runs/rl/env1/cppo-s0: best.safetensors, curve, summary.json\n  pe-game train cppo env1 --updates 400 --seed 1\n  pe-game train cppo env1 --set warm_steps=0             no warm start\n")
 TRAIN["distill"] = ("learners.distill.cli", "both players' networks trained on the exact solution (optimal action sets, shifted-lattice games), exact NashConv per epoch", "  pe-game train distill env1                             runs/distill/env1/res1: best/{evader,pursuer}.safetensors, curve\n  pe-game train distill env3 --res 2 --epochs 30\n  pe-game train distill env1 --set offset_games=64 --set growth=1   any setting by name (listed in --help)\n  pe-game train distill env1 --epochs 80 --resume        continue the run in runs/distill/env1/res1 up to 80 epochs\n")
 TRAIN["minimax"] = ("learners.minimax.cli", "min-max RL of both players from play alone (fitted minimax value iteration), exact NashConv curve", "  pe-game train minimax env1                             runs/minimax/env1/res1/{best,final}/ + curve.png\n  pe-game train minimax env1 --preset quick              the short run of the reproduce pipeline\n  pe-game train minimax env3 --max-seconds 900           stop after 15 minutes of training\n  pe-game train minimax env1 --set gamma=0.95 --set nstep=4   any setting by name (listed in --help)\n  pe-game train minimax env1 --rounds 600 --resume       continue the run in runs/minimax/env1/res1\n")
+TRAIN["generalist"] = ("learners.generalist.cli", "map-conditioned networks of both players for maps they never saw, trained on a multi-map data set", "  pe-game train generalist runs/datasets/multimap --val runs/maps/s2 --heldout runs/maps/s1   runs/generalist/multimap-nall\n  pe-game train generalist runs/datasets/multimap --val runs/maps/s2 --preset m100\n")
 
 
 def _loader(module: str):
