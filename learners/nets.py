@@ -66,7 +66,7 @@ def encoding(agent: str, moves: int = 4) -> list[str]:
 
 #: Identity fields of a game variant and their values in the default game: a checkpoint or data
 #: set without the field was made for the default.
-VARIANT_DEFAULTS = {"moves": 4, "range": None}
+VARIANT_DEFAULTS = {"moves": 4, "range": None, "slip": 0.0, "pursuers": 1}
 #: ``raw``: the thesis input as it is; ``relative``: each coordinate scaled to ``[-1, 1]`` by the
 #: map extent, plus the evader-minus-pursuer offset ``(e - p) / extent`` (6 features).
 INPUT_MODES = ("raw", "relative")

@@ -135,6 +135,27 @@ def test_default_identities_are_unchanged():
     assert cache.cache_path(Grid("env1", 1, 8), "thesis", True, 3).name.startswith("env1-r1-thesis-stay-m8-R3-")
 
 
+def test_slip_and_pursuers_identities_and_defaults():
+    """Slip and pursuers appear in identities, labels and suffixes only when they differ from the
+    default; the deterministic table they build on keeps the default's cache key."""
+    g = Grid("env1", 1)
+    default = Rules()
+    assert Rules(slip=0, pursuers=1) == default and Rules(slip=0).identity() == default.identity()
+    assert default.is_default and default.label() == "thesis" and default.suffix() == ""
+    slip = Rules(slip=0.1)
+    assert not slip.is_default and slip.variant() == {"slip": 0.1} and slip.suffix() == "-s0.1"
+    assert slip.label() == "thesis s0.1" and slip.table_rules == default
+    two = Rules(moves=8, pursuers=2)
+    assert two.variant() == {"moves": 8, "pursuers": 2} and two.suffix() == "-m8-p2"
+    assert two.table_rules == Rules(moves=8)
+    spec = GameSpec.of(g.map, 1, slip)
+    assert spec.identity()["slip"] == 0.1 and spec.rules == slip
+    assert list(GameSpec.of(g.map, 1, Rules(slip=0.0)).identity()) == list(GameSpec(g.map, 1).identity())
+    assert rules_from_data({"rules": {"slip": 0.25}}, "f") == Rules(slip=0.25)
+    assert rules_from_data({"rules": {"pursuers": 2}}, "f").pursuers == 2
+    assert isinstance(Rules(slip=0).slip, float)
+
+
 def test_variant_tables_are_cached_by_their_own_key(tmp_path, monkeypatch):
     monkeypatch.setenv("PE_GAME_CACHE", str(tmp_path))
     a = solve("env1", 1, rules=Rules(sight_range=2))
@@ -152,7 +173,15 @@ def test_variant_tables_are_cached_by_their_own_key(tmp_path, monkeypatch):
         ({"rules": {"range": 0}}, r"key 'rules.range' = 0: a sight range"),
         ({"rules": {"range": 1.234}}, r"at most two decimals"),
         ({"rules": {"range": True}}, r"key 'rules.range' = True"),
-        ({"rules": {"slip": 0.1}}, r"key 'rules.slip' = 0.1: unknown key"),
+        ({"rules": {"colour": 1}}, r"key 'rules.colour' = 1: unknown key"),
+        ({"rules": {"slip": 1.0}}, r"key 'rules.slip' = 1.0: a slip is a probability in \[0, 1\)"),
+        ({"rules": {"slip": -0.1}}, r"key 'rules.slip' = -0.1: a slip"),
+        ({"rules": {"slip": True}}, r"key 'rules.slip' = True: a slip"),
+        ({"rules": {"slip": "0.1"}}, r"key 'rules.slip' = '0.1': a slip"),
+        ({"rules": {"pursuers": 0}}, r"key 'rules.pursuers' = 0: the number of pursuers is an integer >= 1"),
+        ({"rules": {"pursuers": 1.5}}, r"key 'rules.pursuers' = 1.5: the number"),
+        ({"rules": {"slip": 0.1, "pursuers": 2}}, r"key 'rules.slip' = 0.1 with pursuers = 2: a slip is supported "
+                                                  r"with one pursuer only"),
         ({"rule": "thesis", "rules": {"rule": "interior"}}, r"conflicts with rule = 'thesis'"),
         ({"rules": 3}, r"key 'rules' = 3: must be a table"),
     ],
