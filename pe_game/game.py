@@ -17,6 +17,10 @@ precomputed tables are used (visibility table, move tables); other positions (e.
 Gaussian perturbation) use the continuous geometric tests of :mod:`pe_game.visibility`, which
 agree with the tables at centres. Positions reached by moves from a centre are put back exactly
 on the next centre, so no rounding drift accumulates.
+
+Action slip (``rules.slip = q > 0``, :mod:`pe_game.slip`): :meth:`Game.slip_actions` replaces
+chosen actions by the actions carried out, drawing ``rng.random((2, N))`` per phase as the slip
+module's draw order says; at ``q = 0`` it returns the chosen actions and draws nothing.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import numpy as np
 from pe_game.grid import n_actions
 from pe_game.maps import GameMap
 from pe_game.rules import Rules
+from pe_game.slip import slipped_actions
 from pe_game.solver import INF, Solution, resolve_rules, rules_grid, solve
 from pe_game.visibility import ContinuousVisibility
 
@@ -41,8 +46,9 @@ class Game:
     """Static, precomputed tables of one game (map, resolution, rules) and its vectorised rules.
 
     ``rules`` (a :class:`~pe_game.rules.Rules`) replaces ``rule`` / ``pursuer_stay`` when given;
-    a ``solution`` brings its own rules. Nothing here holds per-game state; every method maps
-    arrays to new arrays.
+    a ``solution`` brings its own rules (``rules`` given with it is kept when its deterministic
+    one-pursuer part, :attr:`~pe_game.rules.Rules.table_rules`, is the solution's: a slip game on
+    a solved table). Nothing here holds per-game state; every method maps arrays to new arrays.
     """
 
     def __init__(
@@ -56,7 +62,7 @@ class Game:
         rules: Rules | None = None,
     ):
         if solution is not None:
-            rules = solution.rules
+            rules = rules if rules is not None and rules.table_rules == solution.rules else solution.rules
             self.grid = solution.grid
         else:
             rules = resolve_rules(game_map, rules, rule, pursuer_stay)
@@ -231,6 +237,43 @@ class Game:
         new[off] = pos[off] + deltas[a[off]] / self.res
         new_cells[off] = self.snap(new[off])
         return new, new_cells, ~legal
+
+    # -- action slip -----------------------------------------------------------------------
+
+    @cached_property
+    def _slip_tables(self) -> dict[str, np.ndarray]:
+        """Per free cell, ``(n, A)`` bool: the move set a slip draws from (the solver's tables:
+        a stuck evader stays, and the pursuer stays only where staying is a reply)."""
+        sol = self.solution
+        return {"evader": sol.evader_next >= 0, "pursuer": sol.replies >= 0}
+
+    def slip_legal(self, pos: np.ndarray, cells: np.ndarray, agent: str) -> np.ndarray:
+        """``(N, A)`` bool: the moves a slip of ``agent`` draws from at ``pos`` (``cells =
+        snap(pos)``): the solver's move sets on centres, the legal moves elsewhere (without the
+        stay where the pursuer may not stay and has another move)."""
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1)
+        table = self._slip_tables[agent]
+        if cells.min(initial=0) >= 0:
+            return table[cells]
+        legal = self.masks(pos, agent, cells)
+        if agent == "pursuer" and not self.pursuer_stay:
+            legal[legal[:, 1:].any(axis=1), 0] = False
+        on = cells >= 0
+        legal[on] = table[cells[on]]
+        return legal
+
+    def slip_actions(
+        self, pos: np.ndarray, cells: np.ndarray, chosen: np.ndarray, agent: str, rng: np.random.Generator
+    ) -> np.ndarray:
+        """The actions carried out when ``chosen`` are chosen at ``pos`` (``cells = snap(pos)``):
+        with ``rules.slip = q > 0``, ``u = rng.random((2, N))`` is drawn and an action slips where
+        ``u[0] < q`` to the ``floor(u[1] * k)``-th of the ``k`` moves of :meth:`slip_legal`
+        (:func:`pe_game.slip.slipped_actions`); at ``q = 0`` ``chosen`` itself, nothing drawn."""
+        q = self.rules.slip
+        if q == 0:
+            return chosen
+        u = rng.random((2, len(np.asarray(cells).reshape(-1))))
+        return slipped_actions(self.slip_legal(pos, cells, agent), np.asarray(chosen, dtype=np.int64), u, q)
 
     # -- ground truth ----------------------------------------------------------------------
 

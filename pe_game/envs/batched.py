@@ -44,7 +44,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, check_int, make_game
+from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, check_int, check_one_pursuer, make_game
 from pe_game.game import Game
 from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
 from pe_game.maps import GameMap
@@ -60,7 +60,9 @@ class BatchedTrackingEnv(EnvBase):
         map: built-in map name, TOML path, :class:`~pe_game.maps.GameMap` or a ready ``Game``.
         res: resolution (subcells per unit); rule: ``"thesis"`` | ``"interior"``.
         rules: a :class:`~pe_game.rules.Rules` replacing ``rule`` / ``pursuer_stay`` (with
-            ``moves = 8`` the action specs have 8 and 9 actions).
+            ``moves = 8`` the action specs have 8 and 9 actions; with ``slip = q > 0`` each phase
+            draws ``(2, N)`` uniforms from the env's generator, as
+            :meth:`pe_game.game.Game.slip_actions` says; more than one pursuer is refused).
         num_envs: batch size ``N``.
         horizon: truncation, in time steps.
         reset_options: how reset draws initial states (``{"init": ...}``, ``{"state": ...}``,
@@ -86,6 +88,7 @@ class BatchedTrackingEnv(EnvBase):
         n = check_count(check_int(num_envs, "num_envs"), MAX_GAMES, "num_envs")
         super().__init__(batch_size=torch.Size([n]), device=device)
         self.game = make_game(map, res, rule, pursuer_stay, rules)
+        check_one_pursuer(self.game, "BatchedTrackingEnv")
         self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
         if reset_options is not None and not isinstance(reset_options, Mapping):
             raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
@@ -301,11 +304,13 @@ class BatchedTrackingEnv(EnvBase):
         n = self.num_envs
         reward = np.zeros(n, dtype=np.float32)
         if self._phase == Phase.EVADER:
+            a_e = game.slip_actions(self._e, self._ce, a_e, "evader", self._rng)  # as chosen at slip 0
             self._e, self._ce, bad = game.advance(self._e, self._ce, a_e, "evader")
             self._illegal_moves[:, 0] += bad
             self._phase = Phase.PURSUER
             self._mask_p = self._legal_masks("pursuer")
         else:
+            a_p = game.slip_actions(self._p, self._cp, a_p, "pursuer", self._rng)
             self._p, self._cp, bad = game.advance(self._p, self._cp, a_p, "pursuer")
             self._illegal_moves[:, 1] += bad
             self._visible = game.visible(self._p, self._e, self._cp, self._ce)

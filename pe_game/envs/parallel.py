@@ -62,6 +62,13 @@ def make_game(
     return Game(game_map, res, rule, pursuer_stay, rules=rules)
 
 
+def check_one_pursuer(game: Game, what: str) -> None:
+    """Refuse, in one line naming ``pursuers``, a game whose rules have more than one pursuer."""
+    if game.rules.pursuers != 1:
+        raise ValueError(f"{what}: key 'pursuers' = {game.rules.pursuers}: this environment has one pursuer "
+                         "(two pursuers: pe_game.envs.two_pursuers.TwoPursuerEnv)")
+
+
 def check_action(agent: str, value: Any, n_actions: int) -> int:
     """An action as a Python int; ``ValueError`` for non-integers and values out of range.
 
@@ -175,7 +182,10 @@ class TrackingEnv(ParallelEnv):
     ``pursuer_stay`` (solver option, used for the ``E`` shown when rendering), ``rules`` (a
     :class:`~pe_game.rules.Rules`, replacing ``rule`` / ``pursuer_stay``: with ``moves = 8`` the
     evader has 8 actions and the pursuer 9, encoded as in :mod:`pe_game.grid`; a sight range
-    bounds visibility),
+    bounds visibility; with ``slip = q > 0`` a chosen move is replaced, with probability ``q``,
+    by a uniform one of the mover's move set, drawn from ``np_random`` in the order of
+    :mod:`pe_game.slip` (``infos`` and the masks are those of the chosen-move game; ``illegal``
+    reports the move carried out); more than one pursuer is refused),
     ``reset_options`` (default options of ``reset``), ``render_size`` (pixels, longer side).
 
     ## Bad input
@@ -214,6 +224,7 @@ class TrackingEnv(ParallelEnv):
         rules: Rules | None = None,
     ):
         self.game = make_game(map, res, rule, pursuer_stay, rules)
+        check_one_pursuer(self.game, "TrackingEnv")
         self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
         self.max_cycles = None if max_cycles is None else check_int(max_cycles, "max_cycles")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -362,9 +373,11 @@ class TrackingEnv(ParallelEnv):
         reward = 0.0
         terminated = truncated = False
         if mover == EVADER:
+            a = game.slip_actions(self._e, self._ce, a, "evader", self.np_random)  # as chosen at slip 0
             self._e, self._ce, bad = game.advance(self._e, self._ce, a, "evader")
             self._phase = Phase.PURSUER
         else:
+            a = game.slip_actions(self._p, self._cp, a, "pursuer", self.np_random)
             self._p, self._cp, bad = game.advance(self._p, self._cp, a, "pursuer")
             self._visible = bool(game.visible(self._p, self._e, self._cp, self._ce)[0])
             self._t += 1
