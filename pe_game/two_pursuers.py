@@ -42,9 +42,7 @@ import numpy as np
 from pe_game.grid import Grid
 from pe_game.limits import check_memory
 from pe_game.maps import GameMap
-from pe_game.rules import (
-    MAX_EXACT_PURSUERS,  # most pursuers the exact solver handles (n^(k+1) states)
-)
+from pe_game.rules import MAX_EXACT_PURSUERS
 from pe_game.solver import INF, Solution, evader_moves, pursuer_replies, solve
 
 #: Bytes of one chunk's temporaries in :func:`escape_table_two` (a bound, not a tuning knob).
