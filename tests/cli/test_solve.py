@@ -67,3 +67,49 @@ def test_a_closed_pipe_is_not_an_error():
     proc.stdout.close()
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 0 and "Error" not in err and "error" not in err, err
+
+
+def test_solve_slip_figures_and_q0_is_the_deterministic_game(capsys, tmp_path):
+    assert main(["solve", "env1", "--slip", "0.1", "--horizon", "30", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    slip = out["slip_game"]
+    assert slip["slip"] == 0.1 and slip["horizon"] == 30 and slip["hold_method"] == "certificate"
+    assert 0 < slip["mean_value_visible"] < 30 and out["visible_states"] == 1209
+    path = tmp_path / "V.npz"
+    assert main(["solve", "env1", "--slip", "0", "--export", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "expected escape" not in text  # slip 0 is the deterministic game: no slip figures
+    assert main(["solve", "env1", "--slip", "0.25", "--export", str(path)]) == 0
+    text = capsys.readouterr().out
+    assert "slip game          q = 0.25, horizon H = 100" in text and "never escape" in text
+    with np.load(path, allow_pickle=False) as data:
+        assert data["value"].shape == (45, 45) and data["never_escape"].dtype == np.float64
+
+
+def test_solve_two_pursuers_summary_and_added_region(capsys):
+    assert main(["solve", "env1", "--pursuers", "2", "--json"]) == 0
+    two = json.loads(capsys.readouterr().out)["two_pursuers"]
+    assert two["states"] == 45**3 and two["pursuers"] == 2
+    region = two["added_region"]
+    assert region["single_superset_ok"] and region["added_states"] > 0
+    assert main(["solve", "env1", "--pursuers", "2"]) == 0
+    assert "added region" in capsys.readouterr().out
+
+
+def test_solve_variants_bad_input_is_one_line(capsys, tmp_path):
+    cases = [
+        (["--slip", "1"], "key '--slip' = 1.0: a slip is a probability in [0, 1)"),
+        (["--slip", "-0.5"], "key '--slip' = -0.5"),
+        (["--pursuers", "3"], "key '--pursuers' = 3: the exact solver handles at most 2 pursuers"),
+        (["--pursuers", "0"], "key '--pursuers' = 0: the number of pursuers is an integer >= 1"),
+        (["--horizon", "5"], "key '--horizon' = 5: only with a slip"),
+        (["--slip", "0.1", "--pursuers", "2"], "a slip is supported with one pursuer only"),
+    ]
+    for argv, message in cases:
+        assert main(["solve", "env1", *argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, (argv, err)
+    m3 = tmp_path / "m3.toml"
+    m3.write_text('name = "m"\nheight = 3\nwidth = 4\nobstacles = []\n[rules]\npursuers = 3\n')
+    assert main(["solve", str(m3)]) == 2
+    assert "key 'rules.pursuers' = 3: the exact solver" in capsys.readouterr().err
