@@ -509,9 +509,11 @@ def simulate(
     rng: np.random.Generator,
     evader=evader_dmp,
     pursuer=pursuer_dmp,
+    escaped: np.ndarray | None = None,
 ) -> np.ndarray:
     """Play a batch of slip games for the solution's horizon ``H``; int64 ``min(T, H)`` per game
-    (0 where the start is not visible, ``H`` where sight was kept all ``H`` steps).
+    (0 where the start is not visible, ``H`` where sight was kept all ``H`` steps). ``escaped``
+    (optional, bool, one per game) is set to whether each game ended by an escape (within ``H``).
 
     ``evader(sol, e, p, k)`` and ``pursuer(sol, e_next, p, k)`` return action columns of the move
     and reply tables for ``k`` steps left; draws follow the order of the module docstring.
@@ -537,6 +539,9 @@ def simulate(
         lost = ~game.visible[ei, pi]
         out[live[lost]] = t
         live = live[~lost]
+    if escaped is not None:
+        escaped[:] = True
+        escaped[live] = False
     return out
 
 

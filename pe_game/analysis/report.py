@@ -72,6 +72,8 @@ def scenario_summary(result) -> dict:
             "reference_disagreements": int(((result.exact_truth >= 0) != (result.truth >= 0)).sum()),
         }
         out["per_game"]["exact_E"] = result.exact_truth.tolist()
+    if getattr(result, "variant", None):  # a game variant's figures (slip, two pursuers)
+        out["variant"] = result.variant
     return out
 
 
@@ -143,6 +145,8 @@ def scenario_markdown(s: dict, seconds: float | None = None) -> str:
             f"Off-diagonal {s['exact_truth']['off_diagonal']} (against the cells: {s['off_diagonal']}).",
             "",
         ]
+    if "variant" in s:
+        lines += ["## Game variant", "", s["variant"]["text"] + ".", ""]
     lines += [
         f"Mean escape length {s['mean_escape']:.3f} (DMPs {s['mean_escape_dmp']:.3f}); no escape counts as the horizon.",
         f"Illegal moves: evader {s['illegal_moves']['evader']}, pursuer {s['illegal_moves']['pursuer']}.",

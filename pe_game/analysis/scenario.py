@@ -16,6 +16,8 @@ A scenario is TOML (relative paths resolve against the scenario file's folder; a
     [rules]                               # optional (pe_game.rules): also rule / pursuer_stay
     moves = 8                             # 4 (default) or 8-connectivity
     range = 3                             # sight range in unit cells (default unbounded)
+    # slip = 0.1                          # action slip (pe_game.slip): dmp vs dmp, cell starts
+    # pursuers = 2                        # two pursuers: dmp vs joint dmp, visible-cells starts
 
     [evader]                              # a policy spec: kind + parameters
     kind = "smp"
@@ -283,8 +285,44 @@ def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
     ):
         fail("thesis.confusion", conf, "must be [X, Y, Z, W], four counts of games")
     name = check_name(data["name"], src) if "name" in data else name_from_stem(path.stem if path else "scenario")
-    return Scenario(name, path, game_map, res, rule, stay, games, horizon, seed, specs["evader"], specs["pursuer"],
-                    initial, output, thesis, str(data.get("description", "")), data, rules=rules)
+    scn = Scenario(name, path, game_map, res, rule, stay, games, horizon, seed, specs["evader"], specs["pursuer"],
+                   initial, output, thesis, str(data.get("description", "")), data, rules=rules)
+    check_variant(scn)
+    return scn
+
+
+#: Policy kinds a game variant's scenario plays (both sides), by variant.
+VARIANT_KINDS = {"slip": ("dmp",), "pursuers": ("dmp",)}
+
+
+def check_variant(scn: Scenario) -> None:
+    """Refuse, in one line naming the key, what a game variant's scenario does not play: more than
+    two pursuers (the truth needs the exact solver), policy kinds other than :data:`VARIANT_KINDS`
+    (the slip DMPs; the evader DMP against the joint pursuer DMP), starts off cell centres
+    (``perturbed``; two pursuers: ``visible-cells`` only), trajectories and ``exact_truth``."""
+    rules = scn.rules
+    variant = "pursuers" if rules.pursuers != 1 else "slip" if rules.slip > 0 else None
+    if variant is None:
+        return
+
+    def fail(key, value, why):
+        raise ScenarioError(f"{scn.source}: key {key!r} = {value!r}: {why}")
+
+    if rules.pursuers > 2:
+        fail("rules.pursuers", rules.pursuers, "a scenario scores against the exact solver, which handles "
+             "at most 2 pursuers")
+    what = f"a scenario with {variant} = {getattr(rules, variant)}"
+    kinds = VARIANT_KINDS[variant]
+    for agent, spec in (("evader", scn.evader), ("pursuer", scn.pursuer)):
+        if spec["kind"] not in kinds:
+            fail(f"{agent}.kind", spec["kind"], f"{what} plays {' or '.join(kinds)} only (the kinds that work: "
+                 f"{', '.join(kinds)})")
+    modes = ("visible-cells",) if variant == "pursuers" else ("visible-cells", "distance", "list", "file")
+    if scn.initial["mode"] not in modes:
+        fail("initial.mode", scn.initial["mode"], f"{what} starts from cell states ({', '.join(modes)})")
+    for key in ("trajectories", "exact_truth"):
+        if scn.output.get(key, False):
+            fail(f"output.{key}", True, f"not recorded for {what}")
 
 
 def _validate_initial(initial: dict, fail, base: Path) -> None:

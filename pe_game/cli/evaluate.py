@@ -81,6 +81,8 @@ def _evaluate(scn, out_dir: Path, shown_dir: Path, args) -> dict:
         if "thesis" in summary:
             t = summary["thesis"]["confusion"]
             line += f"\n    thesis: X={t['X']} Y={t['Y']} Z={t['Z']} W={t['W']}"
+        if "variant" in summary:
+            line += f"\n    {summary['variant']['text']}"
         if "exact_truth" in summary:
             e = summary["exact_truth"]["confusion"]
             line += f"\n    against the exact value of each start: X={e['X']} Y={e['Y']} Z={e['Z']} W={e['W']}"
@@ -90,5 +92,5 @@ def _evaluate(scn, out_dir: Path, shown_dir: Path, args) -> dict:
 
 def _brief(s: dict) -> dict:
     keys = ("scenario", "games", "confusion", "mean_escape", "mean_escape_dmp", "off_diagonal", "agreement",
-            "evader", "pursuer", "horizon", "seed", "thesis", "exact_truth", "difference_histogram")
+            "evader", "pursuer", "horizon", "seed", "thesis", "exact_truth", "difference_histogram", "variant")
     return {k: s[k] for k in keys if k in s}
