@@ -38,15 +38,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pe_game.analysis.scenario import Scenario, ScenarioError, check_variant, read_states_file, thesis_sample_size
+from pe_game.analysis.scenario import (
+    Scenario,
+    ScenarioError,
+    check_variant,
+    read_states_file,
+    thesis_sample_size,
+)
 from pe_game.game import Game, play
 from pe_game.policies import make_policy
 from pe_game.solver import INF
+from pe_game.states import cell_state_pool, check_states, default_sd, perturb_states, sample_pool
 
 #: Tolerance of a slip scenario's mean escape time against the slip value, in standard errors of
 #: the mean difference (a correct run is outside it with probability about 6e-5).
 SLIP_TOLERANCE_SE = 4.0
-from pe_game.states import cell_state_pool, check_states, default_sd, perturb_states, sample_pool
 
 
 @dataclass
