@@ -273,6 +273,8 @@ class Game:
         if q == 0:
             return chosen
         u = rng.random((2, len(np.asarray(cells).reshape(-1))))
+        if not (u[0] < q).any():  # no slip in this phase (most single-game steps): the chosen moves
+            return chosen
         return slipped_actions(self.slip_legal(pos, cells, agent), np.asarray(chosen, dtype=np.int64), u, q)
 
     # -- ground truth ----------------------------------------------------------------------
