@@ -166,10 +166,12 @@ def prepare(scn: Scenario) -> tuple[Game, object, object, np.ndarray, np.ndarray
 
 def run_scenario(scn: Scenario, progress: bool = False, record: bool | None = None) -> ScenarioResult:
     """Play every game of a scenario in one batch (a game variant: see the module docstring)."""
-    if scn.rules.pursuers != 1:
-        return run_two_pursuers(scn)
-    if scn.rules.slip > 0:
-        return run_slip(scn)
+    if scn.rules.pursuers != 1 or scn.rules.slip > 0:
+        key = "pursuers" if scn.rules.pursuers != 1 else "slip"
+        if record:
+            raise ScenarioError(f"{scn.source}: key 'rules.{key}' = {getattr(scn.rules, key)}: trajectories are not "
+                                "recorded for this game variant (it cannot be replayed or watched)")
+        return run_two_pursuers(scn) if key == "pursuers" else run_slip(scn)
     game, evader, pursuer, states, origin = prepare(scn)
     record = bool(scn.output.get("trajectories", False)) if record is None else record
     t0 = time.perf_counter()

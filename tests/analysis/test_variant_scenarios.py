@@ -80,3 +80,12 @@ def test_what_variant_scenarios_do_not_play_is_one_line(name, sets, match):
     with pytest.raises(ScenarioError, match=match) as info:
         run_scenario(_load(name, *sets))
     assert "\n" not in str(info.value)
+
+
+def test_variant_scenarios_are_not_replayed(capsys):
+    from pe_game.cli import main
+
+    for name, key in (("slip.toml", "rules.slip"), ("two-pursuers.toml", "rules.pursuers")):
+        assert main(["watch", str(VARIANTS / name), "--game", "0", "--save", "/nonexistent/x.gif"]) == 2
+        err = capsys.readouterr().err
+        assert f"key '{key}'" in err and "not recorded" in err and err.count("\n") == 1, err
