@@ -154,6 +154,10 @@ def test_slip_and_pursuers_identities_and_defaults():
     assert rules_from_data({"rules": {"slip": 0.25}}, "f") == Rules(slip=0.25)
     assert rules_from_data({"rules": {"pursuers": 2}}, "f").pursuers == 2
     assert isinstance(Rules(slip=0).slip, float)
+    m = parse_map({"height": 2, "width": 3, "rules": {"slip": 0.2}})
+    assert m.rules == Rules(slip=0.2) and m.digest() == parse_map({"height": 2, "width": 3}).digest()
+    assert Game(m).rules.slip == 0.2 and Game(m, solution=solve(m, 1)).rules == Rules()
+    assert Game(m, solution=solve(m, 1), rules=m.rules).rules == m.rules  # a slip game on a solved table
 
 
 def test_variant_tables_are_cached_by_their_own_key(tmp_path, monkeypatch):
