@@ -136,3 +136,16 @@ def test_more_than_one_pursuer_is_refused_by_the_single_pursuer_envs():
         TrackingEnv("env1", rules=Rules(pursuers=2))
     with pytest.raises(ValueError, match=r"key 'pursuers' = 2"):
         BatchedTrackingEnv("env1", rules=Rules(pursuers=2))
+
+
+@pytest.mark.parametrize("stay", [True, False])
+def test_slip_off_the_centres_keeps_both_players_in_free_space(stay):
+    env = TrackingEnv("env1", horizon=30, rules=Rules(slip=0.5, pursuer_stay=stay),
+                      reset_options={"init": "perturbed"})
+    env.reset(seed=1)
+    for _ in range(300):
+        if not env.agents:
+            env.reset()
+        env.step({EVADER if env.phase == 0 else PURSUER: 0})
+        pos = env.positions.reshape(2, 2)
+        assert env.game.in_free_space(pos).all() and env.game.snap(pos).max() == -1  # off-centre throughout
