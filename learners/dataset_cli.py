@@ -55,7 +55,7 @@ def run(args) -> int:
     from pe_game.solver import solve
 
     game_map = load_map(args.map)
-    rules = rules_from_args(args, game_map)
+    rules = rules_from_args(args, game_map).require_table_game("the SMP data sets", str(args.map))
     grid = Grid(game_map, args.res, rules.moves)
     folder = args.out / grid.map.name / f"res{grid.res}{rules.suffix()}"
     check_writable(folder, "--out")

@@ -171,7 +171,7 @@ def run(args) -> int:
     from pe_game.maps import load_map
 
     game_map = load_map(args.map)
-    rules = rules_from_args(args, game_map)
+    rules = rules_from_args(args, game_map).require_table_game("SMPs", str(args.map))
     grid = Grid(game_map, args.res, rules.moves)
     # every set is loaded or built first: bad input fails before anything is written
     if args.data is not None:

@@ -115,6 +115,15 @@ class Rules:
         every variant builds on."""
         return replace(self, slip=0.0, pursuers=1) if self.slip or self.pursuers != 1 else self
 
+    def require_table_game(self, what: str, source: str = "rules") -> Rules:
+        """These rules, when they are a deterministic one-pursuer game (the game ``what`` is
+        made for); else a one-line :class:`RulesError` naming the key."""
+        if self.slip:
+            raise RulesError(f"{source}: key 'slip' = {self.slip}: {what} are made for the deterministic game (slip 0)")
+        if self.pursuers != 1:
+            raise RulesError(f"{source}: key 'pursuers' = {self.pursuers}: {what} are made for the one-pursuer game")
+        return self
+
     def variant(self) -> dict:
         """``{"moves": 8}`` / ``{"range": R}`` / ``{"slip": q}`` / ``{"pursuers": k}``: the fields
         that differ from the default game, the ones an identity carries besides ``rule`` and

@@ -76,3 +76,14 @@ def test_train_smp_variant_plays_and_is_measured_exactly(tmp_path, capsys):
     assert np.isfinite(gap) and gap >= 0
     with pytest.raises(PolicyError, match=r"field 'moves' = 8, expected 4"):
         make_policy({"kind": "smp", "checkpoint": str(path)}, PolicyContext("evader", game.map, 1))
+
+
+@pytest.mark.parametrize("key,value", [("slip", "0.1"), ("pursuers", "2")])
+@pytest.mark.parametrize("command", [["dataset", "MAP"], ["train", "smp", "MAP", "--agent", "pursuer"]])
+def test_smp_commands_refuse_games_without_a_table_of_their_own(tmp_path, capsys, key, value, command):
+    path = tmp_path / "m.toml"
+    path.write_text(f'name = "m"\nheight = 3\nwidth = 4\nobstacles = []\n[rules]\n{key} = {value}\n')
+    assert main([str(path) if a == "MAP" else a for a in command] + ["--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"key '{key}'" in err
+    assert not (tmp_path / "out").exists()
