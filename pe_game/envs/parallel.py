@@ -98,7 +98,34 @@ def _fix_stuck(masks: np.ndarray) -> np.ndarray:
     return masks
 
 
-class TrackingEnv(ParallelEnv):
+class AgentSpaces:
+    """Spaces, seeding and the agent check shared by the tracking envs: reads ``_observation_spaces``,
+    ``_action_spaces``, ``_n_actions`` (per agent) and ``_np_random`` / ``_np_random_seed``."""
+
+    def observation_space(self, agent: str) -> spaces.Dict:
+        return self._observation_spaces[self._check_agent(agent)]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._action_spaces[self._check_agent(agent)]
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The environment's generator (created from a random seed if ``reset`` had none)."""
+        if self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random()
+        return self._np_random
+
+    @property
+    def np_random_seed(self) -> int | None:
+        return self._np_random_seed
+
+    def _check_agent(self, agent: str) -> str:
+        if agent not in self._n_actions:
+            raise ValueError(f"agent {agent!r}: unknown, the agents are {', '.join(self._n_actions)}")
+        return agent
+
+
+class TrackingEnv(AgentSpaces, ParallelEnv):
     """Visibility-based pursuit-evasion tracking game (thesis chapter 3), ordered parallel step.
 
     ## Description
@@ -274,29 +301,6 @@ class TrackingEnv(ParallelEnv):
         self._renderer = None
         self._started = False
 
-    # -- spaces and seeding ----------------------------------------------------------------
-
-    def observation_space(self, agent: str) -> spaces.Dict:
-        return self._observation_spaces[self._check_agent(agent)]
-
-    def action_space(self, agent: str) -> spaces.Discrete:
-        return self._action_spaces[self._check_agent(agent)]
-
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The environment's generator (created from a random seed if ``reset`` had none)."""
-        if self._np_random is None:
-            self._np_random, self._np_random_seed = seeding.np_random()
-        return self._np_random
-
-    @property
-    def np_random_seed(self) -> int | None:
-        return self._np_random_seed
-
-    def _check_agent(self, agent: str) -> str:
-        if agent not in self._n_actions:
-            raise ValueError(f"agent {agent!r}: unknown, the agents are {', '.join(AGENTS)}")
-        return agent
 
     @staticmethod
     def _check_options(options: Mapping) -> None:

@@ -20,6 +20,7 @@ from pettingzoo import ParallelEnv
 from pe_game import render as rd
 from pe_game.envs.parallel import (
     DEFAULT_HORIZON,
+    AgentSpaces,
     Phase,
     _fix_stuck,
     check_action,
@@ -41,7 +42,7 @@ RESET_OPTION_KEYS = frozenset({"state", "init"})
 _DRAW_BATCH, _DRAW_TRIES = 64, 1000
 
 
-class TwoPursuerEnv(ParallelEnv):
+class TwoPursuerEnv(AgentSpaces, ParallelEnv):
     """Visibility-based pursuit-evasion with two pursuers and one evader, ordered parallel step.
 
     ## Description
@@ -161,29 +162,6 @@ class TwoPursuerEnv(ParallelEnv):
         self._renderer = None
         self._two = None
         self._started = False
-
-    # -- spaces and seeding ----------------------------------------------------------------
-
-    def observation_space(self, agent: str) -> spaces.Dict:
-        return self._observation_spaces[self._check_agent(agent)]
-
-    def action_space(self, agent: str) -> spaces.Discrete:
-        return self._action_spaces[self._check_agent(agent)]
-
-    @property
-    def np_random(self) -> np.random.Generator:
-        if self._np_random is None:
-            self._np_random, self._np_random_seed = seeding.np_random()
-        return self._np_random
-
-    @property
-    def np_random_seed(self) -> int | None:
-        return self._np_random_seed
-
-    def _check_agent(self, agent: str) -> str:
-        if agent not in self._n_actions:
-            raise ValueError(f"agent {agent!r}: unknown, the agents are {', '.join(AGENTS)}")
-        return agent
 
     # -- PettingZoo API ----------------------------------------------------------------------
 
