@@ -338,12 +338,16 @@ def config_from_args(cls: type, args: argparse.Namespace, base: Any | None = Non
     return cfg
 
 
-def add_run_arguments(parser: argparse.ArgumentParser, out_help: str) -> None:
+def add_run_arguments(parser: argparse.ArgumentParser, out_help: str, resumable: bool = True) -> None:
     """The options of a trainer that writes a run folder (:class:`learners.runs.RunFolder`):
-    ``--out``, ``--resume`` or ``--overwrite`` (not both), ``--no-progress``, ``--json``."""
+    ``--out``, ``--resume`` (only when ``resumable``; else ``args.resume`` is False) or
+    ``--overwrite`` (not both), ``--no-progress``, ``--json``."""
     parser.add_argument("--out", type=Path, help=out_help)
     either = parser.add_mutually_exclusive_group()
-    either.add_argument("--resume", action="store_true", help="continue the run held by --out (same settings)")
+    if resumable:
+        either.add_argument("--resume", action="store_true", help="continue the run held by --out (same settings)")
+    else:
+        parser.set_defaults(resume=False)
     either.add_argument("--overwrite", action="store_true", help="replace the run held by --out")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")

@@ -89,12 +89,13 @@ class RunFolder:
 
     # -- claiming ------------------------------------------------------------------------------
 
-    def claim(self, identity: Mapping, *, resume: bool, overwrite: bool) -> bool:
+    def claim(self, identity: Mapping, *, resume: bool, overwrite: bool, resumable: bool = True) -> bool:
         """Make the folder this run's; True when ``resume`` finds saved state to continue from.
 
         Refused (:class:`RunDirError`, one line): a folder that holds another run (unless
         ``overwrite``), the same run without ``resume`` or ``overwrite``, ``resume`` with nothing
-        saved, a run of an older pe-game, a non-empty folder that is not a run.
+        saved, a run of an older pe-game, a non-empty folder that is not a run. A trainer whose
+        runs cannot resume passes ``resumable=False``, and its messages offer ``--overwrite`` only.
         """
         run_file = self.file("run.json")
         if overwrite:
@@ -108,9 +109,9 @@ class RunFolder:
                     "choose another --out, or pass --overwrite to replace it"
                 )
             if not resume:
-                raise RunDirError(
-                    f"{self.path} already holds this run; pass --resume to continue it or --overwrite to restart it"
-                )
+                how = "pass --resume to continue it or --overwrite to restart it" if resumable else (
+                    "pass --overwrite to run it again")
+                raise RunDirError(f"{self.path} already holds this run; {how}")
             if not self.file(STATE_FILE).exists():
                 raise RunDirError(
                     f"{self.path}: no saved training state to resume from; pass --overwrite to start again"

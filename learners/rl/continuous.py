@@ -332,17 +332,16 @@ def load_actor(path: str | Path) -> tuple[GaussianHead, dict]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("task", metavar="MAP", help="RL task: env1, env3 (scenarios/rl/*.toml) or a task .toml path")
     add_config_arguments(parser, CPPOConfig, flags=("seed", "updates", "batch"))
-    add_run_arguments(parser, "run folder (default runs/rl/MAP/cppo-sSEED)")
+    add_run_arguments(parser, "run folder (default runs/rl/MAP/cppo-sSEED)", resumable=False)
 
 
 def run(args: argparse.Namespace) -> int:
     """``pe-game train cppo``: train, write ``best.safetensors``, ``curve.csv/png``, ``summary.json``."""
     task = load_task(args.task)
     cfg = config_from_args(CPPOConfig, args).validated()
-    if args.resume:
-        raise ConfigError("--resume: a cppo run does not resume; start it again or use --overwrite")
     out = RunFolder(args.out or Path("runs") / "rl" / task.name / f"cppo-s{cfg.seed}", "cppo")
-    out.claim({"task": task.name, "config": config_to_dict(cfg)}, resume=False, overwrite=args.overwrite)
+    out.claim({"task": task.name, "config": config_to_dict(cfg)}, resume=False, overwrite=args.overwrite,
+              resumable=False)
 
     def log(row):
         if not args.no_progress and (row["update"] % cfg.eval_every == 0):

@@ -107,7 +107,9 @@ def test_cli_runs_and_refuses_in_one_line(tmp_path, capsys):
     assert summary["evaluation_states"] == 160 and 0 <= summary["evaluation_mean"] <= 33
     assert {p.name for p in out.iterdir()} >= {"best.safetensors", "curve.csv", "summary.json"}
     assert load_actor(out / "best.safetensors")[1]["evaluation_mean"] == summary["evaluation_mean"]
-    for bad, fragment in ((["--set", "batch=0"], "batch = 0"), (["--resume"], "does not resume")):
-        assert main(["train", "cppo", "env1", "--out", str(tmp_path / "x"), *bad]) == 2
-        err = capsys.readouterr().err.strip()
-        assert fragment in err and "\n" not in err
+    assert main(args) == 2  # the same run again: no --resume to offer, only --overwrite
+    err = capsys.readouterr().err.strip()
+    assert "pass --overwrite to run it again" in err and "--resume" not in err and "\n" not in err
+    assert main(["train", "cppo", "env1", "--out", str(tmp_path / "x"), "--set", "batch=0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "batch = 0" in err and "\n" not in err
