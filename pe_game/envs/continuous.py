@@ -101,24 +101,15 @@ class ContinuousTrackingEnv(TrackingEnv):
         r, phi = polar[mover]
         # -- validated: from here on the state changes --
         game = self.game
-        reward = 0.0
-        terminated = truncated = False
         pos = self._e if mover == EVADER else self._p
         new, short = move_polar(game.continuous, game.bounds, pos, [r], [phi])
         if mover == EVADER:
             self._e, self._ce = new, game.snap(new)
-            self._phase = Phase.PURSUER
+            visible = None
         else:
             self._p, self._cp = new, game.snap(new)
-            self._visible = bool(game.visible(self._p, self._e, self._cp, self._ce)[0])
-            self._t += 1
-            self._phase = Phase.EVADER
-            reward = 1.0 if self._visible else 0.0
-            terminated = not self._visible
-            truncated = not terminated and self._t >= self.horizon
-        self._env_steps += 1
-        if self.max_cycles is not None and self._env_steps >= self.max_cycles:
-            truncated = not terminated
+            visible = bool(game.visible(self._p, self._e, self._cp, self._ce)[0])
+        reward, terminated, truncated = self._end_phase(visible)
         self._illegal[EVADER] = self._illegal[PURSUER] = False
         self._illegal[mover] = bool(short[0])
         self._illegal_moves[mover] += bool(short[0])

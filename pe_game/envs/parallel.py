@@ -98,9 +98,10 @@ def _fix_stuck(masks: np.ndarray) -> np.ndarray:
     return masks
 
 
-class AgentSpaces:
-    """Spaces, seeding and the agent check shared by the tracking envs: reads ``_observation_spaces``,
-    ``_action_spaces``, ``_n_actions`` (per agent) and ``_np_random`` / ``_np_random_seed``."""
+class TrackingEnvBase:
+    """What the tracking envs share: spaces, seeding, the agent check and the clock of the ordered
+    step (:meth:`_end_phase`). Reads ``_observation_spaces``, ``_action_spaces``, ``_n_actions``
+    (per agent), ``_np_random`` / ``_np_random_seed``, ``horizon`` and ``max_cycles``."""
 
     def observation_space(self, agent: str) -> spaces.Dict:
         return self._observation_spaces[self._check_agent(agent)]
@@ -124,8 +125,29 @@ class AgentSpaces:
             raise ValueError(f"agent {agent!r}: unknown, the agents are {', '.join(self._n_actions)}")
         return agent
 
+    def _end_phase(self, visible: bool | None) -> tuple[float, bool, bool]:
+        """Advance the clock after a phase; ``(pursuer reward, terminated, truncated)``.
 
-class TrackingEnv(AgentSpaces, ParallelEnv):
+        ``visible`` is None after the evader's phase, else whether the evader is seen after the
+        pursuers' phase, which ends the time step: reward 1 if seen, terminated if not, truncated
+        at ``horizon`` time steps (or at ``max_cycles`` phases, when set)."""
+        reward, terminated, truncated = 0.0, False, False
+        if visible is None:
+            self._phase = Phase.PURSUER
+        else:
+            self._visible = visible
+            self._t += 1
+            self._phase = Phase.EVADER
+            reward = 1.0 if visible else 0.0
+            terminated = not visible
+            truncated = not terminated and self._t >= self.horizon
+        self._env_steps += 1
+        if self.max_cycles is not None and self._env_steps >= self.max_cycles:
+            truncated = not terminated
+        return reward, terminated, truncated
+
+
+class TrackingEnv(TrackingEnvBase, ParallelEnv):
     """Visibility-based pursuit-evasion tracking game (thesis chapter 3), ordered parallel step.
 
     ## Description
@@ -374,24 +396,15 @@ class TrackingEnv(AgentSpaces, ParallelEnv):
         a = np.array([check_action(mover, actions[mover], self._n_actions[mover])])
         # -- validated: from here on the state changes --
         game = self.game
-        reward = 0.0
-        terminated = truncated = False
         if mover == EVADER:
             a = game.slip_actions(self._e, self._ce, a, "evader", self.np_random)  # as chosen at slip 0
             self._e, self._ce, bad = game.advance(self._e, self._ce, a, "evader")
-            self._phase = Phase.PURSUER
+            visible = None
         else:
             a = game.slip_actions(self._p, self._cp, a, "pursuer", self.np_random)
             self._p, self._cp, bad = game.advance(self._p, self._cp, a, "pursuer")
-            self._visible = bool(game.visible(self._p, self._e, self._cp, self._ce)[0])
-            self._t += 1
-            self._phase = Phase.EVADER
-            reward = 1.0 if self._visible else 0.0
-            terminated = not self._visible
-            truncated = not terminated and self._t >= self.horizon
-        self._env_steps += 1
-        if self.max_cycles is not None and self._env_steps >= self.max_cycles:
-            truncated = not terminated
+            visible = bool(game.visible(self._p, self._e, self._cp, self._ce)[0])
+        reward, terminated, truncated = self._end_phase(visible)
         illegal = bool(bad[0])
         self._illegal[EVADER] = self._illegal[PURSUER] = False
         self._illegal[mover] = illegal

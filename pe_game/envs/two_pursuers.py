@@ -20,8 +20,8 @@ from pettingzoo import ParallelEnv
 from pe_game import render as rd
 from pe_game.envs.parallel import (
     DEFAULT_HORIZON,
-    AgentSpaces,
     Phase,
+    TrackingEnvBase,
     _fix_stuck,
     check_action,
     check_int,
@@ -42,7 +42,7 @@ RESET_OPTION_KEYS = frozenset({"state", "init"})
 _DRAW_BATCH, _DRAW_TRIES = 64, 1000
 
 
-class TwoPursuerEnv(AgentSpaces, ParallelEnv):
+class TwoPursuerEnv(TrackingEnvBase, ParallelEnv):
     """Visibility-based pursuit-evasion with two pursuers and one evader, ordered parallel step.
 
     ## Description
@@ -250,8 +250,6 @@ class TwoPursuerEnv(AgentSpaces, ParallelEnv):
         """One phase of the ordered step; returns ``(obs, rewards, terminations, truncations, infos)``."""
         acts = self._check_actions(actions)
         game, movers = self.game, self._movers()
-        reward = 0.0
-        terminated = truncated = False
         who = "evader" if self._phase == Phase.EVADER else "pursuer"
         pos, cells = self._pos.copy(), self._cells.copy()
         bad = []
@@ -260,18 +258,7 @@ class TwoPursuerEnv(AgentSpaces, ParallelEnv):
             pos[i : i + 1], cells[i : i + 1], flag = game.advance(pos[i : i + 1], cells[i : i + 1], a[None], who)
             bad.append(bool(flag[0]))
         self._pos, self._cells = pos, cells
-        if self._phase == Phase.EVADER:
-            self._phase = Phase.PURSUER
-        else:
-            self._visible = self._seen(pos, cells)
-            self._t += 1
-            self._phase = Phase.EVADER
-            reward = 1.0 if self._visible else 0.0
-            terminated = not self._visible
-            truncated = not terminated and self._t >= self.horizon
-        self._env_steps += 1
-        if self.max_cycles is not None and self._env_steps >= self.max_cycles:
-            truncated = not terminated
+        reward, terminated, truncated = self._end_phase(None if who == "evader" else self._seen(pos, cells))
         for agent in AGENTS:
             self._illegal[agent] = False
         for agent, flag in zip(movers, bad, strict=True):
