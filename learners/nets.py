@@ -495,18 +495,21 @@ def load_checkpoint(path: str | Path, expect: Mapping | None = None) -> tuple[Th
 
 
 def greedy_actions(
-    net: nn.Module, obs: np.ndarray, mask: np.ndarray, masked: bool = True, batch: int = 1 << 16
+    net: nn.Module, obs: np.ndarray, mask: np.ndarray, masked: bool = True, batch: int = 1 << 16,
+    bfloat16: bool = False,
 ) -> np.ndarray:
     """Greedy actions ``(N,)`` int64: the argmax of ``net``'s logits, lowest index on ties.
 
     ``masked``: over the legal actions (``mask`` nonzero; a row with none takes the argmax of all
     logits). ``masked=False``: over all outputs, as the thesis' SMPs act (an illegal choice then
-    leaves the agent in place).
+    leaves the agent in place). ``bfloat16``: the forward pass under CPU bfloat16 autocast (about
+    4x faster where the CPU has bfloat16 units; near-ties may then break differently, so this is
+    for screening, never for playing or measuring a policy).
     """
     out = np.empty(len(obs), dtype=np.int64)
-    with torch.no_grad():
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bfloat16):
         for s in range(0, len(obs), batch):
-            logits = net(torch.as_tensor(np.asarray(obs[s : s + batch], dtype=np.float32)))
+            logits = net(torch.as_tensor(np.asarray(obs[s : s + batch], dtype=np.float32))).float()
             if masked:
                 legal = torch.as_tensor(np.asarray(mask[s : s + batch]) != 0)
                 legal = torch.where(legal.any(dim=1, keepdim=True), legal, torch.ones_like(legal))

@@ -48,6 +48,8 @@ class DistillConfig:
         horizon: H in time steps of the exact exploitability (H-step game).
         seed: seed of every random number (epoch k draws from numpy default_rng([seed, k])).
         threads: torch CPU threads during the run (1 is fastest for these small batches).
+        screen_every: each epoch screens every screen_every-th training state of the cell and offset games for wrong play (in turn, so each once in screen_every epochs; 1 = all every epoch); the aggregated states are screened every epoch.
+        bfloat16: the Adam steps and the screening of the training states for wrongly played ones (reweighting, aggregation) run under CPU bfloat16 autocast, 3-5x faster on CPUs with bfloat16 units; the weights, the measurement, the selection and the published players stay float32.
     """
 
     map: str = "env1"
@@ -70,12 +72,14 @@ class DistillConfig:
     horizon: int = DEFAULT_HORIZON
     seed: int = 0
     threads: int = 1
+    bfloat16: bool = False
+    screen_every: int = 1
 
     def validate(self) -> DistillConfig:
         """Check every field; raises :class:`DistillError` naming the field and its value."""
         for name, high in (("res", 64), ("epochs", MAX_EPOCHS), ("val_games", MAX_OFFSET_GAMES),
                            ("hidden", None), ("minibatch", 1 << 20), ("steps", MAX_STEPS),
-                           ("horizon", MAX_HORIZON), ("threads", os.cpu_count() or 1)):
+                           ("horizon", MAX_HORIZON), ("threads", os.cpu_count() or 1), ("screen_every", 1024)):
             check_integer(self, name, 1, high, DistillError)
         for name, high in (("offset_games", MAX_OFFSET_GAMES), ("dagger_games", MAX_OFFSET_GAMES), ("seed", None)):
             check_integer(self, name, 0, high, DistillError)
@@ -86,6 +90,8 @@ class DistillConfig:
         _number(self, "lr", 0.0, None, strict=True)
         _number(self, "offset_sd", 0.0, 0.5, strict=True,
                 note=" (subcells; an offset of half a subcell or more leaves the subcell)")
+        if not isinstance(self.bfloat16, bool):
+            raise DistillError(f"bfloat16 {self.bfloat16!r}: must be true or false")
         if self.inputs not in ("raw", "relative"):
             raise DistillError(f"inputs {self.inputs!r}: must be raw or relative")
         return self
@@ -95,9 +101,11 @@ class DistillConfig:
         return self.lr * (1.0 + math.cos(math.pi * (k - 1) / self.epochs)) / 2.0
 
     def identity(self) -> dict:
-        """The settings a resumed run must share: all but ``epochs`` and ``threads``."""
+        """The settings a resumed run must share: all but ``epochs`` and ``threads``
+        (``bfloat16`` and ``screen_every`` only when not the default, so older runs keep their identity)."""
         d = asdict(self)
-        for k in ("epochs", "threads"):
+        defaults = tuple(k for k, v in (("bfloat16", False), ("screen_every", 1)) if getattr(self, k) == v)
+        for k in ("epochs", "threads") + defaults:
             d.pop(k)
         return d
 

@@ -50,6 +50,10 @@ class Targets:
     optimal: np.ndarray
     regret: np.ndarray
 
+    def subset(self, idx: np.ndarray) -> Targets:
+        """The states ``idx`` (an index array or a boolean mask)."""
+        return Targets(self.states[idx], self.obs[idx], self.mask[idx], self.optimal[idx], self.regret[idx])
+
 
 @dataclass
 class ShiftedGame:

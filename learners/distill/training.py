@@ -89,11 +89,12 @@ def merge(parts: list[Targets]) -> Targets:
     return Targets(*(np.concatenate([getattr(p, f) for p in parts]) for f in TARGET_FIELDS))
 
 
-def wrong(net: nn.Module, t: Targets) -> np.ndarray:
-    """``(N,)`` bool: the greedy action of ``net`` is not optimal."""
+def wrong(net: nn.Module, t: Targets, bfloat16: bool = False) -> np.ndarray:
+    """``(N,)`` bool: the greedy action of ``net`` is not optimal (``bfloat16``: screened under
+    bfloat16 autocast, :func:`~learners.nets.greedy_actions`)."""
     if not len(t.obs):
         return np.zeros(0, dtype=bool)
-    g = greedy_actions(net, t.obs, t.mask)
+    g = greedy_actions(net, t.obs, t.mask, bfloat16=bfloat16)
     return ~t.optimal[np.arange(len(g)), g]
 
 
@@ -192,7 +193,11 @@ def _open(cfg: DistillConfig, out, resume: bool, overwrite: bool, progress: bool
         run.restore()
         return run
     t0 = time.perf_counter()
-    row = _measure_row(run, 0, {a: 0.0 for a in AGENTS})
+    counts = {}
+    for a in AGENTS:
+        idx = screened(len(pools[a].base.obs), 0, cfg.screen_every)
+        counts[a] = int(wrong(nets[a], pools[a].base.subset(idx), cfg.bfloat16).sum())
+    row = _measure_row(run, 0, {a: 0.0 for a in AGENTS}, counts)
     run.seconds = time.perf_counter() - t0
     row["seconds"] = round(run.seconds, 3)
     run.curve = [row]
@@ -212,7 +217,9 @@ def _pass(net: nn.Module, opt: torch.optim.Optimizer, pool: Pool, cfg: DistillCo
     losses = []
     net.train()
     for b in draws:
-        loss = set_loss(net(obs[b]), mask[b], optimal[b], ones)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bfloat16):
+            logits = net(obs[b]).float()
+        loss = set_loss(logits, mask[b], optimal[b], ones)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -221,24 +228,39 @@ def _pass(net: nn.Module, opt: torch.optim.Optimizer, pool: Pool, cfg: DistillCo
     return float(np.mean(losses))
 
 
-def _aggregate(run: _Run, k: int, rng: np.random.Generator) -> None:
-    """Reweight the wrongly played states by ``growth``; add the wrongly played states of
-    ``dagger_games`` fresh shifted-lattice games with weight ``growth ** k``."""
+def screened(n: int, k: int, every: int) -> np.ndarray:
+    """Indices of the base states epoch ``k`` screens: those ``i < n`` with ``i = k (mod every)``
+    (``every = 1``: all), so each is screened once in ``every`` epochs."""
+    return np.arange(k % every, n, every)
+
+
+def _aggregate(run: _Run, k: int) -> dict[str, int]:
+    """Reweight the wrongly played states (the base states :func:`screened` this epoch, all
+    aggregated ones) by ``growth``; add the wrongly played states of ``dagger_games`` fresh
+    shifted-lattice games with weight ``growth ** k``. Returns each agent's count of wrongly played
+    states among those screened, the added ones included."""
     cfg = run.cfg
     fresh = shifted_games(run.sol, draw_offsets(cfg.res, cfg.dagger_games, np.random.default_rng([cfg.seed, DAGGER_STREAM, k]), cfg.offset_sd))
+    counts = {}
     for a in AGENTS:
         pool, net = run.pools[a], run.nets[a]
         cap = cfg.max_weight
-        pool.weight = np.where(wrong(net, pool.base), np.minimum(pool.weight * cfg.growth, cap), pool.weight)
-        pool.extra_weight = np.where(wrong(net, pool.extra), np.minimum(pool.extra_weight * cfg.growth, cap), pool.extra_weight)
+        idx = screened(len(pool.base.obs), k, cfg.screen_every)
+        bad = idx[wrong(net, pool.base.subset(idx), cfg.bfloat16)]
+        pool.weight[bad] = np.minimum(pool.weight[bad] * cfg.growth, cap)
+        bad_extra = wrong(net, pool.extra, cfg.bfloat16)
+        pool.extra_weight = np.where(bad_extra, np.minimum(pool.extra_weight * cfg.growth, cap), pool.extra_weight)
+        counts[a] = int(len(bad) + bad_extra.sum())
         for g in fresh:
             t = targets(g, a, cfg.horizon)
-            bad = wrong(net, t)
+            bad = wrong(net, t, cfg.bfloat16)
             if bad.any():
-                pool.add(Targets(*(getattr(t, f)[bad] for f in TARGET_FIELDS)), min(float(cfg.growth) ** k, cap))
+                pool.add(t.subset(bad), min(float(cfg.growth) ** k, cap))
+                counts[a] += int(bad.sum())
+    return counts
 
 
-def _measure_row(run: _Run, k: int, losses: dict) -> dict:
+def _measure_row(run: _Run, k: int, losses: dict, wrong_counts: dict[str, int]) -> dict:
     centre = measure(cell_game(run.sol), run.nets, run.cfg.horizon)
     val = mean_figures(run.val, run.nets, run.cfg.horizon)
     row = dict.fromkeys(CURVE_FIELDS)
@@ -246,7 +268,7 @@ def _measure_row(run: _Run, k: int, losses: dict) -> dict:
                val_leaks=val["leaks"], score=centre["nash_conv"] + val["nash_conv"])
     for a in AGENTS:
         pool = run.pools[a]
-        row[f"{a}_wrong"] = int(wrong(run.nets[a], pool.base).sum() + wrong(run.nets[a], pool.extra).sum())
+        row[f"{a}_wrong"] = wrong_counts[a]
         row[f"{a}_states"] = len(pool.base.obs) + len(pool.extra.obs)
         row[f"{a}_loss"] = losses[a]
     return row
@@ -318,8 +340,8 @@ def train(cfg: DistillConfig, out: str | Path | None = None, *, resume: bool = F
                     for group in run.opts[a].param_groups:
                         group["lr"] = cfg.learning_rate(k)
                 losses = {a: _pass(run.nets[a], run.opts[a], run.pools[a], cfg, rng) for a in AGENTS}
-                _aggregate(run, k, rng)
-                row = _measure_row(run, k, losses)
+                counts = _aggregate(run, k)
+                row = _measure_row(run, k, losses, counts)
                 run.seconds += time.perf_counter() - t0
                 row["seconds"] = round(run.seconds, 3)
                 run.curve.append(row)
