@@ -14,7 +14,8 @@ connectivity: 4- or 8-connected tables alike.
 
 **Values.** Time is counted in time steps. :func:`expected_escape` gives ``V_H[e, p]``, the
 minimax value of ``E[min(T, H)]`` (``T`` the escape time, ``H`` the horizon), by ``H`` exact
-backward Bellman sweeps, each over all visible states at once (float64: exact up to rounding)::
+backward Bellman sweeps, each over all visible states at once (float64: exact up to rounding;
+fewer sweeps when one returns its input exactly, a fixed point whose later sweeps are copies)::
 
     V_0 = 0,  W_h[e', p] = (1 - q) max_b V_h[e', p_b] + q mean_b V_h[e', p_b]
     V_{h+1}[e, p] = 0 if p does not see e, else 1 + (1 - q) min_a W_h[e_a, p] + q mean_a W_h[e_a, p]
@@ -39,7 +40,8 @@ the safe set never reaches it, so at ``q > 0`` the probability is 0 or 1 -- 1 ex
 set -- and (b) stops after one sweep.
 
 **Cost.** A sweep is one gather per move and per reply over the ``N`` visible states (and the
-pursuer-to-move states they lead to): ``O(H N (A + B))`` for the capped value.
+pursuer-to-move states they lead to), along contiguous index rows into scratch vectors, folded
+by in-place ufuncs: ``O(H N (A + B))`` for the capped value, no temporary arrays.
 
 **Players.** :func:`evader_dmp` and :func:`pursuer_dmp` act greedily on the values with ``k`` steps
 left (``V_{k-1}``), ties broken as :mod:`pe_game.dmp` breaks them in the finite case: the evader
@@ -71,6 +73,8 @@ DEFAULT_HORIZON = 100
 DEFAULT_TOL = 1e-9
 #: Most value-iteration sweeps :func:`never_escape` makes before it reports no convergence.
 MAX_SWEEPS = 1_000_000
+#: The capped value's sweeps test for an exact fixed point every this many sweeps.
+CHECK_EVERY = 16
 _FAR = np.int64(np.iinfo(np.int64).max)
 
 
@@ -178,7 +182,8 @@ class Sweep:
     ``b``-th reply (padding: "no reply", whose 0 changes no maximum of values >= 0 and no sum).
     ``moved[a, i]`` is the position among the middle states of visible state ``i``'s ``a``-th
     legal move, legal moves first (padding: the first one again, which changes no minimum;
-    ``move_pad`` counts the padding entries, so that the sum counts the first move once).
+    ``move_keep`` is 1 less the number of padding entries, the first move's weight in the sum,
+    so that the sum counts it once).
     ``reply_scale`` and ``move_scale`` are ``q / k``, ``k`` the number of legal entries.
     """
 
@@ -187,7 +192,7 @@ class Sweep:
     index: np.ndarray  # (n, n) int64: value-vector index, N where not visible
     states: np.ndarray  # (N,) int64 flat e * n + p of the visible states
     moved: np.ndarray  # (A, N) int64
-    move_pad: np.ndarray  # (N,) float64
+    move_keep: np.ndarray  # (N,) float64
     move_scale: np.ndarray  # (N,) float64
     reply: np.ndarray  # (B, M) int64
     reply_scale: np.ndarray  # (M,) float64
@@ -205,16 +210,19 @@ class Sweep:
         index[:, :n] = cell_index.reshape(n, n)
         index[:, n] = size + 1
         e, p = np.divmod(states, n)
-        target = np.ascontiguousarray(mfill.T * n)[:, e] + p  # (A, N) flat (e_a, p)
+        target = np.take(np.ascontiguousarray(mfill.T) * n, e, axis=1)  # (A, N) flat (e_a, p)
+        target += p
         mark = np.zeros(n * n, dtype=bool)
         mark[target] = True
         position = np.cumsum(mark) - 1
         middle = np.flatnonzero(mark)
         me, mp = np.divmod(middle, n)
         replies = np.ascontiguousarray(np.where(game.replies >= 0, game.replies, n).T)
-        reply = index.ravel()[replies[:, mp] + me * (n + 1)]  # (B, M)
-        return cls(q, n, cell_index.reshape(n, n), states, position[target],
-                   (game.moves.shape[1] - mcount[e]).astype(np.float64), q / mcount[e], reply, q / rcount[mp])
+        reply = np.take(replies, mp, axis=1)  # (B, M), row-major like every index table here
+        reply += me * (n + 1)
+        reply = np.take(index.ravel(), reply)
+        return cls(q, n, cell_index.reshape(n, n), states, np.take(position, target),
+                   1.0 - (game.moves.shape[1] - mcount[e]).astype(np.float64), q / mcount[e], reply, q / rcount[mp])
 
     @property
     def size(self) -> int:
@@ -226,31 +234,43 @@ class Sweep:
         """``N + 2``, the length of a value vector."""
         return len(self.states) + 2
 
-    def step(self, V: np.ndarray, reward: float) -> np.ndarray:
-        """One backward sweep of a value vector (one gather per reply and per move, each reduced
-        into running max / min and sum vectors, so that the working set stays small)."""
-        W = V[self.reply[0]]  # W[j]: the pursuer's best reply value at middle state j
-        total = W.copy()
+    @cached_property
+    def _buffers(self) -> tuple[np.ndarray, ...]:
+        """Scratch vectors of :meth:`step`: a reply gather, the running max and sum over replies
+        (``M`` each), a move gather and the running sum over moves (``N`` each)."""
+        M, N = self.reply.shape[1], self.moved.shape[1]
+        return np.empty(M), np.empty(M), np.empty(M), np.empty(N), np.empty(N)
+
+    def step(self, V: np.ndarray, reward: float, out: np.ndarray | None = None) -> np.ndarray:
+        """One backward sweep of a value vector into ``out`` (a new vector when ``None``; not
+        ``V``): per reply and per move one gather along a contiguous index row into a scratch
+        vector kept on the sweep (so a sweep is not reentrant), folded into running max / min
+        and sum vectors by in-place ufuncs, in the order and with the rounding of the formula
+        written row by row (no temporary arrays)."""
+        G, W, total, X, moved_total = self._buffers
+        one_q = 1.0 - self.q
+        np.take(V, self.reply[0], out=W, mode="clip")  # W[j]: middle state j's best reply value
+        np.copyto(total, W)
         for row in self.reply[1:]:
-            G = V[row]
+            np.take(V, row, out=G, mode="clip")
             np.maximum(W, G, out=W)
-            total += G
-        W *= 1.0 - self.q
-        total *= self.reply_scale
-        W += total
-        out = np.empty(self.length)
+            np.add(total, G, out=total)
+        np.multiply(W, one_q, out=W)
+        np.multiply(total, self.reply_scale, out=total)
+        np.add(W, total, out=W)
+        if out is None:
+            out = np.empty(self.length)
         body = out[: self.size]
-        X = W[self.moved[0]]
-        body[:] = X
-        total = X * (1.0 - self.move_pad)  # the padding repeats move 0: count it once
+        np.take(W, self.moved[0], out=body, mode="clip")
+        np.multiply(body, self.move_keep, out=moved_total)  # the padding repeats move 0: count it once
         for row in self.moved[1:]:
-            X = W[row]
+            np.take(W, row, out=X, mode="clip")
             np.minimum(body, X, out=body)
-            total += X
-        body *= 1.0 - self.q
-        total *= self.move_scale
-        body += total
-        body += reward
+            np.add(moved_total, X, out=moved_total)
+        np.multiply(body, one_q, out=body)
+        np.multiply(moved_total, self.move_scale, out=moved_total)
+        np.add(body, moved_total, out=body)
+        np.add(body, reward, out=body)
         out[self.size :] = 0.0
         return out
 
@@ -282,25 +302,33 @@ def _check_size(game: SlipGame, vectors: int) -> None:
 
 def value_vectors(game: SlipGame, horizon: int = DEFAULT_HORIZON) -> np.ndarray:
     """``(horizon + 1, N + 2)`` value vectors ``V_0 .. V_H`` (``V_k``: ``k`` steps left) of the
-    capped expected escape time; :meth:`Sweep.expand` turns them into full tables."""
+    capped expected escape time; :meth:`Sweep.expand` turns them into full tables. Once a sweep
+    returns its input exactly (``V_k = V_{k-1}``, found at the checks every :data:`CHECK_EVERY`
+    sweeps) the later vectors are copies: the same numbers as sweeping on."""
     horizon = check_slip_horizon(horizon)
     _check_size(game, horizon + 1)
     sweep = game.sweep
     out = np.zeros((horizon + 1, sweep.length))
     for h in range(1, horizon + 1):
-        out[h] = sweep.step(out[h - 1], 1.0)
+        sweep.step(out[h - 1], 1.0, out=out[h])
+        if h % CHECK_EVERY == 0 and np.array_equal(out[h], out[h - 1]):
+            out[h + 1 :] = out[h]
+            break
     return out
 
 
 def expected_escape(game: SlipGame, horizon: int = DEFAULT_HORIZON) -> np.ndarray:
     """Minimax expected escape time capped at ``horizon`` (time steps), float64 ``(n, n)``; 0 at
-    states not visible. At ``q = 0`` it is ``min(E, H)`` exactly."""
+    states not visible. At ``q = 0`` it is ``min(E, H)`` exactly. Stops early at an exact fixed
+    point, as :func:`value_vectors` does."""
     horizon = check_slip_horizon(horizon)
     _check_size(game, 2)
     sweep = game.sweep
-    V = np.zeros(sweep.length)
-    for _ in range(horizon):
-        V = sweep.step(V, 1.0)
+    V, spare = np.zeros(sweep.length), np.empty(sweep.length)
+    for h in range(1, horizon + 1):
+        V, spare = sweep.step(V, 1.0, out=spare), V
+        if h % CHECK_EVERY == 0 and np.array_equal(V, spare):
+            break
     return sweep.expand(V)
 
 

@@ -24,6 +24,7 @@ from pe_game.slip import (
     slipped_actions,
     slipped_probs,
     solve_slip,
+    value_vectors,
 )
 from pe_game.solver import INF, solve
 from tests.core.test_visibility import small_maps
@@ -82,6 +83,26 @@ def test_fast_equals_literal_on_random_maps(game_map, q, stay):
     start = game.visible.astype(np.float64)  # the never-escape sweeps: reward 0 from 1 on visible states
     hold = never_escape(game, max_sweeps=3, certificate=False)
     assert _close(hold.upper, literal_values(game.visible, game.moves, game.replies, q, hold.sweeps, 0.0, start))
+
+
+def _swept(game: SlipGame, horizon: int) -> np.ndarray:
+    """``V_0 .. V_H`` by plain sweeps, each into a new vector (no early stop)."""
+    rows = [np.zeros(game.sweep.length)]
+    for _ in range(horizon):
+        rows.append(game.sweep.step(rows[-1], 1.0))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("q", [0.3, 0.6])
+def test_early_stop_at_an_exact_fixed_point_changes_no_value(q):
+    """With slips every state of the pillar room escapes: the sweeps reach an exact fixed point
+    well before the horizon, and stopping there gives the same numbers."""
+    game = SlipGame.from_solution(solve(parse_map(TINY[0]), 1, cache=False), q)
+    full = _swept(game, 600)
+    assert np.array_equal(full[-1], full[-2])  # the fixed point is reached: the stop is used
+    assert np.array_equal(value_vectors(game, 600), full)
+    assert np.array_equal(expected_escape(game, 600), game.sweep.expand(full[-1]))
+    assert np.array_equal(expected_escape(game, 7), game.sweep.expand(full[7]))
 
 
 def test_one_sweep_equals_literal_on_any_table():
