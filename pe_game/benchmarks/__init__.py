@@ -12,4 +12,5 @@ BENCHMARKS = {
     "two-pursuers": "pe_game.benchmarks.two_pursuers:run",
     "rules": "pe_game.benchmarks.rules:run",
     "slip": "pe_game.benchmarks.slip:run",
+    "continuous": "pe_game.benchmarks.continuous:run",
 }
