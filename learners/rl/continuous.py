@@ -22,6 +22,12 @@ Training, all seeded by ``seed``:
    states drawn like the evaluation states but with another seed; the best mean time in view is
    kept (``best.safetensors``, a state file: ``mean/*`` and ``log_std`` tensors plus JSON).
 
+**Run folder.** ``pe-game train cppo`` saves the training state (actor, critic, best actor, Adam
+moments, the numpy and torch random states, the curve) in the run folder's
+``state.safetensors`` after the warm start and after every block of ``eval_every`` updates;
+``--resume`` continues from the last block exactly as the uninterrupted run goes on (Ctrl-C
+stops at the end of the current block; the products are written as at the end of a run).
+
 The score is the time in view of :mod:`learners.rl.evaluate`; the evaluation states are
 :func:`learners.rl.task.evaluation_states` (``continuous``), the set the discrete pursuers are
 compared on.
@@ -30,7 +36,9 @@ compared on.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
+import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -54,7 +62,22 @@ from learners.datasets import build_dataset
 from learners.nets import ThesisMLP, game_fields
 from learners.rl.evaluate import loop_evader
 from learners.rl.task import RLTask, evaluation_states, generalized_states, load_task
-from learners.runs import RunFolder, load_module, module_tensors, read_state_file, write_state_file
+from learners.runs import (
+    STATE_FILE,
+    RunFolder,
+    StopFlag,
+    bad_state,
+    load_module,
+    load_optimizer,
+    module_tensors,
+    optimizer_state,
+    read_state_file,
+    rng_state,
+    set_rng_state,
+    state_rows,
+    state_value,
+    write_state_file,
+)
 from pe_game.continuous import default_r_max, displacement_to_polar, move_polar
 from pe_game.game import Game, evader_observation, pursuer_observation
 from pe_game.rules import Rules
@@ -270,43 +293,133 @@ class CPPOResult:
     best: float
     best_update: int
     seconds: float
+    interrupted: bool = False
 
 
-def train(task: RLTask, cfg: CPPOConfig, log=None) -> CPPOResult:
-    """Warm start, then ``cfg.updates`` PPO updates (see the module docstring); the best actor."""
-    cfg = cfg.validated()
+CURVE_FIELDS = ("update", "episodes", "train_mean", "select_mean", "loss", "seconds")
+
+
+@dataclass
+class _Learner:
+    """What a run carries from one update block to the next (all of it is in the saved state)."""
+
+    actor: GaussianHead
+    critic: ThesisMLP
+    opt: torch.optim.Optimizer
+    rng: np.random.Generator
+    curve: list[dict]
+    best: float
+    best_update: int
+    best_state: dict
+
+    @property
+    def done(self) -> int:
+        """Updates completed."""
+        return self.curve[-1]["update"]
+
+
+def save_state(folder: RunFolder, run: _Learner, seconds: float) -> None:
+    """The training state after ``run.done`` updates: actor, critic, best actor, optimiser, the
+    numpy and torch random states, curve and best so far, training seconds."""
+    opt_tensors, opt_json = optimizer_state("opt", run.opt)
+    tensors = (module_tensors("actor", run.actor) | module_tensors("critic", run.critic) | opt_tensors
+               | {f"best/{k}": v for k, v in run.best_state.items()} | {"torch_rng": torch.get_rng_state()})
+    folder.save_state(tensors, {"curve": run.curve, "best": run.best, "best_update": run.best_update,
+                                "seconds": seconds, "rng": rng_state(run.rng), "opt": opt_json})
+
+
+def load_state(folder: RunFolder, run: _Learner, updates: int) -> float:
+    """Restore ``run`` in place from :func:`save_state`'s file; returns its training seconds. A
+    state that does not fit this run is one :class:`~learners.runs.RunDirError`."""
+    tensors, state = folder.load_state()
+    src = folder.file(STATE_FILE)
+    curve = state_rows(src, state, "curve", CURVE_FIELDS)
+    if not curve or not all(isinstance(r["update"], int) and r["update"] == i for i, r in enumerate(curve)) \
+            or len(curve) > updates + 1:
+        raise bad_state(src, f"field 'curve': not the rows of updates 0 .. k <= {updates}")
+    best_update = state_value(src, state, "best_update", int, 0, len(curve) - 1)
+    best = state_value(src, state, "best", float)
+    seconds = state_value(src, state, "seconds", float, 0)
+    load_module(run.actor, "actor", tensors, src)
+    load_module(run.critic, "critic", tensors, src)
+    best_actor = GaussianHead(copy.deepcopy(run.actor.mean), 0.0)
+    load_module(best_actor, "best", tensors, src)
+    load_optimizer(run.opt, "opt", tensors, state_value(src, state, "opt", dict), src)
+    set_rng_state(run.rng, state_value(src, state, "rng", dict), src)
+    torch_rng = tensors.get("torch_rng")
+    if torch_rng is None or torch_rng.dtype != torch.uint8 or torch_rng.shape != torch.get_rng_state().shape:
+        raise bad_state(src, "tensor torch_rng is missing or not a torch random state")
+    torch.set_rng_state(torch_rng)
+    run.curve, run.best, run.best_update = curve, float(best), best_update
+    run.best_state = {k: v.clone() for k, v in best_actor.state_dict().items()}
+    return float(seconds)
+
+
+def _start(task: RLTask, cfg: CPPOConfig, select: np.ndarray, r_max: float, t0: float) -> _Learner:
+    """A new run's networks (warm-started), optimiser, generator and the update-0 selection test."""
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    r_max = cfg.r_max or default_r_max(task.res)
-    t0 = time.perf_counter()
     actor = GaussianHead(make_net(task, cfg, 2), cfg.log_std)
     critic = make_net(task, cfg, 1)
     warm = warm_start(actor.mean, task, cfg) if cfg.warm_steps else None
-    pool = generalized_states(task, task.generalized_count, task.generalized_seed, "continuous")
-    select = evaluation_states(task, cfg.select_states, SELECT_SEED, positions="continuous")
-    loss_mod = make_loss(actor, critic, cfg)
     opt = torch.optim.Adam(list(actor.parameters()) + list(critic.parameters()), lr=cfg.lr)
-    best_state = {k: v.clone() for k, v in actor.state_dict().items()}
     best = float(play(task, actor, select, r_max).score.mean())
     curve = [{"update": 0, "episodes": 0, "train_mean": float("nan"), "select_mean": best,
               "loss": float("nan"), "seconds": round(time.perf_counter() - t0, 2), "warm_loss": warm}]
-    best_update = 0
-    for u in range(1, cfg.updates + 1):
-        states = pool[rng.integers(0, len(pool), cfg.batch)]
-        ep = play(task, actor, states, r_max, rng)
-        loss = update(loss_mod, opt, actor, critic, ep, cfg, rng)
-        row = {"update": u, "episodes": u * cfg.batch, "train_mean": float(ep.score.mean()),
-               "select_mean": float("nan"), "loss": loss, "seconds": round(time.perf_counter() - t0, 2)}
-        if u % cfg.eval_every == 0 or u == cfg.updates:
-            row["select_mean"] = float(play(task, actor, select, r_max).score.mean())
-            if row["select_mean"] > best:
-                best, best_update = row["select_mean"], u
-                best_state = {k: v.clone() for k, v in actor.state_dict().items()}
-        curve.append(row)
-        if log is not None:
-            log(row)
-    actor.load_state_dict(best_state)
-    return CPPOResult(actor, curve, best, best_update, time.perf_counter() - t0)
+    return _Learner(actor, critic, opt, rng, curve, best, 0, {k: v.clone() for k, v in actor.state_dict().items()})
+
+
+def train(task: RLTask, cfg: CPPOConfig, log=None, folder: RunFolder | None = None, resume: bool = False,
+          stop_after: int | None = None) -> CPPOResult:
+    """Warm start, then ``cfg.updates`` PPO updates (see the module docstring); the best actor.
+
+    With a ``folder`` the training state is saved after every block of ``eval_every`` updates
+    (and after the warm start); ``resume`` continues from it, exactly as the uninterrupted run
+    goes on (same weights, curve and draws; only the seconds differ). ``stop_after`` stops as if
+    interrupted after this many blocks of this call (so does Ctrl-C, at the end of its block).
+    """
+    cfg = cfg.validated()
+    r_max = cfg.r_max or default_r_max(task.res)
+    t0 = time.perf_counter()
+    pool = generalized_states(task, task.generalized_count, task.generalized_seed, "continuous")
+    select = evaluation_states(task, cfg.select_states, SELECT_SEED, positions="continuous")
+    if resume and folder is not None:
+        torch.manual_seed(cfg.seed)
+        run = _Learner(GaussianHead(make_net(task, cfg, 2), cfg.log_std), make_net(task, cfg, 1), None,
+                       np.random.default_rng(cfg.seed), [], -math.inf, 0, {})
+        run.opt = torch.optim.Adam(list(run.actor.parameters()) + list(run.critic.parameters()), lr=cfg.lr)
+        t0 -= load_state(folder, run, cfg.updates)
+    else:
+        run = _start(task, cfg, select, r_max, t0)
+        if folder is not None:
+            save_state(folder, run, time.perf_counter() - t0)
+    loss_mod = make_loss(run.actor, run.critic, cfg)
+    blocks, interrupted = 0, False
+    with StopFlag("update block") as flag:
+        for u in range(run.done + 1, cfg.updates + 1):
+            states = pool[run.rng.integers(0, len(pool), cfg.batch)]
+            ep = play(task, run.actor, states, r_max, run.rng)
+            loss = update(loss_mod, run.opt, run.actor, run.critic, ep, cfg, run.rng)
+            row = {"update": u, "episodes": u * cfg.batch, "train_mean": float(ep.score.mean()),
+                   "select_mean": float("nan"), "loss": loss, "seconds": round(time.perf_counter() - t0, 2)}
+            block_end = u % cfg.eval_every == 0 or u == cfg.updates
+            if block_end:
+                row["select_mean"] = float(play(task, run.actor, select, r_max).score.mean())
+                if row["select_mean"] > run.best:
+                    run.best, run.best_update = row["select_mean"], u
+                    run.best_state = {k: v.clone() for k, v in run.actor.state_dict().items()}
+            run.curve.append(row)
+            if log is not None:
+                log(row)
+            if block_end:
+                blocks += 1
+                if folder is not None:
+                    save_state(folder, run, time.perf_counter() - t0)
+                if u < cfg.updates and (flag.stop or (stop_after is not None and blocks >= stop_after)):
+                    interrupted = True
+                    break
+    run.actor.load_state_dict(run.best_state)
+    return CPPOResult(run.actor, run.curve, run.best, run.best_update, time.perf_counter() - t0, interrupted)
 
 
 def save_actor(path: Path, actor: GaussianHead, task: RLTask, cfg: CPPOConfig, extra: dict) -> Path:
@@ -332,36 +445,38 @@ def load_actor(path: str | Path) -> tuple[GaussianHead, dict]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("task", metavar="MAP", help="RL task: env1, env3 (scenarios/rl/*.toml) or a task .toml path")
     add_config_arguments(parser, CPPOConfig, flags=("seed", "updates", "batch"))
-    add_run_arguments(parser, "run folder (default runs/rl/MAP/cppo-sSEED)", resumable=False)
+    add_run_arguments(parser, "run folder (default runs/rl/MAP/cppo-sSEED)")
 
 
 def run(args: argparse.Namespace) -> int:
-    """``pe-game train cppo``: train, write ``best.safetensors``, ``curve.csv/png``, ``summary.json``."""
+    """``pe-game train cppo``: train (the state saved after every block of ``eval_every`` updates,
+    ``--resume`` continues it), write ``best.safetensors``, ``curve.csv/png``, ``summary.json``."""
     task = load_task(args.task)
     cfg = config_from_args(CPPOConfig, args).validated()
     out = RunFolder(args.out or Path("runs") / "rl" / task.name / f"cppo-s{cfg.seed}", "cppo")
-    out.claim({"task": task.name, "config": config_to_dict(cfg)}, resume=False, overwrite=args.overwrite,
-              resumable=False)
+    resume = out.claim({"task": task.name, "config": config_to_dict(cfg)}, resume=args.resume, overwrite=args.overwrite)
 
     def log(row):
         if not args.no_progress and (row["update"] % cfg.eval_every == 0):
             print(json.dumps(row), flush=True)
 
-    res = train(task, cfg, log)
+    res = train(task, cfg, log, out, resume)
     r_max = cfg.r_max or default_r_max(task.res)
     ev = play(task, res.actor, evaluation_states(task, positions="continuous"), r_max).score
     summary = {"task": task.name, "config": asdict(cfg), "best_select_mean": res.best, "best_update": res.best_update,
                "evaluation_mean": round(float(ev.mean()), 3), "evaluation_states": len(ev),
                "training_seconds": round(res.seconds, 1), "checkpoint": str(out.file("best.safetensors"))}
+    if res.interrupted:
+        summary["interrupted_after_update"] = res.curve[-1]["update"]
     save_actor(out.file("best.safetensors"), res.actor, task, cfg, {"evaluation_mean": summary["evaluation_mean"]})
-    fields = ["update", "episodes", "train_mean", "select_mean", "loss", "seconds"]
-    out.write_curve(res.curve, fields, f"{task.name}: continuous PPO pursuer", {"train (sampled)": "train_mean",
-                    "selection (greedy)": "select_mean"}, "update", "mean time in view")
+    out.write_curve(res.curve, list(CURVE_FIELDS), f"{task.name}: continuous PPO pursuer", {
+                    "train (sampled)": "train_mean", "selection (greedy)": "select_mean"}, "update", "mean time in view")
     from pe_game.atomic import write_text_atomic
 
     write_text_atomic(out.file("summary.json"), json.dumps(summary, indent=1))
+    stopped = f"; interrupted after update {res.curve[-1]['update']}, pass --resume to continue" if res.interrupted else ""
     print(json.dumps(summary, indent=1) if args.json else
           f"{task.name} cppo: evaluation mean time in view {summary['evaluation_mean']:.2f} of {task.cap} "
           f"({len(ev)} continuous states); best selection {res.best:.2f} (update {res.best_update}); "
-          f"{res.seconds:.1f} s; checkpoint {summary['checkpoint']}")
+          f"{res.seconds:.1f} s; checkpoint {summary['checkpoint']}{stopped}")
     return 0

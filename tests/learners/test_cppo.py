@@ -12,6 +12,7 @@ import torch
 from learners.config import ConfigError
 from learners.rl.continuous import (
     CPPOConfig,
+    CPPOResult,
     GaussianHead,
     load_actor,
     play,
@@ -21,6 +22,7 @@ from learners.rl.continuous import (
 )
 from learners.rl.evaluate import loop_evader
 from learners.rl.task import evaluation_states, load_task
+from learners.runs import RunDirError, RunFolder
 from pe_game.continuous import displacement_to_polar
 from pe_game.envs.continuous import ContinuousTrackingEnv
 
@@ -107,9 +109,49 @@ def test_cli_runs_and_refuses_in_one_line(tmp_path, capsys):
     assert summary["evaluation_states"] == 160 and 0 <= summary["evaluation_mean"] <= 33
     assert {p.name for p in out.iterdir()} >= {"best.safetensors", "curve.csv", "summary.json"}
     assert load_actor(out / "best.safetensors")[1]["evaluation_mean"] == summary["evaluation_mean"]
-    assert main(args) == 2  # the same run again: no --resume to offer, only --overwrite
+    assert main(args) == 2  # the same run again: --resume or --overwrite
     err = capsys.readouterr().err.strip()
-    assert "pass --overwrite to run it again" in err and "--resume" not in err and "\n" not in err
+    assert "pass --resume to continue it or --overwrite" in err and "\n" not in err
+    assert main([*args, "--resume"]) == 0  # the run is complete: its products are written again
+    assert json.loads(capsys.readouterr().out)["evaluation_mean"] == summary["evaluation_mean"]
     assert main(["train", "cppo", "env1", "--out", str(tmp_path / "x"), "--set", "batch=0"]) == 2
     err = capsys.readouterr().err.strip()
     assert "batch = 0" in err and "\n" not in err
+
+
+def _run_state(folder: RunFolder) -> tuple[dict, str]:
+    tensors, state = folder.load_state()
+    curve = [{k: v for k, v in r.items() if k != "seconds"} for r in state["curve"]]
+    return tensors, json.dumps([curve, state["best"], state["best_update"], state["rng"], state["opt"]])
+
+
+def test_a_resumed_run_continues_exactly_as_an_uninterrupted_one(task, tmp_path):
+    """Interrupted after one block of two updates, resumed with the global torch generator
+    moved on: the same final weights (actor, critic, optimiser, best), curve and draws."""
+    cfg = CPPOConfig(updates=5, batch=4, epochs=1, minibatches=2, hidden=8, depth=1, warm_steps=3, eval_every=2,
+                     select_states=4)
+    full, part = RunFolder(tmp_path / "full", "cppo"), RunFolder(tmp_path / "part", "cppo")
+    for folder in (full, part):
+        folder.claim({"task": "env1"}, resume=False, overwrite=False)
+    a = train(task, cfg, folder=full)
+    stopped = train(task, cfg, folder=part, stop_after=1)
+    assert stopped.interrupted and stopped.curve[-1]["update"] == 2 and not a.interrupted
+    torch.manual_seed(123)
+    b: CPPOResult = train(task, cfg, folder=part, resume=True)
+    assert [r["update"] for r in b.curve] == list(range(6)) and not b.interrupted
+    (ta, ja), (tb, jb) = _run_state(full), _run_state(part)
+    assert ja == jb and set(ta) == set(tb) and all(torch.equal(ta[k], tb[k]) for k in ta)
+    assert all(torch.equal(v, b.actor.state_dict()[k]) for k, v in a.actor.state_dict().items())
+
+
+def test_a_damaged_state_is_one_line(task, tmp_path):
+    cfg = CPPOConfig(updates=2, batch=4, epochs=1, minibatches=1, hidden=8, depth=1, warm_steps=0, eval_every=1,
+                     select_states=4)
+    folder = RunFolder(tmp_path / "run", "cppo")
+    folder.claim({"task": "env1"}, resume=False, overwrite=False)
+    train(task, cfg, folder=folder, stop_after=1)
+    tensors, state = folder.load_state()
+    folder.save_state(tensors, {**state, "curve": state["curve"][1:]})
+    with pytest.raises(RunDirError, match="curve") as info:
+        train(task, cfg, folder=folder, resume=True)
+    assert "\n" not in str(info.value)
