@@ -2,7 +2,8 @@
 
 :class:`ContinuousTrackingEnv` is :class:`~pe_game.envs.parallel.TrackingEnv` (same phases,
 rewards, reset options, episode end, render) with a ``Box`` action for both agents and the motion
-rule of :mod:`pe_game.continuous`.
+rule of :mod:`pe_game.continuous`. :class:`~pe_game.envs.batched_continuous.BatchedContinuousEnv`
+steps ``N`` of these games together in numpy, with the same results game for game.
 """
 
 from __future__ import annotations
