@@ -11,11 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 from learners.rl.task import RLConfigError, RLTask
-from pe_game.grid import PURSUER_DELTAS
 
 
 def _lattice(task: RLTask, offset: np.ndarray):
-    """Free points ``(k + offset) / r`` of the map and their pursuer successors ``(n, 5)``."""
+    """Free points ``(k + offset) / r`` of the map and their pursuer successors ``(n, A)`` (``A`` = 5,
+    or 9 with ``moves = 8``; a diagonal's legality off the centres is the game's continuous rule,
+    :meth:`pe_game.game.Game.masks`)."""
     game, r = task.game, task.res
     h, w = game.map.height * r, game.map.width * r
     ky = np.arange(h + 1)
@@ -28,7 +29,7 @@ def _lattice(task: RLTask, offset: np.ndarray):
     grid, pts = grid[free], pts[free]
     index = np.full((h + 2, w + 2), -1, dtype=np.int64)
     index[grid[:, 0], grid[:, 1]] = np.arange(len(grid))
-    tgt = grid[:, None, :] + PURSUER_DELTAS[None]
+    tgt = grid[:, None, :] + game.grid.pursuer_deltas[None]
     inside = (tgt >= 0).all(-1) & (tgt[..., 0] <= h) & (tgt[..., 1] <= w)
     succ = np.full(inside.shape, -1, dtype=np.int64)
     succ[inside] = index[tgt[..., 0][inside], tgt[..., 1][inside]]
@@ -58,7 +59,7 @@ def ceiling_tables(task: RLTask, offset=(0.5, 0.5), horizon: int | None = None):
     for hh in range(1, horizon + 1):
         gain = np.where(vis, 1 + V[hh - 1], 0)  # (L, n): value of being at q' with evader at i'
         gain_next = np.roll(gain, -1, axis=0)  # row i: evader moves to i + 1
-        cand = np.where(succ[None] >= 0, gain_next[:, safe], -1)  # (L, n, 5)
+        cand = np.where(succ[None] >= 0, gain_next[:, safe], -1)  # (L, n, A)
         V[hh] = cand.max(axis=2)
     return pts, index, succ, V, vis
 

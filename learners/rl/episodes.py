@@ -8,7 +8,9 @@ the pursuer decides on its thesis input ``[e'_y, e'_x, p_y, p_x]`` and moves (or
 the thesis' chapter-5 "escape length" (it reproduces the thesis' DMP test mean of 20 on env1: an
 escape at step ``t`` scores ``t - 1``, a game kept in view to the cap scores ``cap``).
 
-The policy is a :class:`~torchrl.modules.MaskedCategorical` over the legal pursuer moves (an
+The pursuer has ``A = moves + 1`` actions (5, or 9 with ``moves = 8``: :mod:`pe_game.grid`), and
+every mask, policy and rollout below is ``A`` wide. The policy is a
+:class:`~torchrl.modules.MaskedCategorical` over the legal pursuer moves (an
 illegal move would leave the pursuer in place, the same transition as ``stay``); exploration and
 the greedy choice are over the legal moves too, and a master action that is illegal is replaced
 by ``stay``.
@@ -29,7 +31,6 @@ from torchrl.objectives.value.functional import reward2go
 from learners.nets import greedy_actions
 from learners.rl.task import Hyperparameters, RLTask
 from pe_game.game import pursuer_observation
-from pe_game.grid import N_PURSUER_ACTIONS, PURSUER_DELTAS
 
 #: The thesis algorithms (thesis 5.1): name -> how the behaviour rule explores.
 ALGORITHMS = {
@@ -96,7 +97,7 @@ def policy_dist(actor: ProbabilisticActor, obs: torch.Tensor, mask: torch.Tensor
 
 
 def action_probs(actor: ProbabilisticActor, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """``pi(.|s)`` as float64 ``(N, 5)``, zero on illegal moves (no gradient)."""
+    """``pi(.|s)`` as float64 ``(N, A)``, zero on illegal moves (no gradient)."""
     with torch.no_grad():
         d = policy_dist(
             actor,
@@ -123,6 +124,8 @@ class LoopEpisodes:
         self.game = task.game
         self.cap = task.cap
         self.loop_centres = self.game.grid.centres[task.loop_cells]
+        self.deltas = self.game.grid.pursuer_deltas
+        self.n_actions = len(self.deltas)
 
     def start(self, states: np.ndarray) -> None:
         st = self.task.check_states(states, "start states")
@@ -144,11 +147,11 @@ class LoopEpisodes:
         return not self.alive.any() or self.t >= self.cap
 
     def observe(self) -> tuple[np.ndarray, np.ndarray]:
-        """Pursuer input ``[e', p]`` float32 ``(N, 4)`` and legal-move mask bool ``(N, 5)``.
+        """Pursuer input ``[e', p]`` float32 ``(N, 4)`` and legal-move mask bool ``(N, A)``.
 
         Games that have ended get the mask "stay only" (their actions are ignored).
         """
-        mask = np.zeros((len(self.p), N_PURSUER_ACTIONS), dtype=bool)
+        mask = np.zeros((len(self.p), self.n_actions), dtype=bool)
         mask[:, 0] = True
         live = np.flatnonzero(self.alive)
         if live.size:
@@ -168,9 +171,9 @@ class LoopEpisodes:
         self._mask = None
         live = np.flatnonzero(self.alive)
         al = a[live]
-        ok = (al >= 0) & (al < N_PURSUER_ACTIONS)
+        ok = (al >= 0) & (al < self.n_actions)
         ok[ok] = mask[live[ok], al[ok]]
-        step = np.where(ok[:, None], PURSUER_DELTAS[np.where(ok, al, 0)] / self.game.res, 0.0)
+        step = np.where(ok[:, None], self.deltas[np.where(ok, al, 0)] / self.game.res, 0.0)
         p_live = self.p[live] + step
         cells = self.game.snap(p_live)
         on = cells >= 0
@@ -192,7 +195,7 @@ class Rollout:
     """Padded batch of episodes, batch-first ``(N, T)``; ``valid`` marks decisions taken."""
 
     obs: torch.Tensor  # (N, T, 4) float32
-    mask: torch.Tensor  # (N, T, 5) bool
+    mask: torch.Tensor  # (N, T, A) bool
     action: torch.Tensor  # (N, T) int64
     reward: torch.Tensor  # (N, T) float32
     valid: torch.Tensor  # (N, T) bool
@@ -229,7 +232,7 @@ def collect(env: LoopEpisodes, states: np.ndarray, choose: Chooser, record: bool
     if not record:
         return total
     if not rows:
-        shapes = ((n, 0, 4), (n, 0, N_PURSUER_ACTIONS)) + ((n, 0),) * 5 + ((n, 0, 4),)
+        shapes = ((n, 0, 4), (n, 0, env.n_actions)) + ((n, 0),) * 5 + ((n, 0, 4),)
         return Rollout(*(torch.zeros(s, dtype=d) for s, d in zip(shapes, _ROLLOUT_DTYPES, strict=True)))
     return Rollout(
         *(torch.as_tensor(np.stack([row[i] for row in rows], axis=1)).to(d) for i, d in enumerate(_ROLLOUT_DTYPES))
@@ -265,7 +268,7 @@ class Behaviour:
     With probability ``eps`` the action is the uniformly random legal move (Algorithms 3, 4) or
     the master's (Algorithm 5), else a sample of the training policy ``pi``. Every call draws,
     in this order, ``u (N,)`` for sampling ``pi``, ``x (N,)`` for the ``eps`` test and
-    ``v (N, 5)`` for the uniform legal move, whatever the algorithm, so the random stream does
+    ``v (N, A)`` for the uniform legal move, whatever the algorithm, so the random stream does
     not depend on it. The behaviour probability ``mu`` of the action is returned with it (the
     "old" policy of the PPO variant).
     """

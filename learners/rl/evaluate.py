@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from learners.rl.ceiling import loop_ceiling
-from learners.rl.task import MAX_STATES, RLConfigError, RLTask, evaluation_states, load_task
+from learners.rl.task import MAX_STATES, RLConfigError, RLTask, evaluation_states, load_task, with_moves
 from pe_game import thesis
 from pe_game.analysis.plots import pyplot, save_figure
 from pe_game.atomic import write_text_atomic
@@ -248,6 +248,7 @@ def write_scenarios(
             f'name = "{task.name}-rl-{name.lower()}-{positions}"\n'
             f'description = "{name} pursuer vs loop evader from {len(states)} states within distance {task.evaluation_distance}"\n'
             f'map = "{task.game.map.name}"\nres = {task.res}\nhorizon = {task.cap}\ngames = {len(states)}\nseed = 0\n\n'
+            f"{_rules_table(task)}"
             f'[evader]\nkind = "loop"\nloop = {loop}\n\n[pursuer]\n{pursuer}\n\n'
             f'[initial]\nmode = "file"\nfile = "{csv_path.name}"\n'
         )
@@ -255,6 +256,14 @@ def write_scenarios(
         write_text_atomic(p, text)
         written.append(p)
     return written
+
+
+def _rules_table(task: RLTask) -> str:
+    """A scenario's ``[rules]`` table for a variant task (e.g. ``moves = 8``), empty by default."""
+    variant = task.game.rules.variant()
+    if not variant:
+        return ""
+    return "[rules]\n" + "".join(f"{k} = {v}\n" for k, v in variant.items()) + "\n"
 
 
 def checkpoint_kind(path: str | Path) -> str:
@@ -272,6 +281,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--positions", choices=("continuous", "cells", "both"), default="both",
                         help="evaluation state set (default both)")
     parser.add_argument("--states", type=int, help="number of evaluation states (default: the task's)")
+    parser.add_argument("--moves", type=int, default=None, metavar="4|8",
+                        help="connectivity of both players (default: the task's, else 4); 8-move checkpoints need 8")
     parser.add_argument("--out", type=Path, help="report folder (default runs/rl/MAP/eval)")
     parser.add_argument("--write-scenarios", type=Path, metavar="DIR",
                         help="also write scenario files (and the states CSV) for the pe-game scenario runner into DIR")
@@ -280,6 +291,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """``pe-game rl-eval``: write the reports, print the tables."""
     task = load_task(args.task)
+    if getattr(args, "moves", None) is not None:
+        task = with_moves(task, args.moves)
     if args.states is not None:
         if not 1 <= args.states <= MAX_STATES:
             raise RLConfigError(f"--states {args.states}: must be between 1 and {MAX_STATES}")

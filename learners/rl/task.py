@@ -14,6 +14,10 @@ A task file (``scenarios/rl/env1.toml``, ``scenarios/rl/env3.toml``, or any path
 ``[hyperparameters]``         the thesis' values (Tables 5.1 / 5.5), every one required:
                               ``episodes``, ``batch_size``, ``alpha``, ``gamma``, ``eps_max``,
                               ``eps_min``, ``decay``
+``[rules]``                   optional game rules (:mod:`pe_game.rules`) on top of the map file's,
+                              e.g. ``moves = 8``: the pursuer then has 9 actions (0 stay, 1-4 the
+                              straight moves, 5-8 the diagonals); the loop evader still walks
+                              its 4-connected loop. A slip or several pursuers are refused.
 ============================  =====================================================================
 
 Every state's evader must sit on a loop cell centre (the loop evader is defined there) and its
@@ -51,6 +55,7 @@ from pe_game.maps import MapError, check_name, load_map, name_from_stem
 from pe_game.policies.base import PolicyError
 from pe_game.policies.builtin import validate_loop
 from pe_game.resources import read_toml, scenarios_dir
+from pe_game.rules import Rules, RulesError, rules_from_data
 
 STATE_KINDS = ("fixed", "handpicked", "generalized")
 POSITION_KINDS = ("continuous", "cells")
@@ -123,10 +128,17 @@ class RLTask:
     evaluation_distance: float
     evaluation_seed: int
     hyperparameters: Hyperparameters
+    rules: Rules | None = None
 
     @cached_property
     def game(self) -> Game:
-        return Game(load_map(self.map_spec), self.res)
+        """The game played: the map at ``res`` under :attr:`rules` (None: the map file's rules)."""
+        return Game(load_map(self.map_spec), self.res, rules=self.rules)
+
+    @property
+    def moves(self) -> int:
+        """Connectivity of both players (4 or 8)."""
+        return self.game.rules.moves
 
     @cached_property
     def loop_cells(self) -> np.ndarray:
@@ -216,7 +228,7 @@ def _get(data: dict, key: str, kind, source: str, default=None, low=None, high=N
 
 #: The fields of a task file, and of its tables.
 TASK_FIELDS = ("name", "map", "res", "cap", "loop", "s0", "test_states", "handpicked_states", "generalized",
-               "evaluation", "hyperparameters")
+               "evaluation", "hyperparameters", "rules")
 TABLE_FIELDS = {"generalized": ("states", "positions", "seed"), "evaluation": ("states", "max_distance", "seed")}
 #: Most training or evaluation states a task (or a run's override) may ask for.
 MAX_STATES = MAX_GAMES
@@ -290,9 +302,13 @@ def parse_task(
     if base_dir is not None and map_spec.endswith(".toml") and not Path(map_spec).is_absolute():
         map_spec = str(base_dir / map_spec)
     try:
-        load_map(map_spec)
+        game_map = load_map(map_spec)
     except MapError as exc:
         raise RLConfigError(f"{source}: field 'map' = {map_spec!r}: {exc}") from None
+    rules = None
+    if "rules" in data:
+        rules = check_rules(rules_from_data({"rules": data["rules"]}, source, RLConfigError, base=game_map.rules),
+                            source)
     gen = _table(data, "generalized", source, TABLE_FIELDS["generalized"])
     ev = _table(data, "evaluation", source, TABLE_FIELDS["evaluation"])
     hp_data = _table(data, "hyperparameters", source, [f.name for f in fields(Hyperparameters)])
@@ -323,12 +339,33 @@ def parse_task(
         evaluation_distance=_get(ev, "max_distance", float, source, default=1.0, table="evaluation."),
         evaluation_seed=_get(ev, "seed", int, source, default=0, low=0, table="evaluation."),
         hyperparameters=hp,
+        rules=rules,
     )
     return validate_task(task)
 
 
+def check_rules(rules: Rules, source: str = "rules") -> Rules:
+    """``rules`` when an RL task can be played under them (a deterministic one-pursuer game); else
+    a one-line :class:`RLConfigError` naming the key."""
+    try:
+        return rules.require_table_game("RL pursuers", source)
+    except RulesError as exc:
+        raise RLConfigError(str(exc)) from None
+
+
+def with_moves(task: RLTask, moves: int, source: str = "command line") -> RLTask:
+    """The same task played with ``moves``-connectivity (4 or 8); other rules stay the task's."""
+    if isinstance(moves, bool) or moves not in (4, 8):
+        raise RLConfigError(f"{source}: key '--moves' = {moves!r}: must be 4 or 8")
+    base = task.rules if task.rules is not None else task.game.rules
+    if base.moves == moves:
+        return task
+    return validate_task(replace(task, rules=check_rules(base.with_(moves=moves), source)))
+
+
 def validate_task(task: RLTask) -> RLTask:
-    """Check the loop and every listed state (see the module docstring); returns the task."""
+    """Check the rules, the loop and every listed state (see the module docstring); returns the task."""
+    check_rules(task.game.rules, task.source)
     try:
         task.loop_cells  # noqa: B018  (validates the loop)
     except PolicyError as exc:

@@ -56,6 +56,7 @@ from learners.config import config_to_dict
 from learners.nets import (
     NetPolicy,
     ThesisMLP,
+    encoding,
     game_fields,
     load_checkpoint,
     read_metadata,
@@ -150,17 +151,40 @@ class Learner:
 
 
 def pursuer_fields(task: RLTask) -> dict:
-    """Checkpoint fields that must match the game the task's pursuer plays."""
-    return game_fields(task.game.map, task.res, task.game.rule, task.game.pursuer_stay, agent="pursuer")
+    """Checkpoint fields that must match the game the task's pursuer plays (``moves`` / ``range``
+    only for a variant, as :func:`~learners.nets.game_fields` writes them)."""
+    return game_fields(task.game.map, task.res, agent="pursuer", rules=task.game.rules)
+
+
+def n_pursuer_actions(task: RLTask) -> int:
+    """The pursuer's actions in the task's game: 5, or 9 with ``moves = 8``."""
+    return task.game.n_actions["pursuer"]
+
+
+def rl_encoding(task: RLTask) -> dict:
+    """:data:`ENCODING` of the task's game (the diagonal actions named with ``moves = 8``)."""
+    if task.moves == 4:
+        return ENCODING
+    names = encoding("pursuer", task.moves)
+    return ENCODING | {"actions": "pursuer: " + ", ".join(f"{i} {n.replace('_', '-')}" for i, n in enumerate(names))}
+
+
+def default_smp_path(task: RLTask) -> Path:
+    """The default SMP pursuer of the task's game: :func:`learners.runs.smp_checkpoint`, in the
+    variant's folder (``res1-m8``) for a variant."""
+    path = smp_checkpoint(task.game.map.name, task.res, "pursuer")
+    suffix = task.game.rules.table_rules.suffix()
+    return path.parent.with_name(path.parent.name + suffix) / path.name if suffix else path
 
 
 def load_smp(path: str | Path, task: RLTask) -> tuple[torch.nn.Module, dict]:
     """The SMP pursuer network of ``path``, checked against the task's map and resolution."""
     p = Path(path)
     if not p.exists():
+        moves = f" --moves {task.moves}" if task.moves != 4 else ""
         raise RLConfigError(
             f"SMP checkpoint {p} not found: train it with 'pe-game train smp {task.game.map.name} --agent pursuer "
-            f"--res {task.res}' or pass --smp PATH"
+            f"--res {task.res}{moves}' or pass --smp PATH"
         )
     expect = pursuer_fields(task)
     if "pursuer_stay" not in read_metadata(p):  # written before checkpoints recorded it
@@ -181,7 +205,7 @@ def build_learner(cfg: RLConfig, task: RLTask, hp: Hyperparameters, smp_net: tor
     if cfg.algo == "irmp":
         net = copy.deepcopy(smp_net).train()
     else:
-        net = _fresh_net(cfg, task, N_PURSUER_ACTIONS, cfg.seed)
+        net = _fresh_net(cfg, task, n_pursuer_actions(task), cfg.seed)
     actor = make_actor(net)
     params = list(net.parameters())
     critic = ppo_loss = None
@@ -210,6 +234,7 @@ def run_identity(task: RLTask, cfg: RLConfig, smp_meta: dict | None) -> dict:
             "loop": task.loop, "s0": task.s0.tolist(), "test_states": task.test_states.tolist(),
             "handpicked_states": task.handpicked_states.tolist(),
             "generalized": [task.generalized_count, task.generalized_positions, task.generalized_seed],
+            **task.game.rules.variant(),  # moves / range: only for a variant, so default identities stay
         },
         "settings": config_to_dict(replace(cfg, smp=None)),
         "smp_sha256": None if smp_meta is None else smp_meta.get("sha256"),
@@ -342,7 +367,7 @@ def save_best(folder: RunFolder, task: RLTask, cfg: RLConfig, learner: Learner, 
     snap.load_state_dict(prog.best_state)
     meta = {
         "kind": CHECKPOINT_KIND, "map": task.game.map.name, **pursuer_fields(task),
-        "rl_encoding": ENCODING, "architecture": snap.architecture(), "algo": cfg.algo,
+        "rl_encoding": rl_encoding(task), "architecture": snap.architecture(), "algo": cfg.algo,
         "settings": config_to_dict(cfg), "task": {"name": task.name, "cap": task.cap, "loop": task.loop},
         "best_test_reward": prog.best, "best_update": prog.best_update,
         "episodes_seen": (prog.best_update + 1) * batch, "smp": smp_meta,
@@ -410,8 +435,12 @@ def train(
     cfg = resolved(cfg, task)
     smp_meta = None
     if cfg.needs_smp and smp_net is None:
-        smp_net, smp_meta = load_smp(cfg.smp or smp_checkpoint(task.game.map.name, task.res, "pursuer"), task)
-    master = NetPolicy(smp_net, "pursuer", "SMP-pursuer", masked=False) if cfg.algo == "mrmp" else None
+        smp_net, smp_meta = load_smp(cfg.smp or default_smp_path(task), task)
+    if cfg.needs_smp and getattr(smp_net, "n_actions", n_pursuer_actions(task)) != n_pursuer_actions(task):
+        raise RLConfigError(f"the SMP pursuer has {smp_net.n_actions} outputs, the pursuer of this game "
+                            f"{n_pursuer_actions(task)} (moves = {task.moves}): train one for this game")
+    master = (NetPolicy(smp_net, "pursuer", "SMP-pursuer", masked=False, n_actions=n_pursuer_actions(task))
+              if cfg.algo == "mrmp" else None)
     train_states = task.training_states(cfg.states)
     test_states = selection_states(cfg, task)
     B = hp.batch_size
