@@ -29,6 +29,11 @@ With ``train_offsets = K`` the same happens in ``K`` shifted-lattice games as we
 start off their subcell centres by fixed offsets and stay on those lattices; visibility by the
 continuous line-of-sight test), all of them feeding the same two networks.
 
+**Connectivity.** ``moves = 8`` (``--moves 8``, or the map file's ``[rules]``) plays the
+8-connected game: the networks have 8 / 9 outputs and the replies are enumerated from the grid's
+8-move tables; shifted-lattice games are exact for 4 moves only, so ``train_offsets`` must be 0
+and the off-centre measurement is skipped.
+
 **Measuring** (outside the learning signal): every ``measure_every`` rounds the exact oracle
 (:mod:`pe_game.analysis.exploit`) gives the exact H-step NashConv of the greedy networks on the
 cell states; it is the curve, and it *chooses* the checkpoint kept in ``best/`` (the measured

@@ -19,7 +19,7 @@ from pe_game.maps import load_map
 
 PRESETS = Path(__file__).parents[1] / "presets" / "minimax.toml"
 #: The settings with a flag of their own; the rest through --set.
-FLAGS = ("res", "rounds", "max_seconds", "seed")
+FLAGS = ("res", "moves", "rounds", "max_seconds", "seed")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -8,6 +8,8 @@ from dataclasses import asdict, dataclass
 from learners.config import check_integer
 from learners.nets import INPUT_MODES
 from pe_game.analysis.exploit import DEFAULT_HORIZON
+from pe_game.rules import Rules, RulesError
+from pe_game.solver import resolve_rules
 
 
 class MinimaxError(ValueError):
@@ -23,6 +25,7 @@ class MinimaxConfig:
         res: grid resolution of the game.
         rule: visibility rule of the game (thesis or interior).
         pursuer_stay: the pursuer may stay in place.
+        moves: connectivity of both players, 4 or 8 (None = the map file's [rules], else 4); with 8 the networks have 8 / 9 outputs, the shifted-lattice games (train_offsets, offset_games) are not played (they are exact for 4 moves only).
         rounds: total rounds (>= 1); a resumed run continues up to this many.
         max_seconds: stop after this much training time (seconds, the oracle's measuring time not counted) even before rounds; None = no limit (a run stopped by time is not reproducible to the round).
         games: self-play games per round that add visited states to the training set.
@@ -49,6 +52,7 @@ class MinimaxConfig:
     res: int = 1
     rule: str = "thesis"
     pursuer_stay: bool = True
+    moves: int | None = None
     rounds: int = 150
     max_seconds: float | None = None
     games: int = 256
@@ -84,16 +88,37 @@ class MinimaxConfig:
             raise MinimaxError(f"lr {self.lr!r}: must be a positive number")
         if self.max_seconds is not None and (_bad_number(self.max_seconds) or self.max_seconds <= 0):
             raise MinimaxError(f"max_seconds {self.max_seconds!r}: must be a positive number of seconds or none")
+        if self.moves is not None and (isinstance(self.moves, bool) or self.moves not in (4, 8)):
+            raise MinimaxError(f"moves {self.moves!r}: must be 4 or 8 (or none: the map file's)")
         if self.inputs not in INPUT_MODES:
             raise MinimaxError(f"inputs {self.inputs!r}: must be one of {', '.join(INPUT_MODES)}")
         return self
 
     def identity(self) -> dict:
-        """The settings a resumed run must share: all but ``rounds``, ``max_seconds`` and ``threads``."""
+        """The settings a resumed run must share: all but ``rounds``, ``max_seconds`` and ``threads``
+        (``moves`` only when given, so the default game's identity is what it was without it)."""
         d = asdict(self)
         for k in ("rounds", "max_seconds", "threads"):
             d.pop(k)
+        if d["moves"] is None:
+            d.pop("moves")
         return d
+
+    def rules(self, game_map) -> Rules:
+        """The rules played on ``game_map``: the map file's ``[rules]`` with ``rule``,
+        ``pursuer_stay`` and ``moves`` applied; a slip, several pursuers or a sight range are one
+        :class:`MinimaxError` line."""
+        rules = resolve_rules(game_map, None, self.rule, self.pursuer_stay)
+        if self.moves is not None:
+            rules = rules.with_(moves=self.moves)
+        try:
+            rules.require_table_game("min-max players", f"map {game_map.name}")
+        except RulesError as exc:
+            raise MinimaxError(str(exc)) from None
+        if rules.sight_range is not None:
+            raise MinimaxError(f"map {game_map.name}: key 'range' = {rules.sight_range}: min-max players are "
+                               "trained without a sight range")
+        return rules
 
 
 def _bad_number(v) -> bool:

@@ -12,7 +12,8 @@ from torch import nn
 from learners.minimax.config import MinimaxConfig
 from learners.nets import ThesisMLP, check_network_size, game_fields, save_checkpoint
 from pe_game.maps import GameMap
-from pe_game.policies.base import AGENTS, N_ACTIONS
+from pe_game.grid import n_actions
+from pe_game.policies.base import AGENTS
 from pe_game.solver import Solution
 
 #: ``kind`` field of min-max checkpoints (metadata) and of the run folder.
@@ -26,14 +27,16 @@ ENCODING_NOTE = {
 }
 
 
-def new_networks(cfg: MinimaxConfig, game_map: GameMap) -> dict[str, ThesisMLP]:
-    """Both players' :class:`ThesisMLP` s, initialised from torch seeded by ``default_rng([seed, 0])``."""
+def new_networks(cfg: MinimaxConfig, game_map: GameMap, moves: int = 4) -> dict[str, ThesisMLP]:
+    """Both players' :class:`ThesisMLP` s (4 / 5 outputs, 8 / 9 with ``moves = 8``), initialised
+    from torch seeded by ``default_rng([seed, 0])``."""
     widths = [cfg.hidden] * cfg.depth
+    sizes = n_actions(moves)
     for a in AGENTS:
-        check_network_size(4, widths, N_ACTIONS[a], f"the {a} network", "use a smaller hidden or depth")
+        check_network_size(4, widths, sizes[a], f"the {a} network", "use a smaller hidden or depth")
     torch.manual_seed(int(np.random.default_rng([cfg.seed, 0]).integers(2**62)))
     extent = (float(game_map.height), float(game_map.width))
-    return {a: ThesisMLP(N_ACTIONS[a], cfg.hidden, cfg.depth, inputs=cfg.inputs, extent=extent).eval() for a in AGENTS}
+    return {a: ThesisMLP(sizes[a], cfg.hidden, cfg.depth, inputs=cfg.inputs, extent=extent).eval() for a in AGENTS}
 
 
 def player_metadata(cfg: MinimaxConfig, sol: Solution, agent: str, row: dict) -> dict:
@@ -41,7 +44,7 @@ def player_metadata(cfg: MinimaxConfig, sol: Solution, agent: str, row: dict) ->
     return {
         "kind": CHECKPOINT_KIND,
         "map": sol.grid.map.name,
-        **game_fields(sol.grid.map, sol.grid.res, sol.rule, sol.pursuer_stay, agent),
+        **game_fields(sol.grid.map, sol.grid.res, agent=agent, rules=sol.rules),
         "round": row["round"],
         "nash_conv": row["nash_conv"],
         "horizon": cfg.horizon,

@@ -9,7 +9,8 @@ from torch import nn
 
 from learners.nets import NetPolicy, greedy_actions
 from pe_game.analysis.exploit import Exploitability, PolicyTable, exploitability, state_batch
-from pe_game.policies.base import AGENTS, N_ACTIONS
+from pe_game.grid import n_actions
+from pe_game.policies.base import AGENTS
 from pe_game.solver import Solution
 
 
@@ -18,7 +19,7 @@ def greedy_policy_table(sol: Solution, net: nn.Module, agent: str) -> PolicyTabl
     index on ties) on ``agent``'s decision states, as a deterministic :class:`PolicyTable`."""
     states, obs, mask = state_batch(sol, agent)
     actions = greedy_actions(net, obs, mask)
-    probs = np.zeros((N_ACTIONS[agent], sol.n, sol.n), dtype=np.float64)
+    probs = np.zeros((n_actions(sol.grid.moves)[agent], sol.n, sol.n), dtype=np.float64)
     probs[actions, states[:, 0], states[:, 1]] = 1.0
     return PolicyTable.from_probs(sol, agent, probs, f"minimax-{agent}")
 

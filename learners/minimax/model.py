@@ -49,8 +49,9 @@ PURSUER_OFF, EVADER_OFF = -0.1, -1.1
 class CellModel:
     """The simulator on the cell centres, or on a shifted lattice, and its decision states.
 
-    ``visible`` ``(n, n)`` bool (evader cell, pursuer cell); ``e_next`` ``(n, 4)`` evader moves
-    (-1 illegal); ``p_next`` ``(n, 5)`` pursuer replies (-1 not a reply); ``evader_states``
+    ``visible`` ``(n, n)`` bool (evader cell, pursuer cell); ``e_next`` ``(n, A_e)`` evader moves
+    (-1 illegal); ``p_next`` ``(n, A_p)`` pursuer replies (-1 not a reply), ``A_e, A_p`` = 4, 5
+    (8, 9 on a grid with ``moves = 8``: the tables are the grid's); ``evader_states``
     ``(N_e, 2)`` the visible pairs ``(e, p)``; ``pursuer_states`` ``(N_p, 2)`` the pairs
     ``(e', p)`` an evader move leads to from a visible pair; ``e_pos`` / ``p_pos`` float32
     ``(n, 2)`` each player's position in each cell: the centres, plus the player's offset in a
@@ -148,7 +149,7 @@ def rollout_values(model: CellModel, greedy: Greedy, gamma: float, nstep: int) -
 
 
 def _after_reply(model: CellModel, e: np.ndarray, p: np.ndarray, G: np.ndarray, gamma: float) -> np.ndarray:
-    """``(..., 5)`` value after each pursuer reply from cells ``p`` (evader at ``e``, already
+    """``(..., A_p)`` value after each pursuer reply from cells ``p`` (evader at ``e``, already
     moved); ``-inf`` where the reply does not exist."""
     nxt = model.p_next[p]
     legal = nxt >= 0
@@ -159,7 +160,7 @@ def _after_reply(model: CellModel, e: np.ndarray, p: np.ndarray, G: np.ndarray, 
 
 
 def targets(model: CellModel, G: np.ndarray, gamma: float) -> tuple[np.ndarray, np.ndarray]:
-    """The regression targets ``(evader (N_e, 4), pursuer (N_p, 5))`` float32 of all decision
+    """The regression targets ``(evader (N_e, A_e), pursuer (N_p, A_p))`` float32 of all decision
     states (module docstring), in the networks' output orientation."""
     ps = model.pursuer_states
     qp = _after_reply(model, ps[:, 0], ps[:, 1], G, gamma)

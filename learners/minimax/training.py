@@ -11,7 +11,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -177,10 +177,16 @@ def _open(cfg: MinimaxConfig, out, resume: bool, overwrite: bool, progress: bool
     """Solve the game (for measuring), build the simulator and networks, claim the folder;
     resume, or measure round 0."""
     game_map = load_map(cfg.map)
-    sol = solve(game_map, cfg.res, rule=cfg.rule, pursuer_stay=cfg.pursuer_stay, progress=progress)
+    rules = cfg.rules(game_map)
+    if rules.moves != 4 and cfg.train_offsets:
+        raise MinimaxError(f"train_offsets {cfg.train_offsets}: shifted-lattice games are exact for 4 moves only "
+                           f"(moves = {rules.moves}); set train_offsets=0")
+    if rules.moves != 4:  # nor are they measured: the oracle measures the cell game only
+        cfg = replace(cfg, offset_games=0)
+    sol = solve(game_map, cfg.res, rules=rules, progress=progress)
     models = [CellModel.of(sol.grid, cfg.rule, cfg.pursuer_stay)]
     models += [CellModel.of(sol.grid, cfg.rule, cfg.pursuer_stay, d) for d in train_offsets(cfg.res, cfg.train_offsets, cfg.seed)]
-    nets = new_networks(cfg, game_map)
+    nets = new_networks(cfg, game_map, rules.moves)
     opts = {a: torch.optim.Adam(nets[a].parameters(), lr=cfg.lr) for a in AGENTS}
     seen = {"evader": np.zeros(sum(len(m.evader_states) for m in models), dtype=bool),
             "pursuer": np.zeros(sum(len(m.pursuer_states) for m in models), dtype=bool)}
@@ -277,7 +283,7 @@ def train(cfg: MinimaxConfig, out: str | Path | None = None, *, resume: bool = F
                     break
         out_dir = None if run.folder is None else run.folder.path
         result = MinimaxResult(run.curve, run.nets, run.best, run.best_nets, run.seconds, out_dir, interrupted)
-        result.summary = summarize(cfg, run.sol, result, _best_offsets(run))
+        result.summary = summarize(run.cfg, run.sol, result, _best_offsets(run))
         if run.folder is not None:
             write_json_atomic(run.folder.path / "summary.json", result.summary)
         return result
@@ -301,7 +307,7 @@ def summarize(cfg: MinimaxConfig, sol: Solution, res: MinimaxResult, best_offset
     last = res.curve[-1]
     best_row = next(r for r in res.curve if r["round"] == res.best["round"])
     return {
-        "map": sol.grid.map.name, "res": cfg.res, "rule": cfg.rule, "horizon": cfg.horizon,
+        "map": sol.grid.map.name, "res": cfg.res, "rule": cfg.rule, **sol.rules.variant(), "horizon": cfg.horizon,
         "visible_states": sol.visible_states, "rounds": last["round"], "seconds": round(res.seconds, 2),
         "cpu_seconds": last["cpu_seconds"],
         "interrupted": res.interrupted,
