@@ -11,11 +11,13 @@ import numpy as np
 from pe_game.analysis.scenario import MAX_DISTANCE, scenario_from_argument
 from pe_game.cli.base import add_allow_python_argument, add_game_arguments, add_parser
 from pe_game.limits import MAX_HORIZON
+from pe_game.policies.human import KEY_HELP
 from pe_game.policies.registry import parse_policy_spec
 
 EXAMPLES = """  pe-game watch env1                                   DMP vs DMP from a random visible cell state
   pe-game watch env3 --state 1.5 1.5 0.5 0.5 --save game.gif
   pe-game watch env1 --evader human --pursuer dmp      play the evader with the arrow keys
+  pe-game watch env1 --moves 8 --pursuer human         play the pursuer: arrows, space stays, Q/E/Z/C or keypad 7/9/1/3 diagonals
   pe-game watch env3 --pursuer '{"kind": "random", "seed": 3}' --horizon 50
   pe-game watch env1 --init perturbed --seed 4 --save perturbed.gif --fps 8
   pe-game watch scenarios/env1/res1/dmp.toml --game 7 --save game7.gif   replay game 7 of a scenario
@@ -41,7 +43,8 @@ def register(subparsers) -> None:
         "--evader",
         default="dmp",
         metavar="SPEC",
-        help="evader policy: a kind name (dmp, random, human, ...) or a JSON object (default dmp)",
+        help="evader policy: a kind name (dmp, random, human, ...) or a JSON object (default dmp); "
+        f"human keys: {KEY_HELP}",
     )
     p.add_argument(
         "--pursuer", default="dmp", metavar="SPEC", help="pursuer policy, as --evader (default dmp)"

@@ -1,7 +1,9 @@
 """The ``human`` policy kind: a person plays one side with the keyboard of the pygame window.
 
-Keys: arrow keys move (right, up, left, down); **space** = stay (pursuer only). A key for an
-illegal move (masked out) is ignored and the policy keeps waiting. Closing the window or
+Keys: arrow keys move (right, up, left, down); **space** = stay (pursuer only). With
+``moves = 8`` the diagonals are **Q / E / Z / C** (up-left, up-right, down-left, down-right, their
+places around S on the keyboard) or the numeric keypad's **7 / 9 / 1 / 3**; with 4 moves those
+keys are ignored. A key for an illegal move (masked out) is ignored and the policy keeps waiting. Closing the window or
 pressing Escape raises ``KeyboardInterrupt``. The window must already be open (``pe-game watch``
 opens it and redraws the state before each of the person's moves); one game at a time.
 """
@@ -17,7 +19,24 @@ from pe_game.policies.base import PolicyContext, PolicyError
 POLL_MS = 10
 
 
-def _key_maps(pg) -> dict[str, dict[int, int]]:
+#: The diagonal keys: action offset after the four straight moves (``pe_game.grid``: up-right,
+#: up-left, down-left, down-right) -> the pygame key names that choose it.
+DIAGONAL_KEYS = {0: ("K_e", "K_KP9"), 1: ("K_q", "K_KP7"), 2: ("K_z", "K_KP1"), 3: ("K_c", "K_KP3")}
+#: The keys, as the window's caption and ``pe-game watch --help`` name them.
+KEY_HELP = "arrows move, space stays (pursuer); with --moves 8 Q/E/Z/C or keypad 7/9/1/3 move diagonally"
+
+
+def _key_maps(pg, moves: int = 4) -> dict[str, dict[int, int]]:
+    """Key code -> action index of each agent with ``moves``-connectivity (4 or 8)."""
+    maps = _straight_keys(pg)
+    if moves == 8:
+        for agent, first in (("evader", 4), ("pursuer", 5)):
+            for offset, names in DIAGONAL_KEYS.items():
+                maps[agent].update({getattr(pg, name): first + offset for name in names})
+    return maps
+
+
+def _straight_keys(pg) -> dict[str, dict[int, int]]:
     return {
         "evader": {
             pg.K_RIGHT: EvaderAction.RIGHT,
@@ -47,7 +66,8 @@ class HumanPolicy:
         self.pg = pygame
         self.agent = ctx.agent
         self.name = f"human-{ctx.agent}"
-        self.keys = _key_maps(pygame)[ctx.agent]
+        self.moves = ctx.game_rules.moves
+        self.keys = _key_maps(pygame, self.moves)[ctx.agent]
         self.timeout_s = timeout_s
 
     def reset(self, n_games: int, seed: int | None = None) -> None:
@@ -64,6 +84,8 @@ class HumanPolicy:
             )
         legal = np.asarray(mask).reshape(-1) > 0
         hint = "arrows move" + (", space stays" if self.agent == "pursuer" else "")
+        if self.moves == 8:
+            hint += ", Q/E/Z/C or keypad 7/9/1/3 diagonals"
         pg.display.set_caption(f"pe-game: {self.agent} to move ({hint}; Esc quits)")
         waited = 0
         while True:
@@ -81,7 +103,8 @@ class HumanPolicy:
 
 
 def make_human(params: dict, ctx: PolicyContext) -> HumanPolicy:
-    """A person at the keyboard (arrow keys; space = stay); optional ``timeout_s``."""
+    """A person at the keyboard (arrow keys; space = stay; Q/E/Z/C or keypad 7/9/1/3 diagonals
+    with 8 moves); optional ``timeout_s``."""
     extra = sorted(set(params) - {"timeout_s"})
     if extra:
         raise PolicyError(
