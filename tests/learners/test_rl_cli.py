@@ -28,12 +28,12 @@ def test_presets_thesis_is_the_defaults_and_best_is_the_best_variant():
     assert preset_config("best").label == "rmp-generalized+entropy+ppo+select200"
 
 
-def test_train_rl_has_at_most_twelve_flags():
+def test_train_rl_has_at_most_thirteen_flags():
     parser = argparse.ArgumentParser()
     add_arguments(parser)
     flags = {s for a in parser._actions for s in a.option_strings if s.startswith("--")} - {"--help"}
-    assert len(flags) <= 12, sorted(flags)
-    assert {"--algo", "--states", "--episodes", "--seed", "--smp", "--set", "--preset"} <= flags
+    assert len(flags) <= 13, sorted(flags)  # twelve, and the game's --moves
+    assert {"--algo", "--states", "--episodes", "--seed", "--smp", "--set", "--preset", "--moves"} <= flags
     assert len(FLAGS) == 5
 
 
