@@ -25,12 +25,14 @@ FLAGS = ("res", "moves", "rounds", "max_seconds", "seed")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("map", metavar="MAP", help="built-in map (env1..env4) or a map .toml path")
     add_config_arguments(parser, MinimaxConfig, flags=FLAGS, presets=PRESETS)
-    add_run_arguments(parser, "run folder (default runs/minimax/MAP/resR)")
+    add_run_arguments(parser, "run folder (default runs/minimax/MAP/resR, resR-m8 with --moves 8)")
 
 
 def run(args: argparse.Namespace) -> int:
     cfg = dataclasses.replace(config_from_args(MinimaxConfig, args), map=str(args.map)).validate()
-    out = args.out or Path("runs") / "minimax" / load_map(cfg.map).name / f"res{cfg.res}"
+    game_map = load_map(cfg.map)
+    suffix = cfg.rules(game_map).suffix()  # a variant's run never shares the default game's folder
+    out = args.out or Path("runs") / "minimax" / game_map.name / f"res{cfg.res}{suffix}"
     res = train(cfg, out, resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress)
     s = res.summary
     if args.json:
