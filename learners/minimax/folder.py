@@ -11,8 +11,8 @@ from torch import nn
 
 from learners.minimax.config import MinimaxConfig
 from learners.nets import ThesisMLP, check_network_size, game_fields, save_checkpoint
-from pe_game.maps import GameMap
 from pe_game.grid import n_actions
+from pe_game.maps import GameMap
 from pe_game.policies.base import AGENTS
 from pe_game.solver import Solution
 

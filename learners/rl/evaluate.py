@@ -30,7 +30,14 @@ from pathlib import Path
 import numpy as np
 
 from learners.rl.ceiling import loop_ceiling
-from learners.rl.task import MAX_STATES, RLConfigError, RLTask, evaluation_states, load_task, with_moves
+from learners.rl.task import (
+    MAX_STATES,
+    RLConfigError,
+    RLTask,
+    evaluation_states,
+    load_task,
+    with_moves,
+)
 from pe_game import thesis
 from pe_game.analysis.plots import pyplot, save_figure
 from pe_game.atomic import write_text_atomic
@@ -115,12 +122,14 @@ def evaluate(
 
 def report(task: RLTask, scores: dict, states: np.ndarray, positions: str) -> dict:
     """The JSON-able evaluation report of one state set."""
-    thesis_means = thesis.rl(task.name).get("mean_escape", {})
+    variant = task.game.rules.variant()
+    thesis_means = {} if variant else thesis.rl(task.name).get("mean_escape", {})  # the thesis plays 4 moves
     return {
         "task": task.name,
         "map": task.game.map.name,
         "map_digest": task.map_digest,
         "res": task.res,
+        **variant,
         "cap": task.cap,
         "positions": positions,
         "states": len(states),
@@ -139,7 +148,7 @@ def markdown(rep: dict) -> str:
     cap = rep["cap"]
     lines = [
         f"# {rep['task']}: complementary evaluation ({rep['states']} {rep['positions']} states, distance <= "
-        f"{rep['max_distance']}, cap {cap})",
+        f"{rep['max_distance']}, cap {cap}{', moves ' + str(rep['moves']) if 'moves' in rep else ''})",
         "",
         "Score: time steps the pursuer keeps the loop evader in view (the thesis' chapter-5 escape length).",
         "",

@@ -9,7 +9,9 @@ episodes, ``G_k`` the discounted Monte-Carlo return. ``eps = eps_min + (eps_max 
 exp(-decay t)`` with ``t`` the 0-based episode index (each episode of a batch has its own
 ``t``). Algorithm 4 starts from the SMP pursuer's weights; Algorithm 5's master is the frozen
 SMP pursuer (argmax over its five outputs, as the ``smp`` policy kind plays it; no importance
-correction). After every update the greedy training policy (argmax of the masked logits) plays
+correction). Under ``moves = 8`` (``--moves 8`` or the task file's ``[rules]``) the network has
+nine outputs, the warm start and the master are the 8-move game's SMP pursuer
+(``runs/smp/MAP/resR-m8/``), and the checkpoint carries ``moves = 8``, so it plays only that game. After every update the greedy training policy (argmax of the masked logits) plays
 the test states; a strictly better mean time in view copies its weights into the returned
 policy (ties keep the earlier weights).
 
@@ -389,7 +391,9 @@ def finish_run(folder: RunFolder, task: RLTask, cfg: RLConfig, prog: Progress, i
     if interrupted:
         return
     hours = thesis.rl(task.name).get("training_hours", {}).get(cfg.states, {}).get(cfg.algo)
-    summary = {"task": task.name, "label": cfg.label, "algo": cfg.algo, "states": cfg.states,
+    variant = task.game.rules.variant()
+    hours = None if variant else hours  # the thesis trained for the 4-move game
+    summary = {"task": task.name, "label": cfg.label, **variant, "algo": cfg.algo, "states": cfg.states,
                "settings": config_to_dict(cfg), "best_test_reward": prog.best, "best_update": prog.best_update,
                "updates": len(prog.rows), "episodes": prog.rows[-1]["episodes"] if prog.rows else 0,
                "training_seconds": round(prog.elapsed, 2), "thesis_training_hours": hours, "torch_threads": 1}
