@@ -16,8 +16,11 @@ A scenario is TOML (relative paths resolve against the scenario file's folder; a
     [rules]                               # optional (pe_game.rules): also rule / pursuer_stay
     moves = 8                             # 4 (default) or 8-connectivity
     range = 3                             # sight range in unit cells (default unbounded)
-    # slip = 0.1                          # action slip (pe_game.slip): dmp vs dmp, cell starts
+    # slip = 0.1                          # action slip (pe_game.slip): any kinds, cell starts
     # pursuers = 2                        # two pursuers: dmp vs joint dmp, visible-cells starts
+
+    # actions = "continuous"              # a continuous pursuer (r, phi) against a discrete evader
+    # r_max = 1.0                         # its largest step, unit cells (default 1 / res)
 
     [evader]                              # a policy spec: kind + parameters
     kind = "smp"
@@ -42,6 +45,15 @@ A scenario is TOML (relative paths resolve against the scenario file's folder; a
     [thesis]                              # optional: the thesis' numbers for this set-up
     confusion = [118, 22, 0, 152]         # X, Y, Z, W of Table 4.6
 
+``actions = "continuous"`` (top-level key, default ``"discrete"``): the pursuer plays the
+continuous actions ``(r, phi)`` of :mod:`pe_game.continuous` (a continuous kind:
+:data:`~pe_game.policies.continuous.CONTINUOUS_KINDS`, or ``python``), at most ``r_max`` unit
+cells a time step (top-level key, default ``1 / res``), against an evader of any discrete kind;
+the rules stay the default 4-connected, slip-free, one-pursuer game (a sight ``range`` may be
+set). It is a scenario key, not a rule: the continuous game has no solved table of its own, so
+no identity or table cache changes. A continuous kind in a discrete scenario, or a discrete kind
+as the continuous pursuer, is one line naming the key.
+
 ``exact_truth``: the thesis' ground truth is ``E`` of the cells a start was drawn from. From a
 perturbed start the continuous game is a different game (two shifted lattices,
 :mod:`pe_game.offset_game`), whose exact DMP-vs-DMP escape length can differ; with this key the
@@ -65,6 +77,7 @@ import numpy as np
 from pe_game.limits import MAX_GAMES, MAX_HORIZON
 from pe_game.maps import GameMap, MapError, check_name, load_map, name_from_stem
 from pe_game.policies.base import AGENTS, PolicyContext
+from pe_game.policies.continuous import CONTINUOUS_KINDS
 from pe_game.resources import read_toml
 from pe_game.rules import Rules, rules_from_data
 
@@ -108,6 +121,8 @@ class Scenario:
     raw: dict = field(default_factory=dict)
     allow_python: bool = True  # may a ``python`` policy kind of this scenario run its code?
     rules: Rules = field(default_factory=Rules)  # all of the game's rules (rule, pursuer_stay too)
+    actions: str = "discrete"  # "discrete" or "continuous" (the pursuer's actions)
+    r_max: float | None = None  # continuous actions: the pursuer's largest step, unit cells
 
     @property
     def base_dir(self) -> Path:
@@ -120,8 +135,9 @@ class Scenario:
     def context(self, agent: str, game=None) -> PolicyContext:
         """The policy context of one side of this scenario; ``game`` (a :class:`~pe_game.game.Game`
         of this scenario) lets the policy share its grid and solved table."""
+        r_max = self.r_max if self.actions == "continuous" and agent == "pursuer" else None
         return PolicyContext(agent, self.game_map, self.res, self.rule, self.pursuer_stay, self.base_dir,
-                             f"{self.source}: [{agent}]", game, self.allow_python, self.rules)
+                             f"{self.source}: [{agent}]", game, self.allow_python, self.rules, r_max=r_max)
 
     def describe(self) -> dict:
         """The scenario as plain data (for reports): everything that determines the games."""
@@ -134,6 +150,7 @@ class Scenario:
             "rule": self.rule,
             "pursuer_stay": self.pursuer_stay,
             **self.rules.variant(),
+            **({"actions": self.actions, "r_max": self.r_max} if self.actions != "discrete" else {}),
             "games": self.games,
             "horizon": self.horizon,
             "seed": self.seed,
@@ -210,7 +227,8 @@ def _set_dotted(data: dict, key: str, value, path: Path) -> None:
 
 
 KNOWN_KEYS = {"name", "description", "map", "res", "rule", "pursuer_stay", "rules", "games", "horizon", "seed",
-              "evader", "pursuer", "initial", "output", "thesis"}
+              "evader", "pursuer", "initial", "output", "thesis", "actions", "r_max"}
+ACTION_KINDS = ("discrete", "continuous")
 
 
 def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
@@ -285,44 +303,99 @@ def parse_scenario(data: dict, path: Path | None = None) -> Scenario:
     ):
         fail("thesis.confusion", conf, "must be [X, Y, Z, W], four counts of games")
     name = check_name(data["name"], src) if "name" in data else name_from_stem(path.stem if path else "scenario")
+    actions, r_max = _actions(data, res, fail)
     scn = Scenario(name, path, game_map, res, rule, stay, games, horizon, seed, specs["evader"], specs["pursuer"],
-                   initial, output, thesis, str(data.get("description", "")), data, rules=rules)
+                   initial, output, thesis, str(data.get("description", "")), data, rules=rules,
+                   actions=actions, r_max=r_max)
     check_variant(scn)
     return scn
 
 
-#: Policy kinds a game variant's scenario plays (both sides), by variant.
-VARIANT_KINDS = {"slip": ("dmp",), "pursuers": ("dmp",)}
+def _actions(data: dict, res: int, fail) -> tuple[str, float | None]:
+    """``(actions, r_max)`` of a scenario dict: ``"discrete"`` and None, or ``"continuous"`` and
+    the largest step (default ``1 / res`` unit cells)."""
+    actions = data.get("actions", "discrete")
+    if actions not in ACTION_KINDS:
+        fail("actions", actions, f"must be one of {', '.join(ACTION_KINDS)}")
+    if "r_max" not in data:
+        return actions, (1.0 / res if actions == "continuous" else None)
+    r_max = data["r_max"]
+    if actions != "continuous":
+        fail("r_max", r_max, "the largest continuous step is set only with actions = \"continuous\"")
+    if not _finite_number(r_max, 0, MAX_DISTANCE) or r_max == 0:
+        fail("r_max", r_max, f"must be a number > 0 and <= {MAX_DISTANCE} (unit cells)")
+    return actions, float(r_max)
+
+
+#: Policy kinds a game variant's scenario plays (both sides), by variant (``None``: every kind).
+VARIANT_KINDS = {"slip": None, "pursuers": ("dmp",)}
 
 
 def check_variant(scn: Scenario) -> None:
     """Refuse, in one line naming the key, what a game variant's scenario does not play: more than
     two pursuers (the truth needs the exact solver), policy kinds other than :data:`VARIANT_KINDS`
-    (the slip DMPs; the evader DMP against the joint pursuer DMP), starts off cell centres
-    (``perturbed``; two pursuers: ``visible-cells`` only), trajectories and ``exact_truth``."""
-    rules = scn.rules
-    variant = "pursuers" if rules.pursuers != 1 else "slip" if rules.slip > 0 else None
-    if variant is None:
+    (two pursuers: the evader DMP against the joint pursuer DMP; a slip scenario plays every
+    discrete kind, its ``dmp`` sides as the slip DMPs, which have no ``offsets`` parameter), starts
+    off cell centres (``perturbed``; two pursuers: ``visible-cells`` only), trajectories and
+    ``exact_truth``; and the continuous-action scenarios' limits (:func:`check_continuous`). A
+    continuous kind plays only in a continuous-action scenario."""
+    if scn.actions == "continuous":
+        check_continuous(scn)
         return
 
     def fail(key, value, why):
         raise ScenarioError(f"{scn.source}: key {key!r} = {value!r}: {why}")
 
+    for agent, spec in (("evader", scn.evader), ("pursuer", scn.pursuer)):
+        if spec["kind"] in CONTINUOUS_KINDS:
+            fail(f"{agent}.kind", spec["kind"], "a continuous-action kind plays only in a scenario with "
+                 "actions = \"continuous\" (this one is discrete)")
+    rules = scn.rules
+    variant = "pursuers" if rules.pursuers != 1 else "slip" if rules.slip > 0 else None
+    if variant is None:
+        return
     if rules.pursuers > 2:
         fail("rules.pursuers", rules.pursuers, "a scenario scores against the exact solver, which handles "
              "at most 2 pursuers")
     what = f"a scenario with {variant} = {getattr(rules, variant)}"
     kinds = VARIANT_KINDS[variant]
     for agent, spec in (("evader", scn.evader), ("pursuer", scn.pursuer)):
-        if spec["kind"] not in kinds:
+        if kinds is not None and spec["kind"] not in kinds:
             fail(f"{agent}.kind", spec["kind"], f"{what} plays {' or '.join(kinds)} only (the kinds that work: "
                  f"{', '.join(kinds)})")
+        if variant == "slip" and spec["kind"] == "dmp" and spec.get("offsets", "cell") != "cell":
+            fail(f"{agent}.offsets", spec["offsets"], f"{what} plays its dmp sides as the slip DMPs, which "
+                 "play the cell they are in (leave offsets out)")
     modes = ("visible-cells",) if variant == "pursuers" else ("visible-cells", "distance", "list", "file")
     if scn.initial["mode"] not in modes:
         fail("initial.mode", scn.initial["mode"], f"{what} starts from cell states ({', '.join(modes)})")
     for key in ("trajectories", "exact_truth"):
         if scn.output.get(key, False):
             fail(f"output.{key}", True, f"not recorded for {what}")
+
+
+def check_continuous(scn: Scenario) -> None:
+    """A continuous-action scenario's limits, each one line naming the key: the default rules
+    but for a sight range (no ``moves = 8``, slip or second pursuer), a continuous pursuer kind
+    (or ``python``, checked once built), a discrete evader kind, no ``exact_truth``."""
+
+    def fail(key, value, why):
+        raise ScenarioError(f"{scn.source}: key {key!r} = {value!r}: {why}")
+
+    rules, kinds = scn.rules, CONTINUOUS_KINDS
+    what = "a scenario with actions = \"continuous\""
+    for key, value, default in (("moves", rules.moves, 4), ("slip", rules.slip, 0.0), ("pursuers", rules.pursuers, 1)):
+        if value != default:
+            fail(f"rules.{key}", value, f"{what} plays the default {key} ({default:g}) only: a continuous pursuer "
+                 "against one 4-connected evader, moves carried out as chosen")
+    if scn.pursuer["kind"] not in kinds and scn.pursuer["kind"] != "python":
+        fail("pursuer.kind", scn.pursuer["kind"], f"{what} needs a continuous pursuer (the kinds that work: "
+             f"{', '.join(sorted(kinds))}, or python returning one)")
+    if scn.evader["kind"] in kinds:
+        fail("evader.kind", scn.evader["kind"], f"{what} plays a discrete evader (e.g. loop or dmp); "
+             f"{scn.evader['kind']} is a continuous pursuer kind")
+    if scn.output.get("exact_truth", False):
+        fail("output.exact_truth", True, f"not computed for {what} (the truth column is E of the start cells)")
 
 
 def _validate_initial(initial: dict, fail, base: Path) -> None:

@@ -15,6 +15,18 @@ Stochastic policies may also implement the optional method ``action_probs(obs, m
 float64: the distribution ``act`` samples from, rows summing to 1, memoryless (the same for the
 same observation and mask). Exact analyses (:mod:`pe_game.analysis.exploit`) use it when present and
 otherwise take ``act`` as deterministic (one-hot).
+
+Two further optional parts of the protocol:
+
+* ``set_steps_left(k)``: a player of a finite-horizon game (the slip DMPs of
+  :mod:`pe_game.policies.slip_dmp`) is told, before each time step's ``act`` calls, the number of
+  time steps left, ``k = H - t + 1`` for the ``t``-th time step (1-based) of a horizon ``H``.
+  The scenario runner of the slip game calls it; a player that is never told plays as if ``H``
+  steps were left.
+* ``actions = "continuous"`` (attribute; absent means ``"discrete"``): the policy plays the
+  continuous actions of :mod:`pe_game.continuous`. Its ``act(obs, None)`` returns float64
+  ``(N, 2)`` actions ``(r, phi)`` inside the box ``[0, r_max] x [0, 2 pi]`` (there is no mask);
+  it is built only in a context with ``r_max`` set (:mod:`pe_game.policies.continuous`).
 """
 
 from __future__ import annotations
@@ -68,6 +80,7 @@ class PolicyContext:
     game: Game | None = None  # the game being played, whose grid and solution the policy shares
     allow_code: bool = True  # may the ``python`` kind import and run code? (scenario files: opt-in)
     rules: Rules | None = None  # the game's rules (default: ``rule`` / ``pursuer_stay``, 4 moves)
+    r_max: float | None = None  # continuous actions: the largest step (unit cells); None = discrete
 
     @cached_property
     def game_rules(self) -> Rules:

@@ -1,5 +1,6 @@
-"""Scenarios of the game variants: slip (mean escape time against the slip value, seeded) and two
-pursuers (DMP vs joint DMP, truth E2 of the start triple); what they do not play is one line."""
+"""Scenarios of the game variants: slip (mean escape time against the slip value, seeded; any
+discrete kinds, chosen then slipped) and two pursuers (DMP vs joint DMP, truth E2 of the start
+triple); what they do not play is one line."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pe_game.analysis.evaluate import run_scenario
+from pe_game.analysis.evaluate import run_scenario, run_slip_policies
 from pe_game.analysis.report import scenario_markdown, scenario_summary
 from pe_game.analysis.scenario import ScenarioError, load_scenario, parse_overrides
 from pe_game.solver import INF
@@ -44,6 +45,34 @@ def test_slip_zero_is_the_deterministic_scenario():
     assert c["Y"] == 0 and c["Z"] == 0 and "slip" not in scn.describe()
 
 
+def test_slip_scenario_plays_any_discrete_pair_seeded():
+    scn = _load("slip.toml", "evader.kind=random", "games=60", "horizon=40")
+    a, b = run_scenario(scn), run_scenario(scn)
+    assert (a.evader_name, a.pursuer_name) == ("random-evader", "slip-DMP-pursuer")
+    assert np.array_equal(a.escape, b.escape) and a.variant["exact_truth"] is False
+    assert a.variant["mean_escape"] == pytest.approx(float(a.capped_escape().mean()))
+    other = run_scenario(_load("slip.toml", "evader.kind=random", "games=60", "horizon=40", "seed=1"))
+    assert not np.array_equal(a.escape, other.escape)
+    assert "no exact claim" in scenario_markdown(scenario_summary(a))
+
+
+def test_slip_zero_is_the_deterministic_scenario_game_for_game():
+    sets = ["evader.kind=random", "pursuer.kind=random", "games=80", "horizon=60"]
+    plain = _load("slip.toml", *sets, "rules.slip=0.0")
+    assert plain.rules.is_default and "slip" not in plain.describe()
+    slipped = run_slip_policies(plain)  # the slip runner, at q = 0
+    assert np.array_equal(slipped.escape, run_scenario(plain).escape)
+    assert not np.array_equal(run_scenario(_load("slip.toml", *sets)).escape, slipped.escape)
+
+
+def test_slip_dmp_players_reproduce_the_slip_simulator():
+    # through the policy protocol (told the steps left), with the simulator's generator: its games
+    scn = _load("slip.toml", "games=120", "horizon=30")
+    played = run_slip_policies(scn, np.random.default_rng(scn.seed))
+    assert played.evader_name == "slip-DMP-evader"
+    assert np.array_equal(played.escape, run_scenario(scn).escape)
+
+
 def test_two_pursuer_scenario_realises_E2_exactly():
     scn = _load("two-pursuers.toml", "games=200")
     result = run_scenario(scn)
@@ -64,8 +93,9 @@ def test_two_pursuer_scenario_realises_E2_exactly():
 @pytest.mark.parametrize(
     "name,sets,match",
     [
-        ("slip.toml", ["evader.kind=random"], r"key 'evader.kind' = 'random': a scenario with slip = 0.1 plays dmp "
-                                              r"only \(the kinds that work: dmp\)"),
+        ("slip.toml", ["evader.offsets=exact"], r"key 'evader.offsets' = 'exact': a scenario with slip = 0.1 plays "
+                                                r"its dmp sides as the slip DMPs"),
+        ("slip.toml", ["pursuer.kind=towards"], r"key 'pursuer.kind' = 'towards': a continuous-action kind plays only"),
         ("two-pursuers.toml", ["pursuer.kind=random"], r"key 'pursuer.kind' = 'random': a scenario with pursuers = 2"),
         ("two-pursuers.toml", ["rules.pursuers=3"], r"key 'rules.pursuers' = 3: a scenario scores against the exact"),
         ("two-pursuers.toml", ["initial.mode=perturbed"], r"key 'initial.mode' = 'perturbed': .*\(visible-cells\)"),
