@@ -1,5 +1,6 @@
 """Built-in policy kinds: ``dmp``, ``random``, ``loop``, ``python`` (and ``human``, in
-:mod:`pe_game.policies.human`, which needs pygame)."""
+:mod:`pe_game.policies.human`, which needs pygame; ``towards``, the scripted continuous-action
+pursuer of :mod:`pe_game.policies.continuous`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import numpy as np
 from pe_game.dmp import evader_dmp, pursuer_dmp
 from pe_game.grid import EVADER_DELTAS, Grid
 from pe_game.policies.base import PolicyContext, PolicyError
+from pe_game.policies.continuous import make_towards
 
 
 def _reject_unknown(params: dict, allowed: set[str], ctx: PolicyContext, kind: str) -> None:
@@ -266,4 +268,5 @@ BUILTIN_KINDS = {
     "loop": make_loop,
     "python": make_python,
     "human": _make_human,
+    "towards": make_towards,
 }
