@@ -7,7 +7,8 @@ the action box with :func:`pe_game.continuous.displacement_to_polar` (length cap
 continuous actions (a scenario with ``actions = "continuous"``) whose ``r_max`` is the one the
 checkpoint was trained with.
 
-Parameters: ``checkpoint`` (a ``best.safetensors`` state file, or a run folder holding one) and
+Parameters: ``checkpoint`` (a ``best.safetensors`` state file, or a run folder holding one;
+default :data:`DEFAULT_CHECKPOINT`, where ``pe-game train cppo MAP`` writes with seed 0) and
 ``name``.
 """
 
@@ -26,6 +27,8 @@ from pe_game.policies.base import PolicyContext, PolicyError
 from pe_game.policies.continuous import CONTINUOUS_KINDS, continuous_r_max
 
 PARAMS = ("checkpoint", "name")
+#: The checkpoint a spec without one plays (``{map}``: the context's map name).
+DEFAULT_CHECKPOINT = "{runs}/rl/{map}/cppo-s0/best.safetensors"
 
 
 class CPPOPolicy:
@@ -54,7 +57,7 @@ def make_cppo_policy(params: dict, ctx: PolicyContext) -> CPPOPolicy:
     if extra:
         raise PolicyError(f"{ctx.source}: policy kind 'cppo' has no parameter {extra[0]!r} (allowed: {', '.join(PARAMS)})")
     r_max = continuous_r_max(ctx, "cppo")
-    given = params.get("checkpoint")
+    given = params.get("checkpoint", DEFAULT_CHECKPOINT.replace("{map}", ctx.game_map.name))
     if not isinstance(given, str | Path):
         raise PolicyError(f"{ctx.source}: policy kind 'cppo' needs checkpoint = PATH (a best.safetensors file or a run folder)")
     path = ctx.resolve(given)

@@ -87,7 +87,11 @@ def test_cppo_checkpoint_plays_as_its_trainer_plays_it(tmp_path):
     assert np.array_equal(time_in_view(result.escape, 33), score)
 
 
-def test_a_missing_cppo_checkpoint_names_the_train_command(tmp_path):
+def test_a_missing_cppo_checkpoint_names_the_train_command(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # runs/ is relative to the working folder: none here
+    with pytest.raises(PolicyError, match=r"'\{runs\}/rl/env1/cppo-s0/best.safetensors': runs/rl/env1/cppo-s0/"
+                                          r"best.safetensors not found; train it with 'pe-game train cppo env1'$"):
+        run_scenario(_load("pursuer.kind=cppo"))
     with pytest.raises(PolicyError, match=r"field 'checkpoint' = .*not found; train it with 'pe-game train cppo env1'") as info:
         run_scenario(_load("pursuer.kind=cppo", f"pursuer.checkpoint='{tmp_path}/none.safetensors'"))
     assert "\n" not in str(info.value)
