@@ -70,6 +70,7 @@ def make_cppo_policy(params: dict, ctx: PolicyContext) -> CPPOPolicy:
         actor, state = load_actor(path)
     except (RunDirError, KeyError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        first = first.split("; pass --overwrite")[0]  # the run folder's advice does not apply here
         raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: not a cppo checkpoint ({first})") from None
     if state.get("kind") != "cppo":
         raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: kind {state.get('kind')!r}, expected 'cppo'")

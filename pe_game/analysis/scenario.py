@@ -12,15 +12,14 @@ A scenario is TOML (relative paths resolve against the scenario file's folder; a
     games = "thesis"                      # an integer, or "thesis" = eq. 4.1 sample size
     horizon = 200                         # time steps before a game counts as "no escape"
     seed = 0
+    # actions = "continuous"              # a continuous pursuer (r, phi) against a discrete evader
+    # r_max = 1.0                         # its largest step, unit cells (default 1 / res)
 
     [rules]                               # optional (pe_game.rules): also rule / pursuer_stay
     moves = 8                             # 4 (default) or 8-connectivity
     range = 3                             # sight range in unit cells (default unbounded)
     # slip = 0.1                          # action slip (pe_game.slip): any kinds, cell starts
     # pursuers = 2                        # two pursuers: dmp vs joint dmp, visible-cells starts
-
-    # actions = "continuous"              # a continuous pursuer (r, phi) against a discrete evader
-    # r_max = 1.0                         # its largest step, unit cells (default 1 / res)
 
     [evader]                              # a policy spec: kind + parameters
     kind = "smp"

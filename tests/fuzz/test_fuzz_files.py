@@ -144,6 +144,8 @@ scenario_values = {
                      st.one_of(st.sampled_from([{"x": 1}, {"kind": 3}, {"kind": "evil"}]), junk)),
     "pursuer": mostly(st.sampled_from([{"kind": "dmp"}, "random"]), st.one_of(st.just({"kind": "smp"}), junk)),
     "initial": mostly(initial_tables(), junk),
+    "actions": mostly(st.sampled_from(["discrete", "continuous"]), st.one_of(st.just("hybrid"), junk)),
+    "r_max": mostly(st.sampled_from([0.5, 1, 2.0]), st.one_of(st.sampled_from([0, 0.0]), bad_numbers, junk)),
     "output": mostly(st.fixed_dictionaries({}, optional={"trajectories": st.booleans(), "exact_truth": st.booleans()}),
                      st.one_of(st.fixed_dictionaries({"dir": junk}), st.fixed_dictionaries({"trajectories": junk}), junk)),
     "thesis": mostly(st.fixed_dictionaries({"confusion": st.lists(st.integers(0, 9), min_size=4, max_size=4)}),
