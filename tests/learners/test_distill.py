@@ -185,6 +185,30 @@ def test_same_seed_same_curve_and_resume_continues_exactly(tmp_path):
         assert all(torch.equal(x[k], y[k]) for k in x)
 
 
+def test_screening_in_turn_covers_each_state_once_per_cycle():
+    from learners.distill.training import screened
+
+    for n, every in ((10, 1), (10, 3), (7, 8)):
+        seen = np.concatenate([screened(n, k, every) for k in range(5, 5 + every)])
+        assert sorted(seen.tolist()) == list(range(n))
+    assert screened(10, 4, 3).tolist() == [1, 4, 7]
+
+
+def test_bfloat16_and_screening_in_turn_keep_seeding_and_resume_exact(tmp_path):
+    cfg = replace(DistillConfig(**TINY), epochs=3, bfloat16=True, screen_every=2)
+    straight = train(cfg, tmp_path / "a")
+    assert values(train(cfg, None).curve) == values(straight.curve)
+    assert values(train(replace(cfg, bfloat16=False), None).curve) != values(straight.curve)
+    train(replace(cfg, epochs=1), tmp_path / "b")
+    assert values(train(cfg, tmp_path / "b", resume=True).curve) == values(straight.curve)
+    # the options enter a run's identity only when set, so runs without them keep theirs
+    assert "bfloat16" not in DistillConfig().identity() and "screen_every" not in DistillConfig().identity()
+    assert cfg.identity()["bfloat16"] is True and cfg.identity()["screen_every"] == 2
+    for a in AGENTS:  # published players are float32 networks
+        net = load_checkpoint(tmp_path / "a" / "best" / f"{a}.safetensors")[0]
+        assert all(t.dtype == torch.float32 for t in net.state_dict().values())
+
+
 def test_run_folder_misuse_is_refused(tmp_path):
     cfg = DistillConfig(**TINY)
     with pytest.raises(RunDirError, match="nothing to resume"):
@@ -198,7 +222,8 @@ def test_run_folder_misuse_is_refused(tmp_path):
 
 @pytest.mark.parametrize("field,value", [("epochs", 0), ("steps", -1), ("val_games", 0), ("offset_games", -2),
                                          ("offset_sd", 0.5), ("offset_sd", 0.0), ("growth", 0.5), ("lr", 0.0),
-                                         ("inputs", "polar"), ("res", 0)])
+                                         ("inputs", "polar"), ("res", 0), ("screen_every", 0),
+                                         ("bfloat16", 1)])
 def test_bad_settings_are_clear_errors(field, value):
     with pytest.raises(DistillError, match=field):
         DistillConfig(**{field: value}).validate()
