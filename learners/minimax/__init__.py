@@ -34,15 +34,20 @@ continuous line-of-sight test), all of them feeding the same two networks.
 8-move tables; shifted-lattice games are exact for 4 moves only, so ``train_offsets`` must be 0
 and the off-centre measurement is skipped.
 
-**Measuring** (outside the learning signal): every ``measure_every`` rounds the exact oracle
+**Choosing the checkpoint** (without the oracle, :mod:`~learners.minimax.population`): every
+``measure_every`` rounds both greedy players join a population; each pair of the population plays
+every visible cell state in the simulator, and ``best/`` keeps the round of least *population
+gap* (NashConv with best responses restricted to the population). ``final/`` is the last round.
+
+**Measuring** (outside the learning signal and the choice): at the same rounds the exact oracle
 (:mod:`pe_game.analysis.exploit`) gives the exact H-step NashConv of the greedy networks on the
-cell states; it is the curve, and it *chooses* the checkpoint kept in ``best/`` (the measured
-round of least NashConv). ``final/`` is the last round, chosen without the oracle. No ``E``, best
-response or DMP enters the targets, the games or the updates.
+cell states; it is the curve, and the summary names the round the oracle would have picked
+(``oracle_best``) beside the chosen one. No ``E``, best response or DMP enters the targets, the
+games, the updates or the choice.
 
 **Files** (``out``, default ``runs/minimax/MAP/resR``): ``run.json`` (identity: the settings),
-``state.safetensors`` (both networks, the best ones, both Adam states, the visited states, curve;
-written at every measured round), ``curve.csv`` / ``curve.png`` (exact NashConv and each
+``state.safetensors`` (both networks, every measured round's networks, the population's matrix,
+both Adam states, the visited states, curve; written at every measured round), ``curve.csv`` / ``curve.png`` (exact NashConv and each
 player's mean gap against training seconds), ``final/`` and ``best/`` (``evader.safetensors``,
 ``pursuer.safetensors`` for the ``minimax`` policy kind), ``summary.json``.
 """

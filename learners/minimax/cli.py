@@ -45,8 +45,10 @@ def run(args: argparse.Namespace) -> int:
           f"exact NashConv over {s['visible_states']} visible cell states (time steps, H = {s['horizon']}):")
     print(f"  final (round {f['round']}): {f['nash_conv']:.4f} (evader {f['evader_mean_gap']:.4f}, "
           f"pursuer {f['pursuer_mean_gap']:.4f}), pursuer holds {f['held_share']:.1%} of the infinite-E states{_off(f, s)}")
-    print(f"  best  (round {b['round']}, chosen by the exact oracle): {b['nash_conv']:.4f}, "
-          f"holds {b['held_share']:.1%}{_off(b, s)}")
+    o = s["oracle_best"]
+    print(f"  best  (round {b['round']}, chosen without the oracle: least population gap, {b['population_gap']:.4f}): "
+          f"{b['nash_conv']:.4f}, holds {b['held_share']:.1%}{_off(b, s)}")
+    print(f"  (the oracle's pick would be round {o['round']}: {o['nash_conv']:.4f})")
     print(f"  curve {out / 'curve.png'} (.csv); players {out / 'final'}/ and {out / 'best'}/ "
           f"(policy kind: {{kind = \"minimax\", checkpoint = \"{out / 'best'}\"}})")
     return 130 if res.interrupted else 0

@@ -22,6 +22,7 @@ from learners.minimax.config import MinimaxConfig, MinimaxError
 from learners.minimax.folder import CHECKPOINT_KIND, new_networks, publish
 from learners.minimax.measure import centre_exploitability, held_share, offset_figures
 from learners.minimax.model import CellModel, Greedy, play, rollout_values, targets, train_offsets
+from learners.minimax.population import Population
 from learners.runs import (
     STATE_FILE,
     RunFolder,
@@ -43,7 +44,7 @@ CURVE_FIELDS = [
     "round", "seconds", "cpu_seconds", "nash_conv", "evader_mean_gap", "pursuer_mean_gap",
     "evader_exploitable_share", "pursuer_exploitable_share", "evader_loss", "pursuer_loss",
     "evader_states_seen", "pursuer_states_seen", "held_share",
-    "offset_nash_conv", "offset_held_share", "offset_held_enough_share",
+    "offset_nash_conv", "offset_held_share", "offset_held_enough_share", "population_gap",
 ]
 CURVE_SERIES = {"NashConv": "nash_conv", "evader": "evader_mean_gap", "pursuer": "pursuer_mean_gap",
                 "NashConv off-centre": "offset_nash_conv"}
@@ -56,9 +57,11 @@ CURVE_STYLES = {"evader": {"color": "tab:red", "marker": "."}, "pursuer": {"colo
 class MinimaxResult:
     """What :func:`train` returns: the curve (one dict per measured round, :data:`CURVE_FIELDS`;
     ``seconds`` = training wall time without the measurements, ``cpu_seconds`` = the process's
-    CPU time in the same rounds), the final networks, ``best`` (the
-    measured round of least exact NashConv: ``{"round", "nash_conv"}``, chosen by the oracle) and
-    its networks, the run folder and, with a folder, the checkpoint folders ``final`` / ``best``
+    CPU time in the same rounds, the population's games included), the final networks, ``best``
+    (the measured round of least population gap, :mod:`~learners.minimax.population`, chosen
+    without the oracle: ``{"round", "nash_conv", "population_gap"}``, ``nash_conv`` its exact
+    NashConv as measured) and its networks, ``oracle_best`` (the measured round of least exact
+    NashConv, for comparison only), the run folder and, with a folder, the checkpoint folders ``final`` / ``best``
     (each holding ``evader.safetensors`` and ``pursuer.safetensors``)."""
 
     curve: list[dict]
@@ -68,6 +71,7 @@ class MinimaxResult:
     seconds: float
     out_dir: Path | None
     interrupted: bool = False
+    oracle_best: dict = field(default_factory=dict)
     summary: dict = field(default_factory=dict)
 
     @property
@@ -92,9 +96,13 @@ class _Run:
     opts: dict[str, torch.optim.Optimizer]
     folder: RunFolder | None
     seen: dict[str, np.ndarray]
+    population: Population
     curve: list[dict] = field(default_factory=list)
     best: dict = field(default_factory=dict)
     best_nets: dict[str, nn.Module] = field(default_factory=dict)
+    oracle_best: dict = field(default_factory=dict)
+    #: each measured round's networks (state dicts), in the order of ``population.rounds``
+    round_nets: list[dict[str, dict]] = field(default_factory=list)
     seconds: float = 0.0
     cpu_seconds: float = 0.0
     round: int = 0
@@ -120,11 +128,27 @@ class _Run:
             row[f"{a}_exploitable_share"] = s[a]["exploitable_share"]
             row[f"{a}_loss"] = None if math.isnan(self.losses[a]) else self.losses[a]
             row[f"{a}_states_seen"] = int(self.seen[a].sum())
+        t0, c0 = time.perf_counter(), time.process_time()
+        self.population.add(self.round, Greedy.read(self.models[0], self.nets["evader"], self.nets["pursuer"]))
+        self.round_nets.append({a: copy.deepcopy(self.nets[a].state_dict()) for a in AGENTS})
+        row["population_gap"] = float(self.population.gaps()[-1])
         self.curve.append(row)
-        if not self.best or row["nash_conv"] < self.best["nash_conv"] - 1e-12:
-            self.best = {"round": self.round, "nash_conv": row["nash_conv"]}
-            self.best_nets = {a: copy.deepcopy(self.nets[a]) for a in AGENTS}
+        self._choose()
+        self.seconds += time.perf_counter() - t0
+        self.cpu_seconds += time.process_time() - c0
+        if not self.oracle_best or row["nash_conv"] < self.oracle_best["nash_conv"] - 1e-12:
+            self.oracle_best = {"round": self.round, "nash_conv": row["nash_conv"]}
         return row
+
+    def _choose(self) -> None:
+        """``best``: the round of least population gap (re-chosen over the whole population)."""
+        i = self.population.choice()
+        k = self.population.rounds[i]
+        nash_conv = next(r["nash_conv"] for r in self.curve if r["round"] == k)
+        self.best = {"round": k, "nash_conv": nash_conv, "population_gap": float(self.population.gaps()[i])}
+        self.best_nets = {a: copy.deepcopy(self.nets[a]) for a in AGENTS}
+        for a in AGENTS:
+            self.best_nets[a].load_state_dict(self.round_nets[i][a])
 
     def save(self) -> None:
         """``final/`` (and ``best/`` when this round is the best), the curve, then the training state."""
@@ -132,20 +156,22 @@ class _Run:
             return
         row = self.curve[-1]
         publish(self.folder.path / "final", self.cfg, self.sol, self.nets, row)
-        if self.best["round"] == self.round:
-            publish(self.folder.path / "best", self.cfg, self.sol, self.nets, row)
+        publish(self.folder.path / "best", self.cfg, self.sol, self.best_nets,
+                next(r for r in self.curve if r["round"] == self.best["round"]))
         self.folder.write_curve(self.curve, CURVE_FIELDS, self.title, CURVE_SERIES, "seconds",
                                 "exact exploitability (time steps)", CURVE_STYLES)
         tensors, groups = {}, {}
         for a in AGENTS:
             tensors.update(module_tensors(f"net/{a}", self.nets[a]))
-            tensors.update(module_tensors(f"best/{a}", self.best_nets[a]))
             t, groups[a] = optimizer_state(f"opt/{a}", self.opts[a])
             tensors.update(t)
             tensors[f"seen/{a}"] = torch.from_numpy(self.seen[a].astype(np.uint8))
+            for k, sd in zip(self.population.rounds, self.round_nets, strict=True):
+                tensors.update({f"population/{k}/{a}/{name}": t for name, t in sd[a].items()})
+        tensors["population/matrix"] = torch.from_numpy(self.population.matrix.copy())
         self.folder.save_state(tensors, {"round": self.round, "seconds": self.seconds, "cpu_seconds": self.cpu_seconds,
-                                         "curve": self.curve,
-                                         "best": self.best, "optimizers": groups})
+                                         "curve": self.curve, "best": self.best, "oracle_best": self.oracle_best,
+                                         "population": self.population.rounds, "optimizers": groups})
 
     def restore(self) -> None:
         """Load the saved state; one that does not fit this run is one :class:`~learners.runs.RunDirError`."""
@@ -155,22 +181,42 @@ class _Run:
         curve = state_rows(src, state, "curve", CURVE_FIELDS)
         if not curve or curve[-1]["round"] != k:
             raise bad_state(src, f"field 'curve' does not end at round {k}")
-        best = state_value(src, state, "best", dict)
-        state_value(src, best, "round", int, 0, k, within="best.")
-        state_value(src, best, "nash_conv", float, within="best.")
+        oracle_best = state_value(src, state, "oracle_best", dict)
+        state_value(src, oracle_best, "round", int, 0, k, within="oracle_best.")
+        state_value(src, oracle_best, "nash_conv", float, within="oracle_best.")
         groups = state_value(src, state, "optimizers", dict)
-        self.best_nets = {a: copy.deepcopy(self.nets[a]) for a in AGENTS}
         for a in AGENTS:
             load_module(self.nets[a], f"net/{a}", tensors, src)
-            load_module(self.best_nets[a], f"best/{a}", tensors, src)
             load_optimizer(self.opts[a], f"opt/{a}", tensors, state_value(src, groups, a, dict, within="optimizers."), src)
             seen = tensors.get(f"seen/{a}")
             if seen is None or tuple(seen.shape) != self.seen[a].shape:
                 raise bad_state(src, f"tensor 'seen/{a}' is missing or has the wrong shape")
             self.seen[a] = seen.numpy().astype(bool)
-        self.curve, self.best, self.round = curve, best, k
+        self.curve, self.oracle_best, self.round = curve, oracle_best, k
+        self._restore_population(state, tensors, src)
         self.seconds = state_value(src, state, "seconds", float, 0)
         self.cpu_seconds = state_value(src, state, "cpu_seconds", float, 0)
+
+
+    def _restore_population(self, state: dict, tensors: dict, src) -> None:
+        rounds = state_value(src, state, "population", list)
+        if rounds != [r["round"] for r in self.curve]:
+            raise bad_state(src, "field 'population' does not list the curve's rounds")
+        matrix = tensors.get("population/matrix")
+        if matrix is None or tuple(matrix.shape) != (len(rounds),) * 2:
+            raise bad_state(src, "tensor 'population/matrix' is missing or has the wrong shape")
+        net = {a: copy.deepcopy(self.nets[a]) for a in AGENTS}
+        self.population = Population(self.population.model, self.population.horizon)
+        self.round_nets = []
+        for k in rounds:
+            for a in AGENTS:
+                load_module(net[a], f"population/{k}/{a}", tensors, src)
+            self.round_nets.append({a: copy.deepcopy(net[a].state_dict()) for a in AGENTS})
+            g = Greedy.read(self.models[0], net["evader"], net["pursuer"])
+            self.population.rounds.append(k)
+            self.population.tables.append((g.evader, g.pursuer))
+        self.population.matrix = matrix.numpy().astype(np.float64)
+        self._choose()
 
 
 def _open(cfg: MinimaxConfig, out, resume: bool, overwrite: bool, progress: bool) -> _Run:
@@ -191,7 +237,7 @@ def _open(cfg: MinimaxConfig, out, resume: bool, overwrite: bool, progress: bool
     seen = {"evader": np.zeros(sum(len(m.evader_states) for m in models), dtype=bool),
             "pursuer": np.zeros(sum(len(m.pursuer_states) for m in models), dtype=bool)}
     folder = None if out is None else RunFolder(Path(out), CHECKPOINT_KIND)
-    run = _Run(cfg, sol, models, nets, opts, folder, seen)
+    run = _Run(cfg, sol, models, nets, opts, folder, seen, Population(models[0], cfg.horizon))
     if folder is not None and folder.claim({"settings": cfg.identity()}, resume=resume, overwrite=overwrite):
         run.restore()
         return run
@@ -282,7 +328,8 @@ def train(cfg: MinimaxConfig, out: str | Path | None = None, *, resume: bool = F
                 if timed_out or interrupted:
                     break
         out_dir = None if run.folder is None else run.folder.path
-        result = MinimaxResult(run.curve, run.nets, run.best, run.best_nets, run.seconds, out_dir, interrupted)
+        result = MinimaxResult(run.curve, run.nets, run.best, run.best_nets, run.seconds, out_dir, interrupted,
+                               run.oracle_best)
         result.summary = summarize(run.cfg, run.sol, result, _best_offsets(run))
         if run.folder is not None:
             write_json_atomic(run.folder.path / "summary.json", result.summary)
@@ -303,7 +350,8 @@ def _best_offsets(run: _Run) -> dict:
 
 
 def summarize(cfg: MinimaxConfig, sol: Solution, res: MinimaxResult, best_offsets: dict | None = None) -> dict:
-    """JSON-able summary: rounds, time, the final and the best (oracle-chosen) exact NashConv."""
+    """JSON-able summary: rounds, time, the exact NashConv of the final round, of the chosen one
+    (``best``, chosen without the oracle) and of the oracle's pick (``oracle_best``)."""
     last = res.curve[-1]
     best_row = next(r for r in res.curve if r["round"] == res.best["round"])
     return {
@@ -315,7 +363,9 @@ def summarize(cfg: MinimaxConfig, sol: Solution, res: MinimaxResult, best_offset
                                        "offset_nash_conv", "offset_held_share", "offset_held_enough_share")},
         "offset_games": cfg.offset_games, "offset_seed": cfg.offset_seed,
         "best": {**res.best, "held_share": best_row["held_share"], **(best_offsets or {})},
-        "selection": "best = the measured round of least exact NashConv (the oracle chooses it; it never enters training)",
+        "oracle_best": res.oracle_best,
+        "selection": "best = the measured round of least population gap (every measured round's players against "
+        "each other in the simulator; no oracle); oracle_best = the round of least exact NashConv, for comparison only",
         "out": None if res.out_dir is None else str(res.out_dir),
         "gap_note": "NashConv = evader + pursuer mean exact best-response gain over the visible cell states, "
         f"time steps, H-step game (H = {cfg.horizon}); held_share = share of the infinite-E states the pursuer keeps in "

@@ -186,7 +186,8 @@ def test_training_from_play_reaches_the_exact_equilibrium_of_a_small_map(tmp_pat
     res = train(cfg, None)
     assert [r["round"] for r in res.curve] == [0, 15]
     assert res.curve[0]["nash_conv"] > 50 and res.curve[0]["held_share"] == 0.0
-    assert res.best == {"round": 15, "nash_conv": pytest.approx(0.0, abs=0.05)}
+    assert res.best == {"round": 15, "nash_conv": pytest.approx(0.0, abs=0.05), "population_gap": pytest.approx(0.0, abs=0.05)}
+    assert res.oracle_best == {"round": 15, "nash_conv": res.best["nash_conv"]}
     assert res.curve[-1]["held_share"] == 1.0
     # the measured NashConv is the public exploitability of the greedy networks
     sol = solve(load_map(path), 1)
@@ -347,7 +348,10 @@ def test_run_folder_misuse_is_refused(tmp_path):
 @pytest.mark.parametrize("change,message", [
     (lambda t, s: s.__setitem__("round", 1e9), "field 'round' = 1000000000.0: expected int"),
     (lambda t, s: s.__setitem__("round", 1), "field 'curve' does not end at round 1"),
-    (lambda t, s: s.pop("best"), "field 'best' is missing"),
+    (lambda t, s: s.pop("oracle_best"), "field 'oracle_best' is missing"),
+    (lambda t, s: s.__setitem__("population", [0]), "field 'population' does not list the curve's rounds"),
+    (lambda t, s: t.pop("population/matrix"), "tensor 'population/matrix' is missing"),
+    (lambda t, s: t.pop("population/2/evader/body.0.weight"), "population/2/evader/body.0.weight"),
     (lambda t, s: t.__setitem__("net/evader/body.0.weight", torch.zeros(2, 6)), "tensor net/evader/body.0.weight has shape"),
     (lambda t, s: t.pop("seen/pursuer"), "tensor 'seen/pursuer' is missing"),
     (lambda t, s: s["optimizers"].pop("pursuer"), "field 'optimizers.pursuer' is missing"),
