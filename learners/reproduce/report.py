@@ -366,7 +366,7 @@ SECTION_NOTES = {
     "exploitability": "The SMP row plays the unmasked argmax (as the `smp` policy kind acts in the scenarios).",
     "two_sided": "Each row: a trainer of both players (`distill`: `pe-game train distill`, networks trained on the "
                  "exact solution; `minimax`: `pe-game train minimax`, min-max RL from play alone, whose kept round "
-                 "is the one of least exact NashConv) and the SMP pair of the same game, measured exactly on the cell game and on held-out shifted-lattice games from perturbed "
+                 "is the one of least population gap, chosen without the oracle) and the SMP pair of the same game, measured exactly on the cell game and on held-out shifted-lattice games from perturbed "
                  "starts (`pe-game exploit --offsets`). *Held*: share of the infinite-E states the pursuer keeps "
                  "in sight forever against the evader's best response; *>= 99 % games*: share of the offset games "
                  "where it holds at least 99 % of them; *leaks*: pursuer decisions that leave the infinite-E "

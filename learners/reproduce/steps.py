@@ -225,7 +225,7 @@ def step_minimax(out: Path, map: str, res: int, evader_checkpoint: str | None = 
                  settings: dict | None = None, seed: int | None = None, preset_settings: dict | None = None) -> dict:
     """Both players from play alone (``pe-game train minimax``: ``preset`` of
     ``learners/presets/minimax.toml``, then ``settings``, then ``seed``); its ``best/`` pair (the
-    measured round of least exact NashConv) gets the same two-sided figures as the distilled one."""
+    measured round of least population gap, chosen without the oracle) gets the same two-sided figures as the distilled one."""
     import torch
 
     from learners.minimax import train
