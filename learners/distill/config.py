@@ -48,6 +48,7 @@ class DistillConfig:
         horizon: H in time steps of the exact exploitability (H-step game).
         seed: seed of every random number (epoch k draws from numpy default_rng([seed, k])).
         threads: torch CPU threads during the run (1 is fastest for these small batches).
+        cell_weight: factor on the sampling weight of the cell game's states (the thesis game, whose NashConv target is the strictest); 1 = as any offset game's.
         screen_every: each epoch screens every screen_every-th training state of the cell and offset games for wrong play (in turn, so each once in screen_every epochs; 1 = all every epoch); the aggregated states are screened every epoch.
         bfloat16: the Adam steps and the screening of the training states for wrongly played ones (reweighting, aggregation) run under CPU bfloat16 autocast, 3-5x faster on CPUs with bfloat16 units; the weights, the measurement, the selection and the published players stay float32.
     """
@@ -74,6 +75,7 @@ class DistillConfig:
     threads: int = 1
     bfloat16: bool = False
     screen_every: int = 1
+    cell_weight: float = 1.0
 
     def validate(self) -> DistillConfig:
         """Check every field; raises :class:`DistillError` naming the field and its value."""
@@ -87,6 +89,7 @@ class DistillConfig:
         _number(self, "growth", 1.0, None)
         _number(self, "max_weight", 1.0, None)
         _number(self, "regret_weight", 0.0, None)
+        _number(self, "cell_weight", 0.0, None, strict=True)
         _number(self, "lr", 0.0, None, strict=True)
         _number(self, "offset_sd", 0.0, 0.5, strict=True,
                 note=" (subcells; an offset of half a subcell or more leaves the subcell)")
@@ -102,9 +105,9 @@ class DistillConfig:
 
     def identity(self) -> dict:
         """The settings a resumed run must share: all but ``epochs`` and ``threads``
-        (``bfloat16`` and ``screen_every`` only when not the default, so older runs keep their identity)."""
+        (``bfloat16``, ``screen_every`` and ``cell_weight`` only when not the default, so older runs keep their identity)."""
         d = asdict(self)
-        defaults = tuple(k for k, v in (("bfloat16", False), ("screen_every", 1)) if getattr(self, k) == v)
+        defaults = tuple(k for k, v in (("bfloat16", False), ("screen_every", 1), ("cell_weight", 1.0)) if getattr(self, k) == v)
         for k in ("epochs", "threads") + defaults:
             d.pop(k)
         return d

@@ -64,18 +64,21 @@ class Pool:
     """One agent's training states: the fixed ``base`` states (cell game + training offset games)
     and the aggregated states, each with its growth factor (``weight``, ``extra_weight``: 1 at the
     start, times ``growth`` per epoch played wrongly, at most ``max_weight``). A state is drawn with
-    probability proportional to ``(1 + regret_weight * regret / H) * factor``."""
+    probability proportional to ``(1 + regret_weight * regret / H) * factor``, times
+    ``cell_weight`` for the ``cells`` first base states (the cell game's)."""
 
     base: Targets
     weight: np.ndarray  # (N,) float64
     extra: Targets
     extra_weight: np.ndarray
+    cells: int = 0
 
     def tensors(self, cfg: DistillConfig) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, np.ndarray]:
         """``(obs, mask, optimal, sampling weights)`` of all states."""
         cat = np.concatenate
         regret = cat([self.base.regret, self.extra.regret]).astype(np.float64)
         weight = (1.0 + cfg.regret_weight * regret / cfg.horizon) * cat([self.weight, self.extra_weight])
+        weight[: self.cells] *= cfg.cell_weight
         return (torch.from_numpy(cat([self.base.obs, self.extra.obs])), torch.from_numpy(cat([self.base.mask, self.extra.mask])),
                 torch.from_numpy(cat([self.base.optimal, self.extra.optimal])), weight)
 
@@ -165,7 +168,7 @@ def _restored_pool(pool: Pool, agent: str, tensors: dict, src) -> Pool:
     shapes = [(n, 2), (n, 4), (n, A), (n, A), (n,)]
     if any(getattr(extra, f).shape != s for f, s in zip(TARGET_FIELDS, shapes, strict=True)):
         raise bad_state(src, f"the aggregated {agent} states do not fit together")
-    return Pool(pool.base, w, extra, ew)
+    return Pool(pool.base, w, extra, ew, pool.cells)
 
 
 def _networks(cfg: DistillConfig, sol: Solution) -> dict[str, ThesisMLP]:
@@ -181,10 +184,11 @@ def _open(cfg: DistillConfig, out, resume: bool, overwrite: bool, progress: bool
     val = shifted_games(sol, draw_offsets(cfg.res, cfg.val_games, np.random.default_rng([cfg.seed, VAL_STREAM]), cfg.offset_sd))
     pools = {}
     for a in AGENTS:
-        base = merge([targets(g, a, cfg.horizon) for g in train])
+        parts = [targets(g, a, cfg.horizon) for g in train]
+        base = merge(parts)
         empty = Targets(np.zeros((0, 2), np.int64), np.zeros((0, 4), np.float32), np.zeros((0, N_ACTIONS[a]), bool),
                         np.zeros((0, N_ACTIONS[a]), bool), np.zeros(0, np.float32))
-        pools[a] = Pool(base, np.ones(len(base.obs)), empty, np.zeros(0))
+        pools[a] = Pool(base, np.ones(len(base.obs)), empty, np.zeros(0), len(parts[0].obs))
     nets = _networks(cfg, sol)
     opts = {a: torch.optim.Adam(nets[a].parameters(), lr=cfg.lr) for a in AGENTS}
     folder = None if out is None else RunFolder(Path(out), CHECKPOINT_KIND)

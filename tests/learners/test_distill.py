@@ -202,7 +202,7 @@ def test_bfloat16_and_screening_in_turn_keep_seeding_and_resume_exact(tmp_path):
     train(replace(cfg, epochs=1), tmp_path / "b")
     assert values(train(cfg, tmp_path / "b", resume=True).curve) == values(straight.curve)
     # the options enter a run's identity only when set, so runs without them keep theirs
-    assert "bfloat16" not in DistillConfig().identity() and "screen_every" not in DistillConfig().identity()
+    assert not {"bfloat16", "screen_every", "cell_weight"} & set(DistillConfig().identity())
     assert cfg.identity()["bfloat16"] is True and cfg.identity()["screen_every"] == 2
     for a in AGENTS:  # published players are float32 networks
         net = load_checkpoint(tmp_path / "a" / "best" / f"{a}.safetensors")[0]
@@ -223,7 +223,7 @@ def test_run_folder_misuse_is_refused(tmp_path):
 @pytest.mark.parametrize("field,value", [("epochs", 0), ("steps", -1), ("val_games", 0), ("offset_games", -2),
                                          ("offset_sd", 0.5), ("offset_sd", 0.0), ("growth", 0.5), ("lr", 0.0),
                                          ("inputs", "polar"), ("res", 0), ("screen_every", 0),
-                                         ("bfloat16", 1)])
+                                         ("bfloat16", 1), ("cell_weight", 0.0)])
 def test_bad_settings_are_clear_errors(field, value):
     with pytest.raises(DistillError, match=field):
         DistillConfig(**{field: value}).validate()
