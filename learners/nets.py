@@ -134,6 +134,15 @@ class ThesisMLP(nn.Module):
         """Logits ``(N, n_actions)`` for float32 observations ``(N, in_features)``."""
         return self.body(self.transform(obs))
 
+    def forward_bfloat16(self, obs: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` with the first layer in float32 and the others under CPU bfloat16
+        autocast (3-5x faster on CPUs with bfloat16 units); float32 logits. Positions stay exact
+        to float32 in the first layer: bfloat16's 8-bit mantissa would round a coordinate near 16
+        to 1/16 of a cell, coarser than the offsets inside a subcell."""
+        h = self.body[1](self.body[0](self.transform(obs)))
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            return self.body[2:](h).float()
+
     @torch.no_grad()
     def folded(self) -> ThesisMLP:
         """An equivalent ``inputs="raw"`` network: the input transform (affine in the observation)
@@ -502,14 +511,15 @@ def greedy_actions(
 
     ``masked``: over the legal actions (``mask`` nonzero; a row with none takes the argmax of all
     logits). ``masked=False``: over all outputs, as the thesis' SMPs act (an illegal choice then
-    leaves the agent in place). ``bfloat16``: the forward pass under CPU bfloat16 autocast (about
-    4x faster where the CPU has bfloat16 units; near-ties may then break differently, so this is
-    for screening, never for playing or measuring a policy).
+    leaves the agent in place). ``bfloat16``: a :class:`ThesisMLP` reads the observations with
+    :meth:`ThesisMLP.forward_bfloat16` (near-ties may then break differently, so this is for
+    screening, never for playing or measuring a policy).
     """
     out = np.empty(len(obs), dtype=np.int64)
-    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bfloat16):
+    forward = net.forward_bfloat16 if bfloat16 and isinstance(net, ThesisMLP) else net
+    with torch.no_grad():
         for s in range(0, len(obs), batch):
-            logits = net(torch.as_tensor(np.asarray(obs[s : s + batch], dtype=np.float32))).float()
+            logits = forward(torch.as_tensor(np.asarray(obs[s : s + batch], dtype=np.float32)))
             if masked:
                 legal = torch.as_tensor(np.asarray(mask[s : s + batch]) != 0)
                 legal = torch.where(legal.any(dim=1, keepdim=True), legal, torch.ones_like(legal))

@@ -221,8 +221,7 @@ def _pass(net: nn.Module, opt: torch.optim.Optimizer, pool: Pool, cfg: DistillCo
     losses = []
     net.train()
     for b in draws:
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bfloat16):
-            logits = net(obs[b]).float()
+        logits = net.forward_bfloat16(obs[b]) if cfg.bfloat16 else net(obs[b])
         loss = set_loss(logits, mask[b], optimal[b], ones)
         opt.zero_grad()
         loss.backward()
