@@ -42,7 +42,7 @@ import numpy as np
 from pe_game.grid import Grid
 from pe_game.limits import check_memory
 from pe_game.maps import GameMap
-from pe_game.rules import MAX_EXACT_PURSUERS
+from pe_game.rules import MAX_EXACT_PURSUERS, Rules
 from pe_game.solver import INF, Solution, evader_moves, pursuer_replies, solve
 
 #: Bytes of one chunk's temporaries in :func:`escape_table_two` (a bound, not a tuning knob).
@@ -248,6 +248,7 @@ class TwoSolution:
             "res": self.grid.res,
             "rule": self.single.rule,
             "pursuer_stay": self.single.pursuer_stay,
+            **self.single.rules.variant(),
             "pursuers": 2,
             "free_cells": self.n,
             "states": int(E.size),
@@ -266,14 +267,24 @@ def solve_two(
     pursuer_stay: bool = True,
     pursuers: int = 2,
     single: Solution | None = None,
+    *,
+    rules: Rules | None = None,
 ) -> TwoSolution:
     """Solve the two-pursuer game on a map: the single-pursuer solution (cached, for visibility),
     then ``E2``. ``pursuers`` must be 2 (:func:`check_pursuers` refuses more in one line);
-    ``single`` reuses a solved single-pursuer game of the same map, resolution and rules."""
+    ``rules`` (a :class:`~pe_game.rules.Rules`, its ``pursuers`` 1 or 2) replaces ``rule`` /
+    ``pursuer_stay`` and brings ``moves`` and ``range``, which ``E2`` follows through the single
+    game's grid and visibility table; ``single`` reuses a solved single-pursuer game of the same
+    map, resolution and rules (its own rules then hold)."""
     if check_pursuers(pursuers) != 2:
         raise PursuersError(f"pursuers {pursuers}: this solver is the two-pursuer game; use pe_game.solver")
+    if rules is not None:
+        check_pursuers(rules.pursuers)
     if single is None:
-        single = solve(game_map, res, rule=rule, pursuer_stay=pursuer_stay)
+        if rules is not None:
+            single = solve(game_map, res, rules=rules.table_rules)
+        else:
+            single = solve(game_map, res, rule=rule, pursuer_stay=pursuer_stay)
     grid = single.grid
     check_memory(
         two_bytes(grid.n),

@@ -99,9 +99,98 @@ def _fix_stuck(masks: np.ndarray) -> np.ndarray:
 
 
 class TrackingEnvBase:
-    """What the tracking envs share: spaces, seeding, the agent check and the clock of the ordered
-    step (:meth:`_end_phase`). Reads ``_observation_spaces``, ``_action_spaces``, ``_n_actions``
-    (per agent), ``_np_random`` / ``_np_random_seed``, ``horizon`` and ``max_cycles``."""
+    """What the tracking envs share: metadata, the constructor's checks (:meth:`_setup`), the
+    spaces (:meth:`_make_spaces`), the reset options (:meth:`_start_options`), seeding, the agent
+    check and the clock of the ordered step (:meth:`_end_phase`). A subclass sets
+    ``metadata["name"]``, :attr:`RESET_OPTION_KEYS` and :attr:`START_KEYS`."""
+
+    metadata = {
+        "render_modes": ["human", "rgb_array"],
+        "name": "tracking_v0",
+        "is_parallelizable": True,
+        "render_fps": 4,
+    }
+    #: The reset option keys the environment reads (others are ignored with a warning).
+    RESET_OPTION_KEYS: frozenset = RESET_OPTION_KEYS
+    #: Option keys that choose the start on their own: a ``reset`` option dict with one of them
+    #: (not None) replaces the constructor's ``reset_options``, any other is merged over them.
+    START_KEYS: tuple[str, ...] = ("state", "states", "init")
+
+    def _setup(self, game: Game, horizon, max_cycles, render_mode, render_size, reset_options) -> None:
+        """Store the game and the checked constructor arguments (one-line ``ValueError`` each);
+        no episode runs until ``reset``."""
+        self.game = game
+        self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
+        self.max_cycles = None if max_cycles is None else check_int(max_cycles, "max_cycles")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode {render_mode!r}: must be None or one of {self.metadata['render_modes']}"
+            )
+        self.render_mode = render_mode
+        self.render_size = check_int(render_size, "render_size", 16)
+        if reset_options is not None and not isinstance(reset_options, Mapping):
+            raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
+        self.reset_options = dict(reset_options or {})
+        self._np_random: np.random.Generator | None = None
+        self._np_random_seed: int | None = None
+        self._renderer = None
+        self._started = False
+
+    def _make_spaces(self, n_actions: dict[str, int], positions: int) -> None:
+        """Agents (in ``n_actions`` order), their spaces and idle masks: observations are
+        ``positions`` points ``(y, x)`` in the map, float32; ``state_space`` adds phase and time step."""
+        self.possible_agents = list(n_actions)
+        self.agents: list[str] = []
+        self._n_actions = dict(n_actions)
+        m = self.game.map
+        high = np.array([m.height, m.width] * positions, dtype=np.float32)
+        self._observation_spaces = {
+            agent: spaces.Dict(
+                {
+                    "observation": spaces.Box(0.0, high, shape=(2 * positions,), dtype=np.float32),
+                    "action_mask": spaces.Box(0, 1, shape=(n,), dtype=np.int8),
+                }
+            )
+            for agent, n in self._n_actions.items()
+        }
+        self._action_spaces = {agent: spaces.Discrete(n) for agent, n in self._n_actions.items()}
+        self.state_space = spaces.Box(
+            0.0,
+            np.concatenate([high, [1.0, float(self.horizon)]]).astype(np.float32),
+            shape=(2 * positions + 2,),
+            dtype=np.float32,
+        )
+        self._idle_masks = {agent: np.eye(n, dtype=np.int8)[0] for agent, n in self._n_actions.items()}
+
+    def _centre_masks(self, who: str) -> np.ndarray:
+        """``(n, A)`` int8 action masks of ``who`` (``"evader"`` | ``"pursuer"``) at every subcell
+        centre (computed once, looked up per step), stuck rows fixed by :func:`_fix_stuck`."""
+        return _fix_stuck(self.game.masks(self.game.grid.centres, who).astype(np.int8))
+
+    def _check_options(self, options: Mapping) -> None:
+        unknown = sorted(set(options) - self.RESET_OPTION_KEYS)
+        if unknown:
+            warnings.warn(
+                f"reset options {unknown} ignored (known: {', '.join(sorted(self.RESET_OPTION_KEYS))})",
+                stacklevel=3,
+            )
+
+    def _start_options(self, seed: int | None, options: dict | None) -> dict:
+        """The options one ``reset`` plays, after seeding ``np_random`` with ``seed`` (when given):
+        ``options`` when one of :attr:`START_KEYS` is set there, else ``options`` merged over the
+        constructor's ``reset_options``."""
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"options {options!r}: must be a dict")
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
+        opts = self.reset_options
+        if options:
+            self._check_options(options)
+            if any(options.get(k) is not None for k in self.START_KEYS):
+                opts = dict(options)
+            else:
+                opts = {**opts, **options}
+        return opts
 
     def observation_space(self, agent: str) -> spaces.Dict:
         return self._observation_spaces[self._check_agent(agent)]
@@ -251,12 +340,7 @@ class TrackingEnv(TrackingEnvBase, ParallelEnv):
     * v0: first version (ordered step, continuous positions, thesis and interior visibility).
     """
 
-    metadata = {
-        "render_modes": ["human", "rgb_array"],
-        "name": "tracking_v0",
-        "is_parallelizable": True,
-        "render_fps": 4,
-    }
+    metadata = {**TrackingEnvBase.metadata, "name": "tracking_v0"}
 
     def __init__(
         self,
@@ -272,82 +356,20 @@ class TrackingEnv(TrackingEnvBase, ParallelEnv):
         render_size: int = 600,
         rules: Rules | None = None,
     ):
-        self.game = make_game(map, res, rule, pursuer_stay, rules)
-        check_one_pursuer(self.game, "TrackingEnv")
-        self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
-        self.max_cycles = None if max_cycles is None else check_int(max_cycles, "max_cycles")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode {render_mode!r}: must be None or one of {self.metadata['render_modes']}"
-            )
-        self.render_mode = render_mode
-        self.render_size = check_int(render_size, "render_size", 16)
-        if reset_options is not None and not isinstance(reset_options, Mapping):
-            raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
-        self.reset_options = dict(reset_options or {})
+        game = make_game(map, res, rule, pursuer_stay, rules)
+        check_one_pursuer(game, "TrackingEnv")
+        self._setup(game, horizon, max_cycles, render_mode, render_size, reset_options)
         self._pools: dict = {}
         self._check_options(self.reset_options)
         draw_states(self.game, 0, 1, self.reset_options, self._pools)  # fail early on bad options
-        self.possible_agents = list(AGENTS)
-        self.agents: list[str] = []
-        m = self.game.map
-        high = np.array([m.height, m.width, m.height, m.width], dtype=np.float32)
-        self._n_actions = {EVADER: self.game.n_actions["evader"], PURSUER: self.game.n_actions["pursuer"]}
-        self._observation_spaces = {
-            agent: spaces.Dict(
-                {
-                    "observation": spaces.Box(0.0, high, shape=(4,), dtype=np.float32),
-                    "action_mask": spaces.Box(0, 1, shape=(n,), dtype=np.int8),
-                }
-            )
-            for agent, n in self._n_actions.items()
-        }
-        self._action_spaces = {agent: spaces.Discrete(n) for agent, n in self._n_actions.items()}
-        self.state_space = spaces.Box(
-            0.0,
-            np.concatenate([high, [1.0, float(self.horizon)]]).astype(np.float32),
-            shape=(6,),
-            dtype=np.float32,
-        )
-        self._idle_masks = {
-            agent: np.eye(n, dtype=np.int8)[0] for agent, n in self._n_actions.items()
-        }
-        # game.masks at every centre, computed once and looked up per step
-        centres = self.game.grid.centres
-        self._cell_masks = {
-            agent: _fix_stuck(self.game.masks(centres, agent.split("_")[0]).astype(np.int8))
-            for agent in AGENTS
-        }
-        self._np_random: np.random.Generator | None = None
-        self._np_random_seed: int | None = None
-        self._renderer = None
-        self._started = False
-
-
-    @staticmethod
-    def _check_options(options: Mapping) -> None:
-        unknown = sorted(set(options) - RESET_OPTION_KEYS)
-        if unknown:
-            warnings.warn(
-                f"reset options {unknown} ignored (known: {', '.join(sorted(RESET_OPTION_KEYS))})",
-                stacklevel=3,
-            )
+        self._make_spaces({EVADER: self.game.n_actions["evader"], PURSUER: self.game.n_actions["pursuer"]}, 2)
+        self._cell_masks = {agent: self._centre_masks(agent.split("_")[0]) for agent in AGENTS}
 
     # -- PettingZoo API ----------------------------------------------------------------------
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode; returns ``(observations, infos)``. See *Starting State*."""
-        if options is not None and not isinstance(options, Mapping):
-            raise ValueError(f"options {options!r}: must be a dict")
-        if seed is not None:
-            self._np_random, self._np_random_seed = seeding.np_random(seed)
-        opts = self.reset_options
-        if options:
-            self._check_options(options)
-            if any(options.get(k) is not None for k in ("state", "states", "init")):
-                opts = dict(options)
-            else:
-                opts = {**opts, **options}
+        opts = self._start_options(seed, options)
         state = draw_states(self.game, self.np_random, 1, opts, self._pools)[0]
         self.set_state(state)
         return self._observations(), self._infos()

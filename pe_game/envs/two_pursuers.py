@@ -13,8 +13,6 @@ import warnings
 from collections.abc import Mapping
 
 import numpy as np
-from gymnasium import spaces
-from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from pe_game import render as rd
@@ -24,12 +22,11 @@ from pe_game.envs.parallel import (
     TrackingEnvBase,
     _fix_stuck,
     check_action,
-    check_int,
     make_game,
 )
 from pe_game.game import Game
-from pe_game.limits import MAX_HORIZON, check_count
 from pe_game.maps import GameMap
+from pe_game.rules import Rules
 from pe_game.solver import INF
 from pe_game.states import check_states
 
@@ -89,6 +86,13 @@ class TwoPursuerEnv(TrackingEnvBase, ParallelEnv):
     Termination after a pursuer phase in which neither pursuer sees the evader; truncation after
     ``horizon`` time steps or ``max_cycles`` env steps. Then ``agents`` is empty.
 
+    ## Arguments
+
+    As :class:`~pe_game.envs.parallel.TrackingEnv`'s; ``rules`` (a :class:`~pe_game.rules.Rules`
+    with ``pursuers`` 1 or 2, played with two) brings ``moves = 8`` (the evader has 8 actions,
+    each pursuer 9, encoded as in :mod:`pe_game.grid`) and a sight range (both pursuers' sight
+    bounded); a ``slip`` is refused by the rules themselves with two pursuers.
+
     ## Bad input
 
     ``ValueError`` naming the value, as in :class:`~pe_game.envs.parallel.TrackingEnv`: unknown
@@ -100,12 +104,9 @@ class TwoPursuerEnv(TrackingEnvBase, ParallelEnv):
     * v0: first version.
     """
 
-    metadata = {
-        "render_modes": ["human", "rgb_array"],
-        "name": "tracking_two_pursuers_v0",
-        "is_parallelizable": True,
-        "render_fps": 4,
-    }
+    metadata = {**TrackingEnvBase.metadata, "name": "tracking_two_pursuers_v0"}
+    RESET_OPTION_KEYS = RESET_OPTION_KEYS
+    START_KEYS = ("state", "init")
 
     def __init__(
         self,
@@ -119,62 +120,21 @@ class TwoPursuerEnv(TrackingEnvBase, ParallelEnv):
         pursuer_stay: bool = True,
         reset_options: dict | None = None,
         render_size: int = 600,
+        rules: Rules | None = None,
     ):
-        self.game = make_game(map, res, rule, pursuer_stay)
-        self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
-        self.max_cycles = None if max_cycles is None else check_int(max_cycles, "max_cycles")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode {render_mode!r}: must be None or one of {self.metadata['render_modes']}"
-            )
-        self.render_mode = render_mode
-        self.render_size = check_int(render_size, "render_size", 16)
-        if reset_options is not None and not isinstance(reset_options, Mapping):
-            raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
-        self.reset_options = dict(reset_options or {})
-        _check_options(self.reset_options)
-        grid = self.game.grid
-        self._n_actions = {EVADER: grid.evader_next.shape[1]}
-        self._n_actions.update({agent: grid.pursuer_next.shape[1] for agent in PURSUERS})
-        self.possible_agents = list(AGENTS)
-        self.agents: list[str] = []
-        m = self.game.map
-        high = np.array([m.height, m.width] * 3, dtype=np.float32)
-        self._observation_spaces = {
-            agent: spaces.Dict(
-                {
-                    "observation": spaces.Box(0.0, high, shape=(6,), dtype=np.float32),
-                    "action_mask": spaces.Box(0, 1, shape=(n,), dtype=np.int8),
-                }
-            )
-            for agent, n in self._n_actions.items()
-        }
-        self._action_spaces = {agent: spaces.Discrete(n) for agent, n in self._n_actions.items()}
-        self.state_space = spaces.Box(
-            0.0, np.concatenate([high, [1.0, float(self.horizon)]]).astype(np.float32), shape=(8,), dtype=np.float32
-        )
-        self._idle = {agent: np.eye(n, dtype=np.int8)[0] for agent, n in self._n_actions.items()}
-        self._cell_masks = {
-            who: _fix_stuck(self.game.masks(grid.centres, who).astype(np.int8)) for who in ("evader", "pursuer")
-        }
-        self._np_random: np.random.Generator | None = None
-        self._np_random_seed: int | None = None
-        self._renderer = None
+        self._setup(make_game(map, res, rule, pursuer_stay, two_rules(rules)), horizon, max_cycles,
+                    render_mode, render_size, reset_options)
+        self._check_options(self.reset_options)
+        n = self.game.n_actions
+        self._make_spaces({EVADER: n["evader"], **dict.fromkeys(PURSUERS, n["pursuer"])}, 3)
+        self._cell_masks = {who: self._centre_masks(who) for who in ("evader", "pursuer")}
         self._two = None
-        self._started = False
 
     # -- PettingZoo API ----------------------------------------------------------------------
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode; returns ``(observations, infos)``. See *Starting State*."""
-        if options is not None and not isinstance(options, Mapping):
-            raise ValueError(f"options {options!r}: must be a dict")
-        if seed is not None:
-            self._np_random, self._np_random_seed = seeding.np_random(seed)
-        opts = self.reset_options
-        if options:
-            _check_options(options)
-            opts = dict(options) if any(options.get(k) is not None for k in RESET_OPTION_KEYS) else opts
+        opts = self._start_options(seed, options)
         if opts.get("state") is not None:
             self.set_state(opts["state"])
         else:
@@ -275,7 +235,7 @@ class TwoPursuerEnv(TrackingEnvBase, ParallelEnv):
 
     def _mask(self, agent: str) -> np.ndarray:
         if agent not in self._movers():
-            return self._idle[agent].copy()
+            return self._idle_masks[agent].copy()
         i = AGENTS.index(agent)
         who = "evader" if agent == EVADER else "pursuer"
         c = int(self._cells[i])
@@ -361,13 +321,19 @@ class TwoPursuerEnv(TrackingEnvBase, ParallelEnv):
 
     def __repr__(self) -> str:
         g = self.game
-        return f"TwoPursuerEnv({g.map.name!r}, res={g.res}, rule={g.rule!r}, horizon={self.horizon})"
+        variant = "".join(f", {k}={v!r}" for k, v in g.rules.variant().items() if k != "pursuers")
+        return f"TwoPursuerEnv({g.map.name!r}, res={g.res}, rule={g.rule!r}{variant}, horizon={self.horizon})"
 
 
-def _check_options(options: Mapping) -> None:
-    unknown = sorted(set(options) - RESET_OPTION_KEYS)
-    if unknown:
-        warnings.warn(f"reset options {unknown} ignored (known: {', '.join(sorted(RESET_OPTION_KEYS))})", stacklevel=3)
+def two_rules(rules: Rules | None) -> Rules | None:
+    """``rules`` as the two-pursuer game's (``pursuers = 2``; a ``Rules`` with one pursuer is
+    taken as the same game with a second pursuer); ``None`` stays None (the map's rules, two
+    pursuers). Any other number of pursuers is a one-line ``ValueError`` naming ``pursuers``."""
+    if rules is None or rules.pursuers == 2:
+        return rules
+    if rules.pursuers != 1:
+        raise ValueError(f"TwoPursuerEnv: key 'pursuers' = {rules.pursuers}: this environment has two pursuers")
+    return rules.with_(pursuers=2)
 
 
 def _status(t: int, E2: int | None, phase: Phase, seen: bool) -> str:

@@ -156,3 +156,24 @@ def test_memory_limit_refuses_before_allocating():
             solve_two("env3")
     finally:
         set_memory_limit(None)
+
+
+@pytest.mark.parametrize(
+    ("moves", "sight", "index"), [(8, None, 0), (8, None, 3), (4, 1.5, 1), (4, 2, 3), (8, 2.5, 2)]
+)
+def test_fast_equals_literal_under_moves_8_and_a_range(moves, sight, index):
+    """E2 follows the grid's move tables and the bounded visibility table (the single game's)."""
+    from pe_game.rules import Rules
+
+    rules = Rules(moves=moves, sight_range=sight, pursuers=2)
+    game_map = parse_map(SMALL[index], source="small")
+    fast = solve_two(game_map, rules=rules)
+    single = fast.single
+    assert single.grid.moves == moves and single.sight_range == sight and fast.evader_next.shape[1] == moves
+    slow = literal_escape_two(single.visible, single.evader_next, single.replies)
+    assert np.array_equal(fast.E, slow)
+    default = solve_two(game_map)
+    assert not np.array_equal(fast.E, default.E)  # the variant is a different game
+    e, p0, p1 = (x.ravel() for x in np.indices(fast.E.shape))  # Theorem 1, every state
+    assert np.array_equal(play_two(fast, e, p0, p1, horizon=30), np.where(fast.E == INF, -1, fast.E).ravel())
+    assert fast.summary()["moves" if moves == 8 else "range"] == (moves if moves == 8 else sight)

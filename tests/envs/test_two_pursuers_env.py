@@ -175,3 +175,39 @@ def test_two_pursuer_benchmark_smoke():
     assert row["states"] == 45**3 and row["two_s"] > 0 and row["added_share"] == 0.21
     out = bench_two(0.2)
     assert out["two_time_steps_per_s"] > 0 and out["two_episodes"] > 0
+
+
+@pytest.mark.parametrize("rules", [{"moves": 8}, {"sight_range": 3}])
+def test_variant_env_plays_its_E2(rules):
+    """Under moves 8 or a sight range the env's moves, masks and sight are the solved game's:
+    DMPs through env steps escape after E2; the spaces follow the move set."""
+    from pe_game.rules import Rules
+
+    env = TwoPursuerEnv(map="env1", horizon=60, rules=Rules(**rules))
+    sol = env.solution
+    m = 8 if rules.get("moves") == 8 else 4
+    assert env.action_space(EVADER).n == m and env.action_space(P1).n == m + 1
+    assert sol.grid.moves == m and sol.single.sight_range == rules.get("sight_range")
+    assert "moves=8" in repr(env) if m == 8 else "range=3" in repr(env)
+    E = sol.E
+    finite = np.argwhere((E > 0) & (E < INF))
+    picks = finite[np.random.default_rng(1).choice(len(finite), 12, replace=False)]
+    for e, p0, p1 in picks:
+        env.reset(options={"state": sol.grid.centres[[e, p0, p1]].reshape(6).tolist()})
+        steps = 0
+        while env.agents:
+            c = env._cells
+            env.step({EVADER: int(evader_dmp_two(sol, c[:1], c[1:2], c[2:3])[0])})
+            c = env._cells
+            a0, a1 = pursuers_dmp_two(sol, c[:1], c[1:2], c[2:3])
+            _, _, terms, _, _ = env.step({P0: int(a0[0]), P1: int(a1[0])})
+            steps += 1
+        assert terms[EVADER] and steps == E[e, p0, p1]
+
+
+def test_rules_with_three_pursuers_refused_in_one_line():
+    from pe_game.rules import Rules
+
+    with pytest.raises(ValueError, match="key 'pursuers' = 3") as info:
+        TwoPursuerEnv(map="env1", rules=Rules(pursuers=3))
+    assert "\n" not in str(info.value)
