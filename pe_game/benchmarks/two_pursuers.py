@@ -13,7 +13,9 @@ Per built-in map at resolution 1 (no cache: visibility and ``E`` recomputed):
 KiB), everything included. Env throughput on env3 (horizon 101, random legal actions, episodes
 reset as they end): :class:`~pe_game.envs.parallel.TrackingEnv` by
 :func:`pe_game.benchmarks.env.bench_parallel` and :class:`~pe_game.envs.two_pursuers.TwoPursuerEnv`
-by the same loop, time steps per second of wall time and per CPU second.
+by the same loop, and :class:`~pe_game.envs.batched_two.BatchedTwoPursuerEnv` at batch 4096
+(``two_batched_*``; ``two_batched_over_single`` = batched over single two-pursuer rate, same
+run), time steps per second of wall time and per CPU second.
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ import tracemalloc
 
 import numpy as np
 
-from pe_game.benchmarks.env import HORIZON, MAP, bench_parallel
+from pe_game.benchmarks.env import BATCH, HORIZON, MAP, bench_parallel, random_legal
+from pe_game.envs.two_pursuers import EVADER, PURSUERS
 from pe_game.grid import Grid
 from pe_game.solver import solve
 from pe_game.two_pursuers import added_region, solve_two
@@ -63,7 +66,7 @@ def measure(map_name: str, res: int = 1) -> dict:
 def bench_two(seconds: float) -> dict:
     """Time steps per second of :class:`TwoPursuerEnv` with random legal actions (the loop of
     :func:`~pe_game.benchmarks.env.bench_parallel`, both pursuers drawn in the pursuer phase)."""
-    from pe_game.envs.two_pursuers import EVADER, PURSUERS, TwoPursuerEnv
+    from pe_game.envs.two_pursuers import TwoPursuerEnv
 
     env = TwoPursuerEnv(map=MAP, horizon=HORIZON)
     rng = np.random.default_rng(0)
@@ -96,6 +99,39 @@ def bench_two(seconds: float) -> dict:
     }
 
 
+def bench_two_batched(seconds: float, batch: int = BATCH) -> dict:
+    """Game time steps per second of :class:`~pe_game.envs.batched_two.BatchedTwoPursuerEnv` at
+    batch ``batch`` with random legal actions (:func:`~pe_game.benchmarks.env.random_legal`, in
+    the timed loop), games that end restarted between time steps (drawn starts)."""
+    from pe_game.envs.batched_two import BatchedTwoPursuerEnv
+
+    env = BatchedTwoPursuerEnv(MAP, num_envs=batch, horizon=HORIZON, seed=0)
+    rng = np.random.default_rng(0)
+    obs = env.reset()
+    env_steps = episodes = 0
+    t0, c0 = time.perf_counter(), time.process_time()
+    while True:
+        for _ in range(20):
+            movers = (EVADER,) if env.phase == 0 else PURSUERS
+            obs, _, term, trunc = env.step({a: random_legal(obs["action_mask"][a], rng) for a in movers})
+            env_steps += 1
+            if env.phase == 0:
+                ended = term | trunc
+                if ended.any():
+                    episodes += int(ended.sum())
+                    obs = env.reset_games(ended)
+        elapsed = time.perf_counter() - t0
+        if elapsed >= seconds:
+            break
+    cpu = time.process_time() - c0
+    return {
+        "two_batched_time_steps_per_s": env_steps * batch / 2 / elapsed,
+        "two_batched_cpu_share": cpu / elapsed,
+        "two_batched_time_steps_per_cpu_s": env_steps * batch / 2 / cpu,
+        "two_batched_episodes": episodes,
+    }
+
+
 def run(args) -> dict:
     """Solver rows for the maps (``args.quick``: env1 and env2, shorter env runs), env rates."""
     import resource
@@ -109,8 +145,9 @@ def run(args) -> dict:
     out["rows"] = rows
     out["maxrss_MB"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     seconds = 0.5 if quick else 3.0
-    env = {**bench_parallel(seconds), **bench_two(seconds)}
+    env = {**bench_parallel(seconds), **bench_two(seconds), **bench_two_batched(seconds)}
     env["two_over_single"] = env["two_time_steps_per_s"] / env["parallel_time_steps_per_s"]
+    env["two_batched_over_single"] = env["two_batched_time_steps_per_s"] / env["two_time_steps_per_s"]
     out["env"] = {k: round(v, 3 if k.endswith(("_share", "_single")) else 1) if isinstance(v, float) else v
                   for k, v in env.items()}
     env3 = next((r for r in rows if r["map"] == "env3"), None)
