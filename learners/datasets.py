@@ -72,6 +72,12 @@ class Dataset:
     def n_actions(self) -> int:
         return len(encoding(self.agent, self.meta.get("moves", 4)))
 
+    @property
+    def player(self) -> str:
+        """The agent name the network plays: ``agent``, or ``pursuer_0`` / ``pursuer_1`` in the
+        two-pursuer game."""
+        return self.meta.get("player", self.agent)
+
     def __len__(self) -> int:
         return len(self.labels)
 
@@ -113,6 +119,57 @@ def build_dataset(sol: Solution, agent: str) -> Dataset:
         "version": DATASET_VERSION,
     }
     return Dataset(features, labels.astype(np.int64), e, p, meta)
+
+
+#: The networks of the two-pursuer game, by player: the evader and one per pursuer.
+TWO_PLAYERS = ("evader", "pursuer_0", "pursuer_1")
+TWO_FEATURES = ["e_y", "e_x", "p0_y", "p0_x", "p1_y", "p1_x"]
+
+
+def build_two_dataset(two, player: str) -> Dataset:
+    """A data set of the two-pursuer game (:class:`~pe_game.two_pursuers.TwoSolution`), for
+    ``player`` in :data:`TWO_PLAYERS`; rows in increasing ``(e, p0, p1)`` order.
+
+    * ``evader``: every ``(e, p0, p1)`` where a pursuer sees ``e``; label
+      :func:`~pe_game.two_pursuers.evader_dmp_two`.
+    * ``pursuer_0`` / ``pursuer_1``: every ``(e', p0, p1)`` where one of the pursuers sees ``e'``
+      now or after one of its moves (elsewhere every reply loses sight); label: that pursuer's
+      part ``a0`` / ``a1`` of the joint DMP reply :func:`~pe_game.two_pursuers.pursuers_dmp_two`.
+
+    Features float32 ``(N, 6)`` :data:`TWO_FEATURES` at subcell centres (``e'`` for the
+    pursuers); ``p_cells`` is ``(N, 2)`` (both pursuers' cells). The metadata adds
+    ``pursuers = 2`` and ``player`` to the game's; ``agent`` is ``evader`` or ``pursuer``.
+    """
+    from pe_game.two_pursuers import evader_dmp_two, pursuers_dmp_two
+
+    if player not in TWO_PLAYERS:
+        raise DatasetError(f"player {player!r}: must be one of {', '.join(TWO_PLAYERS)}")
+    sol = two.single
+    if player == "evader":
+        states = two.E > 0
+    else:
+        near = sol.pursuer_set
+        states = near[:, :, None] | near[:, None, :]
+    e, p0, p1 = (x.astype(np.int64) for x in np.nonzero(states))
+    if player == "evader":
+        labels = evader_dmp_two(two, e, p0, p1)
+    else:
+        labels = pursuers_dmp_two(two, e, p0, p1)[TWO_PLAYERS.index(player) - 1]
+    agent = "evader" if player == "evader" else "pursuer"
+    centres = sol.grid.centres
+    features = np.concatenate([centres[e], centres[p0], centres[p1]], axis=1).astype(np.float32)
+    names = encoding(agent, sol.grid.moves)
+    meta = game_meta(sol) | {
+        "pursuers": 2,
+        "agent": agent,
+        "player": player,
+        "encoding": names,
+        "features": TWO_FEATURES,
+        "count": int(len(labels)),
+        "label_counts": np.bincount(labels, minlength=len(names)).tolist(),
+        "version": DATASET_VERSION,
+    }
+    return Dataset(features, labels.astype(np.int64), e, np.stack([p0, p1], axis=1), meta)
 
 
 def build_offset_dataset(sol: Solution, agent: str, games: int, seed: int = 1, sd: float | None = None) -> Dataset:
@@ -226,9 +283,10 @@ def load_dataset(path: str | Path, expect: Mapping | None = None) -> Dataset:
     agent = meta.get("agent")
     if agent not in AGENTS:
         raise DatasetError(f"{path}: field 'agent' = {agent!r}: must be one of {', '.join(AGENTS)}")
-    if arrays["features"].shape != (n, 4) or arrays["features"].dtype != np.float32:
+    width = 6 if meta.get("pursuers", 1) == 2 else 4  # the two-pursuer game: three positions
+    if arrays["features"].shape != (n, width) or arrays["features"].dtype != np.float32:
         raise DatasetError(
-            f"{path}: features have shape {arrays['features'].shape}, expected ({n}, 4) float32"
+            f"{path}: features have shape {arrays['features'].shape}, expected ({n}, {width}) float32"
         )
     n_act = len(encoding(agent, meta.get("moves", 4)))
     if n and not (0 <= arrays["labels"].min() and arrays["labels"].max() < n_act):

@@ -41,7 +41,7 @@ import torch
 from torch import nn
 
 from learners.datasets import Dataset
-from learners.nets import ThesisMLP, count_parameters, save_checkpoint
+from learners.nets import ThesisMLP, count_parameters, greedy_actions, save_checkpoint
 from learners.runs import (
     RunDirError,
     StopFlag,
@@ -166,7 +166,7 @@ def split_indices(n: int, val_fraction: float = 0.2, seed: int = 0) -> tuple[np.
 
 def build_network(ds: Dataset) -> ThesisMLP:
     """A fresh thesis network for a data set's agent and map extent (torch's global RNG)."""
-    return ThesisMLP(ds.n_actions, extent=ds.meta["extent"])
+    return ThesisMLP(ds.n_actions, extent=ds.meta["extent"], in_features=ds.features.shape[1])
 
 
 @torch.no_grad()
@@ -464,7 +464,7 @@ def summarize(ds: Dataset, cfg: TrainConfig, data: TrainSplit, model: nn.Module,
     seconds = run["seconds"]
     return {
         **{k: meta[k] for k in ("map", "map_digest", "res", "rule", "pursuer_stay")},
-        **{k: meta[k] for k in ("moves", "range") if k in meta},
+        **{k: meta[k] for k in ("moves", "range", "pursuers", "player") if k in meta},
         "agent": ds.agent,
         "fit": cfg.fit,
         "variant": cfg.label,
@@ -503,7 +503,7 @@ def thesis_training(meta: Mapping, agent: str) -> dict | None:
     from pe_game.maps import builtin_map_names, load_map
 
     row = thesis.smp_training().get((meta.get("map"), meta.get("res"), agent))
-    variant = "moves" in meta or "range" in meta
+    variant = "moves" in meta or "range" in meta or "pursuers" in meta
     if row is None or variant or meta.get("rule") != "thesis" or meta["map"] not in builtin_map_names():
         return None
     return dict(row) if load_map(meta["map"]).digest() == meta.get("map_digest") else None
@@ -555,7 +555,9 @@ def plot_curves(history: Sequence[Mapping], path: Path, title: str) -> Path:
 def checkpoint_metadata(result: TrainResult) -> dict:
     """Metadata stored with an SMP checkpoint (game identity + training summary)."""
     s = result.summary
-    keys = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent") + tuple(k for k in ("moves", "range") if k in s)
+    keys = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent") + tuple(
+        k for k in ("moves", "range", "pursuers", "player") if k in s
+    )
     training = {k: v for k, v in s.items() if k not in keys and k != "thesis"}
     return {k: s[k] for k in keys} | {"kind": "smp", "training": training, "config": result.config.to_dict()}
 
@@ -563,8 +565,9 @@ def checkpoint_metadata(result: TrainResult) -> dict:
 def variant_checkpoint(game: Mapping, out_root: str | Path) -> Path:
     """:func:`learners.runs.smp_checkpoint` of a game's identity fields; a variant's folder
     carries :meth:`pe_game.rules.Rules.suffix` (``res1-m8``), the default game's is unchanged."""
-    path = smp_checkpoint(game["map"], game["res"], game["agent"], out_root)
-    suffix = "".join(f"-{'m' if k == 'moves' else 'R'}{game[k]}" for k in ("moves", "range") if k in game)
+    path = smp_checkpoint(game["map"], game["res"], game.get("player", game["agent"]), out_root)
+    letters = {"moves": "m", "range": "R", "pursuers": "p"}
+    suffix = "".join(f"-{letters[k]}{game[k]}" for k in letters if k in game)
     return path.parent.with_name(path.parent.name + suffix) / path.name if suffix else path
 
 
@@ -577,7 +580,7 @@ def write_outputs(result: TrainResult, out_root: str | Path) -> dict[str, Path]:
     """
     s = result.summary
     checkpoint = variant_checkpoint(s, out_root)
-    folder, stem = checkpoint.parent, f"{s['agent']}.{s['fit']}"
+    folder, stem = checkpoint.parent, f"{s.get('player', s['agent'])}.{s['fit']}"
     paths = {
         "checkpoint": checkpoint,
         "csv": folder / f"{stem}.csv",
@@ -592,3 +595,52 @@ def write_outputs(result: TrainResult, out_root: str | Path) -> dict[str, Path]:
     summary = s | {"config": result.config.to_dict(), "files": {k: str(v) for k, v in paths.items()}}
     write_text_atomic(paths["summary"], json.dumps(summary, indent=2, default=float) + "\n")
     return paths
+
+
+class TwoPursuerSMPs:
+    """The two-pursuer game's SMPs as the players of
+    :class:`~pe_game.envs.two_pursuers.TwoPursuerEnv`: one network per player (``evader``,
+    ``pursuer_0``, ``pursuer_1``, each with the env's six-number observation as input), acting
+    greedily (:func:`~learners.nets.greedy_actions`; over all outputs as the thesis' SMPs act,
+    or over the legal moves with ``masked``). In the pursuer phase both pursuer networks act on
+    the same observation: together they give the joint reply."""
+
+    def __init__(self, nets: Mapping[str, nn.Module], masked: bool = False):
+        from learners.datasets import TWO_PLAYERS
+
+        missing = [p for p in TWO_PLAYERS if p not in nets]
+        if missing:
+            raise TrainError(f"two-pursuer SMPs: no network for {missing[0]!r}")
+        self.nets = {p: nets[p].eval() for p in TWO_PLAYERS}
+        self.masked = bool(masked)
+
+    @classmethod
+    def load(cls, folder: str | Path, expect: Mapping | None = None, masked: bool = False) -> TwoPursuerSMPs:
+        """The three checkpoints ``{player}.safetensors`` of ``pe-game train smp --pursuers 2``
+        in ``folder``; each must be a two-pursuer SMP of its player (and match ``expect``)."""
+        from learners.datasets import TWO_PLAYERS
+        from learners.nets import CheckpointError, load_checkpoint
+
+        nets = {}
+        for player in TWO_PLAYERS:
+            path = Path(folder) / f"{player}.safetensors"
+            net, meta = load_checkpoint(path, expect)
+            if meta.get("pursuers") != 2 or meta.get("player") != player:
+                raise CheckpointError(f"{path}: field 'player' = {meta.get('player')!r}: not the two-pursuer "
+                                      f"game's {player} (pursuers = {meta.get('pursuers', 1)})")
+            nets[player] = net
+        return cls(nets, masked)
+
+    def act(self, player: str, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """``(N,)`` int64 actions of ``player`` for ``(N, 6)`` observations and ``(N, A)`` masks."""
+        return greedy_actions(self.nets[player], obs, mask, self.masked)
+
+    def actions(self, observations: Mapping, phase: int) -> dict[str, int]:
+        """The movers' actions for one :class:`TwoPursuerEnv` step (its observation dict and
+        ``infos[agent]["phase"]``: 0 the evader moves, 1 the pursuers)."""
+        movers = ("evader",) if phase == 0 else ("pursuer_0", "pursuer_1")
+        return {
+            p: int(self.act(p, observations[p]["observation"][None], observations[p]["action_mask"][None])[0])
+            for p in movers
+        }
+

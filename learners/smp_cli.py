@@ -45,6 +45,12 @@ def add_arguments(parser) -> None:
         parser, "DMPs of the table without the pursuer's stay move (the released program)"
     )
     parser.add_argument(
+        "--pursuers", type=int, default=None, metavar="1|2",
+        help="number of pursuers (default: the map's, else 1); 2: the two-pursuer game's SMPs, one "
+        "network per player (evader, pursuer_0, pursuer_1; --agent pursuer trains both pursuers), "
+        "written under res{r}-p2",
+    )
+    parser.add_argument(
         "--offset-games",
         type=int,
         default=0,
@@ -102,7 +108,7 @@ def check_writable(folder: Path, option: str) -> None:
 def format_summary(s: dict) -> str:
     """One line per trained network."""
     line = (
-        f"{s['map']} res {s['res']} {s['agent']} [{s['variant']}, {s['optimizer']}, batch {s['batch_size']}, "
+        f"{s['map']} res {s['res']} {s.get('player', s['agent'])} [{s['variant']}, {s['optimizer']}, batch {s['batch_size']}, "
         f"fit {s['fit']}]: {s['epochs_run']} epochs (kept {s['best_epoch']}, stop: {s['stop_reason']}), "
         f"{s['seconds']:.1f} s, train acc {100 * s['train_acc']:.2f}%"
     )
@@ -153,6 +159,35 @@ def check_states(paths: list[Path], resume: bool, overwrite: bool) -> None:
             )
 
 
+def two_pursuer_rules(args, rules):
+    """``rules`` with ``--pursuers`` applied (at most 2, one line naming the option otherwise)."""
+    from pe_game.rules import check_pursuers_value
+
+    if getattr(args, "pursuers", None) is not None:
+        rules = rules.with_(pursuers=check_pursuers_value(args.pursuers, "command line", "--pursuers", exact=True))
+    return rules
+
+
+def two_datasets(args, grid, rules, agents: tuple[str, ...], progress: bool) -> list:
+    """The two-pursuer game's data sets of ``agents`` (``pursuer``: both pursuers' sets), built
+    from ``E2`` (:func:`learners.datasets.build_two_dataset`)."""
+    from learners.datasets import build_two_dataset
+    from pe_game.two_pursuers import solve_two
+
+    if args.data is not None:
+        raise CLIError("--data: the two-pursuer game's sets are built from the game; leave --data out")
+    if args.offset_games:
+        raise CLIError("--offset-games: shifted-lattice sets are not built for the two-pursuer game")
+    from pe_game.limits import check_memory
+
+    players_count = sum(1 if a == "evader" else 2 for a in agents)
+    check_memory(players_count * grid.n**3 * ROW_BYTES, f"{players_count} two-pursuer data sets ({grid.n}^3 states each)",
+                 "use a lower resolution or a smaller map")
+    two = solve_two(grid, rules=rules)
+    players = [p for a in agents for p in (("evader",) if a == "evader" else ("pursuer_0", "pursuer_1"))]
+    return [build_two_dataset(two, p) for p in players]
+
+
 def run(args) -> int:
     import torch
 
@@ -171,10 +206,14 @@ def run(args) -> int:
     from pe_game.maps import load_map
 
     game_map = load_map(args.map)
-    rules = rules_from_args(args, game_map).require_table_game("SMPs", str(args.map))
+    rules = two_pursuer_rules(args, rules_from_args(args, game_map))
+    if rules.pursuers != 2:
+        rules = rules.require_table_game("SMPs", str(args.map))
     grid = Grid(game_map, args.res, rules.moves)
     # every set is loaded or built first: bad input fails before anything is written
-    if args.data is not None:
+    if rules.pursuers == 2:
+        datasets = two_datasets(args, grid, rules, agents, progress)
+    elif args.data is not None:
         expect = game_fields(grid.map, grid.res, agent=agents[0], rules=rules)
         datasets = [load_dataset(args.data, expect=expect)]
     else:
@@ -184,7 +223,7 @@ def run(args) -> int:
                      "give fewer --offset-games")
         datasets = [training_dataset(sol, agent, args.offset_games) for agent in agents]
     check_writable(args.out / grid.map.name / f"res{grid.res}{rules.suffix()}", "--out")
-    states = [state_path(args.out, grid.map.name, grid.res, ds.agent, cfg.fit, rules.suffix()) for ds in datasets]
+    states = [state_path(args.out, grid.map.name, grid.res, ds.player, cfg.fit, rules.suffix()) for ds in datasets]
     check_states(states, args.resume, args.overwrite)
     summaries = []
     for ds, state in zip(datasets, states, strict=True):

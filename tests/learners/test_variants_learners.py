@@ -81,6 +81,8 @@ def test_train_smp_variant_plays_and_is_measured_exactly(tmp_path, capsys):
 @pytest.mark.parametrize("key,value", [("slip", "0.1"), ("pursuers", "2")])
 @pytest.mark.parametrize("command", [["dataset", "MAP"], ["train", "smp", "MAP", "--agent", "pursuer"]])
 def test_smp_commands_refuse_games_without_a_table_of_their_own(tmp_path, capsys, key, value, command):
+    if key == "pursuers" and command[0] == "train":
+        pytest.skip("train smp builds the two-pursuer game's SMPs (tests/learners/test_two_smp.py)")
     path = tmp_path / "m.toml"
     path.write_text(f'name = "m"\nheight = 3\nwidth = 4\nobstacles = []\n[rules]\n{key} = {value}\n')
     assert main([str(path) if a == "MAP" else a for a in command] + ["--out", str(tmp_path / "out")]) == 2
