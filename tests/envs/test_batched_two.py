@@ -77,3 +77,10 @@ def test_draws_are_seen_and_seeded_and_bad_input_is_one_line():
         a.reset_games(np.arange(300) == 0)
     with pytest.raises(ValueError, match="neither pursuer sees"):
         BatchedTwoPursuerEnv("env1").reset(states=[[0.5, 5.5, 4.5, 5.5, 4.5, 4.5]])
+
+
+def test_batched_two_benchmark_smoke():
+    from pe_game.benchmarks.two_pursuers import bench_two_batched
+
+    out = bench_two_batched(0.05, batch=64)
+    assert out["two_batched_time_steps_per_s"] > 0 and out["two_batched_episodes"] >= 0
