@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pe_game.cli.base import add_game_arguments, rules_from_args
+from pe_game.cli.base import add_game_arguments, add_slip_arguments, rules_from_args, slip_from_args
 
 DEFAULT_OUT = Path("runs") / "datasets"
 
@@ -20,6 +20,7 @@ def add_arguments(parser) -> None:
         "map", metavar="MAP", help="built-in map name (see 'pe-game maps') or path to a map .toml"
     )
     add_game_arguments(parser, "solve with a pursuer that must move (the released program)")
+    add_slip_arguments(parser, "the slip game's sets, labelled by the slip DMPs (written under res{r}-s{q})")
     parser.add_argument(
         "--out", type=Path, default=DEFAULT_OUT, help=f"output root (default {DEFAULT_OUT})"
     )
@@ -44,6 +45,7 @@ def thesis_sizes_for(game_map) -> dict[int, tuple[int, int]] | None:
 def run(args) -> int:
     from learners.datasets import (
         build_datasets,
+        build_slip_datasets,
         dataset_path,
         distribution_table,
         plot_distribution,
@@ -55,12 +57,13 @@ def run(args) -> int:
     from pe_game.solver import solve
 
     game_map = load_map(args.map)
-    rules = rules_from_args(args, game_map).require_table_game("the SMP data sets", str(args.map))
+    rules, horizon = slip_from_args(args, rules_from_args(args, game_map))
+    rules = rules.require_table_game("the SMP data sets", str(args.map), slip_ok=True)
     grid = Grid(game_map, args.res, rules.moves)
     folder = args.out / grid.map.name / f"res{grid.res}{rules.suffix()}"
     check_writable(folder, "--out")
-    sol = solve(grid, rules=rules, progress=not args.json)
-    datasets = build_datasets(sol)
+    sol = solve(grid, rules=rules.table_rules, progress=not args.json)
+    datasets = build_slip_datasets(sol, rules.slip, horizon) if rules.slip else build_datasets(sol)
     paths = {
         agent: save_dataset(dataset_path(args.out, grid.map.name, grid.res, agent, rules.suffix()), ds)
         for agent, ds in datasets.items()

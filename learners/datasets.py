@@ -229,6 +229,29 @@ def build_datasets(sol: Solution) -> dict[str, Dataset]:
     return {agent: build_dataset(sol, agent) for agent in AGENTS}
 
 
+def build_slip_datasets(sol: Solution, slip: float, horizon: int) -> dict[str, Dataset]:
+    """Both data sets of the slip game (``slip`` in ``(0, 1)``, :mod:`pe_game.slip`) on the
+    deterministic game ``sol``: the same states (a slip draws from the same legal moves, so the
+    pursuer meets the same ``(e', p)``), labelled by the slip DMPs acting on the capped value
+    ``V_H`` of ``horizon`` time steps (:func:`pe_game.slip.evader_dmp` /
+    :func:`~pe_game.slip.pursuer_dmp` without the steps left: a stationary policy, which is what
+    a network of the position alone can imitate). The metadata adds ``slip`` and
+    ``slip_horizon``."""
+    from pe_game.slip import evader_dmp as slip_evader
+    from pe_game.slip import pursuer_dmp as slip_pursuer
+    from pe_game.slip import solve_slip
+
+    game = solve_slip(sol, slip, horizon)
+    out = {}
+    for agent, dmp in zip(AGENTS, (slip_evader, slip_pursuer), strict=True):
+        ds = build_dataset(sol, agent)
+        labels = dmp(game, ds.e_cells, ds.p_cells).astype(np.int64)
+        meta = ds.meta | {"slip": float(slip), "slip_horizon": int(horizon),
+                          "label_counts": np.bincount(labels, minlength=ds.n_actions).tolist()}
+        out[agent] = Dataset(ds.features, labels, ds.e_cells, ds.p_cells, meta)
+    return out
+
+
 def _digest(ds_arrays: Mapping[str, np.ndarray]) -> str:
     h = hashlib.sha256()
     for name in ("features", "labels", "e_cells", "p_cells"):

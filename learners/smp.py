@@ -41,7 +41,13 @@ import torch
 from torch import nn
 
 from learners.datasets import Dataset
-from learners.nets import ThesisMLP, count_parameters, greedy_actions, save_checkpoint
+from learners.nets import (
+    VARIANT_DEFAULTS,
+    ThesisMLP,
+    count_parameters,
+    greedy_actions,
+    save_checkpoint,
+)
 from learners.runs import (
     RunDirError,
     StopFlag,
@@ -464,7 +470,7 @@ def summarize(ds: Dataset, cfg: TrainConfig, data: TrainSplit, model: nn.Module,
     seconds = run["seconds"]
     return {
         **{k: meta[k] for k in ("map", "map_digest", "res", "rule", "pursuer_stay")},
-        **{k: meta[k] for k in ("moves", "range", "pursuers", "player") if k in meta},
+        **{k: meta[k] for k in (*VARIANT_DEFAULTS, "player") if k in meta},
         "agent": ds.agent,
         "fit": cfg.fit,
         "variant": cfg.label,
@@ -503,7 +509,7 @@ def thesis_training(meta: Mapping, agent: str) -> dict | None:
     from pe_game.maps import builtin_map_names, load_map
 
     row = thesis.smp_training().get((meta.get("map"), meta.get("res"), agent))
-    variant = "moves" in meta or "range" in meta or "pursuers" in meta
+    variant = any(k in meta for k in VARIANT_DEFAULTS)
     if row is None or variant or meta.get("rule") != "thesis" or meta["map"] not in builtin_map_names():
         return None
     return dict(row) if load_map(meta["map"]).digest() == meta.get("map_digest") else None
@@ -556,7 +562,7 @@ def checkpoint_metadata(result: TrainResult) -> dict:
     """Metadata stored with an SMP checkpoint (game identity + training summary)."""
     s = result.summary
     keys = ("map", "map_digest", "res", "rule", "pursuer_stay", "agent") + tuple(
-        k for k in ("moves", "range", "pursuers", "player") if k in s
+        k for k in (*VARIANT_DEFAULTS, "player") if k in s
     )
     training = {k: v for k, v in s.items() if k not in keys and k != "thesis"}
     return {k: s[k] for k in keys} | {"kind": "smp", "training": training, "config": result.config.to_dict()}
@@ -566,7 +572,7 @@ def variant_checkpoint(game: Mapping, out_root: str | Path) -> Path:
     """:func:`learners.runs.smp_checkpoint` of a game's identity fields; a variant's folder
     carries :meth:`pe_game.rules.Rules.suffix` (``res1-m8``), the default game's is unchanged."""
     path = smp_checkpoint(game["map"], game["res"], game.get("player", game["agent"]), out_root)
-    letters = {"moves": "m", "range": "R", "pursuers": "p"}
+    letters = {"moves": "m", "range": "R", "slip": "s", "pursuers": "p"}
     suffix = "".join(f"-{letters[k]}{game[k]}" for k in letters if k in game)
     return path.parent.with_name(path.parent.name + suffix) / path.name if suffix else path
 

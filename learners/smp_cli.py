@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 
 from learners.runs import SMP_ROOT, smp_checkpoint
-from pe_game.cli.base import add_game_arguments, rules_from_args
+from pe_game.cli.base import add_game_arguments, add_slip_arguments, rules_from_args, slip_from_args
 
 DEFAULT_OUT = SMP_ROOT
 PRESETS = Path(__file__).parent / "presets" / "smp.toml"
@@ -44,6 +44,7 @@ def add_arguments(parser) -> None:
     add_game_arguments(
         parser, "DMPs of the table without the pursuer's stay move (the released program)"
     )
+    add_slip_arguments(parser, "SMPs imitating the slip DMPs, which act on the capped value V_H (written under res{r}-s{q})")
     parser.add_argument(
         "--pursuers", type=int, default=None, metavar="1|2",
         help="number of pursuers (default: the map's, else 1); 2: the two-pursuer game's SMPs, one "
@@ -206,9 +207,11 @@ def run(args) -> int:
     from pe_game.maps import load_map
 
     game_map = load_map(args.map)
-    rules = two_pursuer_rules(args, rules_from_args(args, game_map))
+    rules, horizon = slip_from_args(args, two_pursuer_rules(args, rules_from_args(args, game_map)))
     if rules.pursuers != 2:
-        rules = rules.require_table_game("SMPs", str(args.map))
+        rules = rules.require_table_game("SMPs", str(args.map), slip_ok=True)
+    if rules.slip and args.offset_games:
+        raise CLIError(f"--offset-games {args.offset_games}: shifted-lattice sets are not built for the slip game")
     grid = Grid(game_map, args.res, rules.moves)
     # every set is loaded or built first: bad input fails before anything is written
     if rules.pursuers == 2:
@@ -216,6 +219,11 @@ def run(args) -> int:
     elif args.data is not None:
         expect = game_fields(grid.map, grid.res, agent=agents[0], rules=rules)
         datasets = [load_dataset(args.data, expect=expect)]
+    elif rules.slip:
+        from learners.datasets import build_slip_datasets
+
+        sets = build_slip_datasets(solve(grid, rules=rules.table_rules, progress=progress), rules.slip, horizon)
+        datasets = [sets[agent] for agent in agents]
     else:
         sol = solve(grid, rules=rules, progress=progress)
         rows = (args.offset_games + 1) * int(sol.pursuer_set.sum())

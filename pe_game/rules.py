@@ -115,10 +115,10 @@ class Rules:
         every variant builds on."""
         return replace(self, slip=0.0, pursuers=1) if self.slip or self.pursuers != 1 else self
 
-    def require_table_game(self, what: str, source: str = "rules") -> Rules:
+    def require_table_game(self, what: str, source: str = "rules", slip_ok: bool = False) -> Rules:
         """These rules, when they are a deterministic one-pursuer game (the game ``what`` is
-        made for); else a one-line :class:`RulesError` naming the key."""
-        if self.slip:
+        made for; ``slip_ok``: or its slip game); else a one-line :class:`RulesError` naming the key."""
+        if self.slip and not slip_ok:
             raise RulesError(f"{source}: key 'slip' = {self.slip}: {what} are made for the deterministic game (slip 0)")
         if self.pursuers != 1:
             raise RulesError(f"{source}: key 'pursuers' = {self.pursuers}: {what} are made for the one-pursuer game")

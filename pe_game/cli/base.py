@@ -44,6 +44,36 @@ def add_game_arguments(parser: argparse.ArgumentParser, stay_help: str) -> None:
     )
 
 
+def add_slip_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--slip Q`` (``args.slip``, default None: the map's ``[rules]``, else 0) and
+    ``--horizon H`` (``args.slip_horizon``) for commands that build ``what`` for the slip game;
+    :func:`slip_from_args` checks them."""
+    parser.add_argument("--slip", type=float, default=None, metavar="Q",
+                        help=f"action slip probability in [0, 1) (default: the map's, else 0): {what}")
+    parser.add_argument("--horizon", dest="slip_horizon", type=int, default=None, metavar="H",
+                        help="slip game: cap, in time steps, of the expected escape time the slip DMPs act on "
+                             "(default 100)")
+
+
+def slip_from_args(args, rules):
+    """``rules`` with ``--slip`` applied, and the slip horizon (``--horizon``, default 100; only
+    with a slip): ``(rules, horizon or None)``; bad values are one line naming the option."""
+    from pe_game.rules import check_slip_value
+    from pe_game.slip import DEFAULT_HORIZON, check_slip_horizon
+
+    if getattr(args, "slip", None) is not None:
+        rules = rules.with_(slip=check_slip_value(args.slip, "command line", "--slip"))
+    horizon = getattr(args, "slip_horizon", None)
+    if rules.slip == 0:
+        if horizon is not None:
+            raise ValueError(f"command line: key '--horizon' = {horizon}: only with a slip (--slip Q > 0)")
+        return rules, None
+    try:
+        return rules, check_slip_horizon(DEFAULT_HORIZON if horizon is None else horizon)
+    except ValueError as exc:
+        raise ValueError(f"command line: key '--horizon': {exc}") from None
+
+
 def rules_from_args(args, game_map=None):
     """The :class:`~pe_game.rules.Rules` of ``add_game_arguments``' flags, on top of the map
     file's ``[rules]`` (flags left at their defaults keep the map's values); ``args.rule`` and

@@ -1,5 +1,6 @@
 """Data sets, checkpoints and ``train smp`` of game variants: the network's outputs follow the
-rules, identities carry ``moves`` / ``range`` and are checked both ways."""
+rules, identities carry ``moves`` / ``range`` / ``slip`` and are checked both ways; the slip
+game's sets are labelled by the slip DMPs."""
 
 from __future__ import annotations
 
@@ -78,14 +79,56 @@ def test_train_smp_variant_plays_and_is_measured_exactly(tmp_path, capsys):
         make_policy({"kind": "smp", "checkpoint": str(path)}, PolicyContext("evader", game.map, 1))
 
 
-@pytest.mark.parametrize("key,value", [("slip", "0.1"), ("pursuers", "2")])
-@pytest.mark.parametrize("command", [["dataset", "MAP"], ["train", "smp", "MAP", "--agent", "pursuer"]])
-def test_smp_commands_refuse_games_without_a_table_of_their_own(tmp_path, capsys, key, value, command):
-    if key == "pursuers" and command[0] == "train":
-        pytest.skip("train smp builds the two-pursuer game's SMPs (tests/learners/test_two_smp.py)")
+def test_dataset_refuses_two_pursuers_in_one_line(tmp_path, capsys):
     path = tmp_path / "m.toml"
-    path.write_text(f'name = "m"\nheight = 3\nwidth = 4\nobstacles = []\n[rules]\n{key} = {value}\n')
-    assert main([str(path) if a == "MAP" else a for a in command] + ["--out", str(tmp_path / "out")]) == 2
+    path.write_text('name = "m"\nheight = 3\nwidth = 4\nobstacles = []\n[rules]\npursuers = 2\n')
+    assert main(["dataset", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and f"key '{key}'" in err
+    assert len(err.splitlines()) == 1 and "key 'pursuers'" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_slip_datasets_label_the_slip_dmps_on_the_same_states():
+    from learners.datasets import build_slip_datasets
+    from pe_game import slip
+
+    sol = solve("env1", 1)
+    sets, plain = build_slip_datasets(sol, 0.2, 30), build_datasets(sol)
+    game = slip.solve_slip(sol, 0.2, 30)
+    for agent, dmp in (("evader", slip.evader_dmp), ("pursuer", slip.pursuer_dmp)):
+        ds = sets[agent]
+        assert np.array_equal(ds.features, plain[agent].features)
+        assert np.array_equal(ds.labels, dmp(game, ds.e_cells, ds.p_cells))
+        assert ds.meta["slip"] == 0.2 and ds.meta["slip_horizon"] == 30
+    # a slip changes choices: the slip DMPs are not the deterministic ones everywhere
+    assert (sets["pursuer"].labels != plain["pursuer"].labels).any()
+
+
+def test_train_smp_under_slip_carries_the_slip_and_plays_the_slip_scenario(tmp_path, capsys):
+    from pe_game.analysis.evaluate import run_scenario
+    from pe_game.analysis.scenario import load_scenario
+
+    argv = ["train", "smp", "env1", "--agent", "pursuer", "--slip", "0.1", "--epochs", "2",
+            "--out", str(tmp_path), "--json", "--threads", "1"]
+    assert main(argv) == 0
+    run = json.loads(capsys.readouterr().out)["runs"][0]
+    assert run["slip"] == 0.1 and run["thesis"] is None
+    path = tmp_path / "env1" / "res1-s0.1" / "pursuer.safetensors"
+    assert path.exists() and not (tmp_path / "env1" / "res1").exists()
+    over = {"pursuer": {"kind": "smp", "checkpoint": str(path)}, "games": 20}
+    res = run_scenario(load_scenario("scenarios/variants/slip.toml", over))
+    assert res.variant["slip"] == 0.1 and len(res.escape) == 20
+    with pytest.raises(PolicyError, match=r"field 'slip' = 0.1, expected 0.0"):
+        make_policy({"kind": "smp", "checkpoint": str(path)}, PolicyContext("pursuer", Game("env1").map, 1))
+
+
+@pytest.mark.parametrize("extra,message", [
+    (["--slip", "0.1", "--offset-games", "2"], "--offset-games 2: shifted-lattice sets are not built for the slip game"),
+    (["--horizon", "20"], "key '--horizon' = 20: only with a slip"),
+    (["--slip", "1"], "key '--slip' = 1"),
+])
+def test_slip_options_are_checked_in_one_line(tmp_path, capsys, extra, message):
+    assert main(["train", "smp", "env1", "--agent", "pursuer", "--out", str(tmp_path / "out"), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err
     assert not (tmp_path / "out").exists()
