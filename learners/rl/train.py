@@ -179,6 +179,22 @@ def default_smp_path(task: RLTask) -> Path:
     return path.parent.with_name(path.parent.name + suffix) / path.name if suffix else path
 
 
+def smp_and_master(cfg: RLConfig, task: RLTask, smp_net: torch.nn.Module | None):
+    """``(smp_net, smp_meta, master)``: the SMP pursuer the run needs (IRMP's start, MRMP's master;
+    loaded from ``cfg.smp`` or :func:`default_smp_path` unless given), its metadata (None when
+    given), and MRMP's master policy (None otherwise). An SMP with another number of outputs than
+    the game's pursuer is one line."""
+    smp_meta = None
+    if cfg.needs_smp and smp_net is None:
+        smp_net, smp_meta = load_smp(cfg.smp or default_smp_path(task), task)
+    if cfg.needs_smp and getattr(smp_net, "n_actions", n_pursuer_actions(task)) != n_pursuer_actions(task):
+        raise RLConfigError(f"the SMP pursuer has {smp_net.n_actions} outputs, the pursuer of this game "
+                            f"{n_pursuer_actions(task)} (moves = {task.moves}): train one for this game")
+    master = (NetPolicy(smp_net, "pursuer", "SMP-pursuer", masked=False, n_actions=n_pursuer_actions(task))
+              if cfg.algo == "mrmp" else None)
+    return smp_net, smp_meta, master
+
+
 def load_smp(path: str | Path, task: RLTask) -> tuple[torch.nn.Module, dict]:
     """The SMP pursuer network of ``path``, checked against the task's map and resolution."""
     p = Path(path)
@@ -437,14 +453,7 @@ def train(
     task = task_for(validate_config(cfg), task)
     hp = hyperparameters(cfg, task)
     cfg = resolved(cfg, task)
-    smp_meta = None
-    if cfg.needs_smp and smp_net is None:
-        smp_net, smp_meta = load_smp(cfg.smp or default_smp_path(task), task)
-    if cfg.needs_smp and getattr(smp_net, "n_actions", n_pursuer_actions(task)) != n_pursuer_actions(task):
-        raise RLConfigError(f"the SMP pursuer has {smp_net.n_actions} outputs, the pursuer of this game "
-                            f"{n_pursuer_actions(task)} (moves = {task.moves}): train one for this game")
-    master = (NetPolicy(smp_net, "pursuer", "SMP-pursuer", masked=False, n_actions=n_pursuer_actions(task))
-              if cfg.algo == "mrmp" else None)
+    smp_net, smp_meta, master = smp_and_master(cfg, task, smp_net)
     train_states = task.training_states(cfg.states)
     test_states = selection_states(cfg, task)
     B = hp.batch_size
