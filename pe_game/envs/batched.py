@@ -44,7 +44,14 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, check_int, check_one_pursuer, make_game
+from pe_game.envs.parallel import (
+    DEFAULT_HORIZON,
+    BatchClock,
+    Phase,
+    check_int,
+    check_one_pursuer,
+    make_game,
+)
 from pe_game.game import Game
 from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
 from pe_game.maps import GameMap
@@ -53,7 +60,7 @@ from pe_game.states import check_states, draw_states
 GROUPS = ("evader", "pursuer")
 
 
-class BatchedTrackingEnv(EnvBase):
+class BatchedTrackingEnv(BatchClock, EnvBase):
     """``N`` tracking games as one torchrl env (see the module docstring for the layout).
 
     Args:
@@ -158,19 +165,8 @@ class BatchedTrackingEnv(EnvBase):
         self._require_started("positions")
         return np.concatenate([self._e, self._p], axis=1)
 
-    @property
-    def phase(self) -> Phase:
-        return self._phase
 
-    @property
-    def time_steps(self) -> np.ndarray:
-        """``[N]`` completed time steps per game (a copy)."""
-        self._require_started("time_steps")
-        return self._t.copy()
 
-    def _require_started(self, what: str) -> None:
-        if not self._started:
-            raise ValueError(f"{what}: call reset() first")
 
     def _set_seed(self, seed: int | None) -> None:
         self._rng = np.random.default_rng(seed)

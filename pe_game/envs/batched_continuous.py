@@ -37,14 +37,21 @@ from collections.abc import Mapping
 import numpy as np
 
 from pe_game.continuous import PHI_HIGH, ContinuousActionError, default_r_max, move_polar
-from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, check_int, check_one_pursuer, make_game
+from pe_game.envs.parallel import (
+    DEFAULT_HORIZON,
+    BatchClock,
+    Phase,
+    check_int,
+    check_one_pursuer,
+    make_game,
+)
 from pe_game.game import Game
 from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
 from pe_game.maps import GameMap
 from pe_game.states import check_states, draw_states
 
 
-class BatchedContinuousEnv:
+class BatchedContinuousEnv(BatchClock):
     """``N`` continuous-action tracking games (see the module docstring).
 
     Args:
@@ -93,13 +100,7 @@ class BatchedContinuousEnv:
 
     # -- state -------------------------------------------------------------------------------
 
-    def _require_started(self, what: str) -> None:
-        if not self._started:
-            raise ValueError(f"{what}: call reset() first")
 
-    @property
-    def phase(self) -> Phase:
-        return self._phase
 
     @property
     def positions(self) -> np.ndarray:
@@ -107,11 +108,6 @@ class BatchedContinuousEnv:
         self._require_started("positions")
         return np.concatenate([self._e, self._p], axis=1)
 
-    @property
-    def time_steps(self) -> np.ndarray:
-        """``(N,)`` completed time steps of each game's episode (a copy)."""
-        self._require_started("time_steps")
-        return self._t.copy()
 
     @property
     def done(self) -> np.ndarray:

@@ -29,7 +29,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from pe_game.envs.parallel import DEFAULT_HORIZON, Phase, check_int, make_game
+from pe_game.envs.parallel import DEFAULT_HORIZON, BatchClock, Phase, check_int, make_game
 from pe_game.envs.two_pursuers import AGENTS, EVADER, PURSUERS, two_rules
 from pe_game.game import Game
 from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
@@ -40,7 +40,7 @@ from pe_game.states import check_states
 _DRAW_FACTOR, _DRAW_ROUNDS = 2, 1000
 
 
-class BatchedTwoPursuerEnv:
+class BatchedTwoPursuerEnv(BatchClock):
     """``N`` two-pursuer tracking games (see the module docstring).
 
     Args:
@@ -84,15 +84,7 @@ class BatchedTwoPursuerEnv:
         self._require_started("positions")
         return self._pos.reshape(self.num_envs, 6).copy()
 
-    @property
-    def phase(self) -> Phase:
-        return self._phase
 
-    @property
-    def time_steps(self) -> np.ndarray:
-        """``(N,)`` completed time steps per game (a copy)."""
-        self._require_started("time_steps")
-        return self._t.copy()
 
     @property
     def done(self) -> np.ndarray:
@@ -106,9 +98,6 @@ class BatchedTwoPursuerEnv:
         self._require_started("illegal_moves")
         return self._illegal.copy()
 
-    def _require_started(self, what: str) -> None:
-        if not self._started:
-            raise ValueError(f"{what}: call reset() first")
 
     # -- reset -------------------------------------------------------------------------------
 

@@ -39,6 +39,25 @@ class Phase(IntEnum):
     PURSUER = 1
 
 
+class BatchClock:
+    """What the batched envs share: the phase, the time steps and the started check (set
+    ``_phase``, ``_t`` (``(N,)`` int64) and ``_started`` in the env)."""
+
+    @property
+    def phase(self) -> Phase:
+        return self._phase
+
+    @property
+    def time_steps(self) -> np.ndarray:
+        """``(N,)`` completed time steps of each game's episode (a copy)."""
+        self._require_started("time_steps")
+        return self._t.copy()
+
+    def _require_started(self, what: str) -> None:
+        if not self._started:
+            raise ValueError(f"{what}: call reset() first")
+
+
 def check_int(value, name: str, low: int = 1) -> int:
     """``value`` as an int, refused with a one-line error unless it is an integer >= ``low``."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
