@@ -24,6 +24,10 @@ exploitability.
   (:mod:`pe_game.analysis.offsets`, seed :data:`~learners.distill.evaluate.TEST_SEED`, a random
   stream training and validation do not use).
 
+**Fine-tuning** (``init``): the two networks start from a generalist checkpoint folder
+(:mod:`learners.generalist`: map-conditioned networks trained on many maps), bound to this map;
+the loop is the same, and ``best/`` holds generalist checkpoints (policy kind ``generalist``).
+
 **Files** (``out``, default ``runs/distill/MAP/resR``): ``run.json`` (identity: the settings),
 ``state.safetensors`` (both networks, both Adam states, the state weights and aggregated states,
 the curve; written after every epoch), ``curve.csv`` / ``curve.png`` (exact NashConv against wall

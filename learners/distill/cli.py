@@ -58,5 +58,5 @@ def run(args: argparse.Namespace) -> int:
     print(f"  {o['games']} held-out offset games: NashConv mean {o['nash_conv']:.4f} (sd {o['nash_conv_sd']:.4f}), "
           f"holds {o['held_share']:.1%} on average, >= 99 % in {o['held_enough_share']:.0%} of the games")
     print(f"  curve {Path(out) / 'curve.png'} (.csv); players {Path(out) / 'best'}/ "
-          f"(policy kind: {{kind = \"distill\", checkpoint = \"{Path(out) / 'best'}\"}})")
+          f"(policy kind: {{kind = \"{'generalist' if cfg.init else 'distill'}\", checkpoint = \"{Path(out) / 'best'}\"}})")
     return 130 if res.interrupted else 0

@@ -48,6 +48,7 @@ class DistillConfig:
         horizon: H in time steps of the exact exploitability (H-step game).
         seed: seed of every random number (epoch k draws from numpy default_rng([seed, k])).
         threads: torch CPU threads during the run (1 is fastest for these small batches).
+        init: a generalist checkpoint folder (``evader.safetensors``, ``pursuer.safetensors`` of ``pe-game train generalist``) both networks start from: the map-conditioned networks are fine-tuned on this map and published as generalist checkpoints (``hidden`` and ``inputs`` then do not apply; not with ``bfloat16``); None = fresh ThesisMLPs.
         cell_weight: factor on the sampling weight of the cell game's states (the thesis game, whose NashConv target is the strictest); 1 = as any offset game's.
         screen_every: each epoch screens every screen_every-th training state of the cell and offset games for wrong play (in turn, so each once in screen_every epochs; 1 = all every epoch); the aggregated states are screened every epoch.
         bfloat16: the Adam steps and the screening of the training states for wrongly played ones (reweighting, aggregation) run the hidden layers under CPU bfloat16 autocast (ThesisMLP.forward_bfloat16: the first layer stays float32), 3-5x faster on CPUs with bfloat16 units; the weights, the measurement, the selection and the published players stay float32.
@@ -76,6 +77,7 @@ class DistillConfig:
     bfloat16: bool = False
     screen_every: int = 1
     cell_weight: float = 1.0
+    init: str | None = None
 
     def validate(self) -> DistillConfig:
         """Check every field; raises :class:`DistillError` naming the field and its value."""
@@ -93,6 +95,10 @@ class DistillConfig:
         _number(self, "lr", 0.0, None, strict=True)
         _number(self, "offset_sd", 0.0, 0.5, strict=True,
                 note=" (subcells; an offset of half a subcell or more leaves the subcell)")
+        if self.init is not None and (not isinstance(self.init, str) or not self.init.strip()):
+            raise DistillError(f"init {self.init!r}: must be a generalist checkpoint folder")
+        if self.init is not None and self.bfloat16:
+            raise DistillError("bfloat16 true with init: the generalist networks train in float32; set bfloat16=false")
         if not isinstance(self.bfloat16, bool):
             raise DistillError(f"bfloat16 {self.bfloat16!r}: must be true or false")
         if self.inputs not in ("raw", "relative"):
@@ -105,9 +111,9 @@ class DistillConfig:
 
     def identity(self) -> dict:
         """The settings a resumed run must share: all but ``epochs`` and ``threads``
-        (``bfloat16``, ``screen_every`` and ``cell_weight`` only when not the default, so older runs keep their identity)."""
+        (``bfloat16``, ``screen_every``, ``cell_weight`` and ``init`` only when not the default, so older runs keep their identity)."""
         d = asdict(self)
-        defaults = tuple(k for k, v in (("bfloat16", False), ("screen_every", 1), ("cell_weight", 1.0)) if getattr(self, k) == v)
+        defaults = tuple(k for k, v in (("bfloat16", False), ("screen_every", 1), ("cell_weight", 1.0), ("init", None)) if getattr(self, k) == v)
         for k in ("epochs", "threads") + defaults:
             d.pop(k)
         return d

@@ -171,10 +171,27 @@ def _restored_pool(pool: Pool, agent: str, tensors: dict, src) -> Pool:
     return Pool(pool.base, w, extra, ew, pool.cells)
 
 
-def _networks(cfg: DistillConfig, sol: Solution) -> dict[str, ThesisMLP]:
+def _networks(cfg: DistillConfig, sol: Solution, folder: Path | None = None) -> dict[str, nn.Module]:
+    """Fresh ThesisMLPs (seeded), or with ``cfg.init`` the generalist networks of that folder
+    (``folder``: of that one instead) bound to the map; a checkpoint of another game or a map
+    larger than its raster is one line."""
     torch.manual_seed(cfg.seed)
-    extent = (float(sol.grid.map.height), float(sol.grid.map.width))
-    return {a: ThesisMLP(N_ACTIONS[a], cfg.hidden, 4, inputs=cfg.inputs, extent=extent).eval() for a in AGENTS}
+    if cfg.init is None and folder is None:
+        extent = (float(sol.grid.map.height), float(sol.grid.map.width))
+        return {a: ThesisMLP(N_ACTIONS[a], cfg.hidden, 4, inputs=cfg.inputs, extent=extent).eval() for a in AGENTS}
+    from learners.generalist.model import BoundNet, RasterError, check_fits, load_generalist
+
+    root = Path(cfg.init if folder is None else folder)
+    nets = {}
+    for a in AGENTS:
+        expect = {"res": sol.grid.res, "rule": sol.rule, "pursuer_stay": bool(sol.pursuer_stay), "agent": a}
+        try:
+            net, _ = load_generalist(root / f"{a}.safetensors", expect)
+            check_fits(sol.grid, net.raster, f"init {str(root)!r}")
+        except (ValueError, RasterError) as exc:
+            raise DistillError(f"init {str(root)!r}: {exc}") from None
+        nets[a] = BoundNet(net, sol.grid, sol.visible).eval()
+    return nets
 
 
 def _open(cfg: DistillConfig, out, resume: bool, overwrite: bool, progress: bool) -> _Run:
@@ -286,7 +303,16 @@ def _keep_best(run: _Run, row: dict) -> None:
         run.best_nets = {a: {k: v.clone() for k, v in run.nets[a].state_dict().items()} for a in AGENTS}
         return
     for a in AGENTS:
-        save_checkpoint(run.folder.path / "best" / f"{a}.safetensors", run.nets[a], player_metadata(run, a))
+        path = run.folder.path / "best" / f"{a}.safetensors"
+        if run.cfg.init is None:
+            save_checkpoint(path, run.nets[a], player_metadata(run, a))
+            continue
+        from learners.generalist.model import save_generalist
+
+        sol = run.sol
+        meta = {k: v for k, v in player_metadata(run, a).items() if k in ("epoch", "nash_conv", "val_nash_conv", "horizon", "settings")}
+        save_generalist(path, run.nets[a].net, a, {"res": sol.grid.res, "rule": sol.rule, "pursuer_stay": sol.pursuer_stay},
+                        meta | {"fine_tuned_on": sol.grid.map.name, "map_digest": sol.grid.map.digest()})
 
 
 def player_metadata(run: _Run, agent: str) -> dict:
@@ -361,10 +387,12 @@ def train(cfg: DistillConfig, out: str | Path | None = None, *, resume: bool = F
 
 
 def _result(run: _Run, interrupted: bool) -> DistillResult:
-    nets = _networks(run.cfg, run.sol)
     if run.folder is None:
+        nets = _networks(run.cfg, run.sol)
         for a in AGENTS:
             nets[a].load_state_dict(run.best_nets[a])
+    elif run.cfg.init is not None:
+        nets = _networks(run.cfg, run.sol, run.folder.path / "best")
     else:
         from learners.nets import load_checkpoint
 

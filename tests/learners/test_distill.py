@@ -279,3 +279,31 @@ def test_presets_are_valid_settings():
     assert {"quick", "many-offsets"} <= set(presets)
     for name, settings in presets.items():
         with_settings(DistillConfig(), settings, f"--preset {name}:").validate()
+
+
+def test_fine_tuning_a_generalist_publishes_generalist_players(tmp_path, sol):
+    from learners.generalist.model import MapNet, load_generalist, save_generalist
+
+    torch.manual_seed(0)
+    init = tmp_path / "gen"
+    for a in AGENTS:
+        net = MapNet(4 if a == "evader" else 5, (8, 12), 4, 16)
+        save_generalist(init / f"{a}.safetensors", net, a, {"res": 1, "rule": "thesis", "pursuer_stay": True})
+    cfg = replace(DistillConfig(**TINY), init=str(init))
+    assert cfg.identity()["init"] == str(init)
+    res = train(cfg, tmp_path / "run")
+    assert values(train(cfg, None).curve) == values(res.curve)
+    for a in AGENTS:
+        net, meta = load_generalist(tmp_path / "run" / "best" / f"{a}.safetensors")
+        assert meta["fine_tuned_on"] == "env1" and meta["epoch"] == res.best["epoch"]
+        started = load_generalist(init / f"{a}.safetensors")[0].state_dict()
+        assert any(not torch.equal(v, started[k]) for k, v in net.state_dict().items())  # it trained
+    ctx = PolicyContext("pursuer", load_map("env1"), 1, base_dir=tmp_path)
+    pol = make_policy({"kind": "generalist", "checkpoint": str(tmp_path / "run" / "best")}, ctx)
+    mine = NetPolicy(res.nets["pursuer"], "pursuer")
+    states, obs, mask = state_batch(sol, "pursuer")
+    assert np.array_equal(pol.act(obs, mask), mine.act(obs, mask))
+    with pytest.raises(DistillError, match="bfloat16 true with init"):
+        replace(cfg, bfloat16=True).validate()
+    with pytest.raises(DistillError, match=r"init .*field 'res' = 1, expected 2"):
+        train(replace(cfg, res=2), None)
