@@ -24,7 +24,7 @@ from pe_game.maps import load_map
 
 PRESETS = Path(__file__).parents[1] / "presets" / "distill.toml"
 #: The settings with a flag of their own; the rest through --set.
-FLAGS = ("res", "epochs", "offset_games", "seed")
+FLAGS = ("res", "epochs", "offset_games", "seed", "init")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -48,7 +48,7 @@ class DistillConfig:
         horizon: H in time steps of the exact exploitability (H-step game).
         seed: seed of every random number (epoch k draws from numpy default_rng([seed, k])).
         threads: torch CPU threads during the run (1 is fastest for these small batches).
-        init: a generalist checkpoint folder (``evader.safetensors``, ``pursuer.safetensors`` of ``pe-game train generalist``) both networks start from: the map-conditioned networks are fine-tuned on this map and published as generalist checkpoints (``hidden`` and ``inputs`` then do not apply; not with ``bfloat16``); None = fresh ThesisMLPs.
+        init: a generalist checkpoint folder (its evader.safetensors and pursuer.safetensors, from pe-game train generalist) both networks start from: the map-conditioned networks are fine-tuned on this map and published as generalist checkpoints (hidden and inputs then do not apply; not with bfloat16); None = fresh ThesisMLPs.
         cell_weight: factor on the sampling weight of the cell game's states (the thesis game, whose NashConv target is the strictest); 1 = as any offset game's.
         screen_every: each epoch screens every screen_every-th training state of the cell and offset games for wrong play (in turn, so each once in screen_every epochs; 1 = all every epoch); the aggregated states are screened every epoch.
         bfloat16: the Adam steps and the screening of the training states for wrongly played ones (reweighting, aggregation) run the hidden layers under CPU bfloat16 autocast (ThesisMLP.forward_bfloat16: the first layer stays float32), 3-5x faster on CPUs with bfloat16 units; the weights, the measurement, the selection and the published players stay float32.
