@@ -93,8 +93,8 @@ def merge(parts: list[Targets]) -> Targets:
 
 
 def wrong(net: nn.Module, t: Targets, bfloat16: bool = False) -> np.ndarray:
-    """``(N,)`` bool: the greedy action of ``net`` is not optimal (``bfloat16``: screened under
-    bfloat16 autocast, :func:`~learners.nets.greedy_actions`)."""
+    """``(N,)`` bool: the greedy action of ``net`` is not optimal (``bfloat16``: read with
+    :meth:`~learners.nets.ThesisMLP.forward_bfloat16`, :func:`~learners.nets.greedy_actions`)."""
     if not len(t.obs):
         return np.zeros(0, dtype=bool)
     g = greedy_actions(net, t.obs, t.mask, bfloat16=bfloat16)
@@ -216,8 +216,9 @@ def _open(cfg: DistillConfig, out, resume: bool, overwrite: bool, progress: bool
     t0 = time.perf_counter()
     counts = {}
     for a in AGENTS:
-        idx = screened(len(pools[a].base.obs), 0, cfg.screen_every)
-        counts[a] = int(wrong(nets[a], pools[a].base.subset(idx), cfg.bfloat16).sum())
+        base = pools[a].base
+        sub = base if cfg.screen_every == 1 else base.subset(screened(len(base.obs), 0, cfg.screen_every))
+        counts[a] = int(wrong(nets[a], sub, cfg.bfloat16).sum())
     row = _measure_row(run, 0, {a: 0.0 for a in AGENTS}, counts)
     run.seconds = time.perf_counter() - t0
     row["seconds"] = round(run.seconds, 3)
@@ -266,7 +267,7 @@ def _aggregate(run: _Run, k: int) -> dict[str, int]:
         pool, net = run.pools[a], run.nets[a]
         cap = cfg.max_weight
         idx = screened(len(pool.base.obs), k, cfg.screen_every)
-        bad = idx[wrong(net, pool.base.subset(idx), cfg.bfloat16)]
+        bad = idx[wrong(net, pool.base if cfg.screen_every == 1 else pool.base.subset(idx), cfg.bfloat16)]
         pool.weight[bad] = np.minimum(pool.weight[bad] * cfg.growth, cap)
         bad_extra = wrong(net, pool.extra, cfg.bfloat16)
         pool.extra_weight = np.where(bad_extra, np.minimum(pool.extra_weight * cfg.growth, cap), pool.extra_weight)
