@@ -36,8 +36,6 @@ wrap its arrays.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -51,6 +49,7 @@ from pe_game.envs.parallel import (
     check_int,
     check_one_pursuer,
     make_game,
+    reset_options_dict,
 )
 from pe_game.game import Game
 from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
@@ -97,9 +96,7 @@ class BatchedTrackingEnv(BatchClock, EnvBase):
         self.game = make_game(map, res, rule, pursuer_stay, rules)
         check_one_pursuer(self.game, "BatchedTrackingEnv")
         self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
-        if reset_options is not None and not isinstance(reset_options, Mapping):
-            raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
-        self.reset_options = dict(reset_options or {})
+        self.reset_options = reset_options_dict(reset_options)
         self._pools: dict = {}
         draw_states(self.game, 0, 1, self.reset_options, self._pools)  # fail early on bad options
         self.num_envs = n
@@ -164,9 +161,6 @@ class BatchedTrackingEnv(BatchClock, EnvBase):
         """float64 ``[N, 4]`` ``[e_y, e_x, p_y, p_x]`` (a copy)."""
         self._require_started("positions")
         return np.concatenate([self._e, self._p], axis=1)
-
-
-
 
     def _set_seed(self, seed: int | None) -> None:
         self._rng = np.random.default_rng(seed)

@@ -32,8 +32,6 @@ in the pursuer's phase; rules with a slip (continuous actions have none) or two 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 
 from pe_game.continuous import PHI_HIGH, ContinuousActionError, default_r_max, move_polar
@@ -44,6 +42,7 @@ from pe_game.envs.parallel import (
     check_int,
     check_one_pursuer,
     make_game,
+    reset_options_dict,
 )
 from pe_game.game import Game
 from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
@@ -89,9 +88,7 @@ class BatchedContinuousEnv(BatchClock):
             raise ValueError(f"r_max {r_max!r}: must be a finite number > 0 (unit cells)")
         self.r_max = float(r)
         self._limit = max(float(np.float32(self.r_max)), self.r_max)  # the float32 Box's rounded top
-        if reset_options is not None and not isinstance(reset_options, Mapping):
-            raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
-        self.reset_options = dict(reset_options or {})
+        self.reset_options = reset_options_dict(reset_options)
         self._pools: dict = {}
         draw_states(self.game, 0, 1, self.reset_options, self._pools)  # fail early on bad options
         self._rng = np.random.default_rng(seed)
@@ -100,20 +97,11 @@ class BatchedContinuousEnv(BatchClock):
 
     # -- state -------------------------------------------------------------------------------
 
-
-
     @property
     def positions(self) -> np.ndarray:
         """float64 ``(N, 4)`` ``[e_y, e_x, p_y, p_x]`` (a copy)."""
         self._require_started("positions")
         return np.concatenate([self._e, self._p], axis=1)
-
-
-    @property
-    def done(self) -> np.ndarray:
-        """``(N,)`` bool, the games whose episode has ended (a copy)."""
-        self._require_started("done")
-        return self._done.copy()
 
     @property
     def stopped_short(self) -> np.ndarray:

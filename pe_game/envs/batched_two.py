@@ -84,20 +84,11 @@ class BatchedTwoPursuerEnv(BatchClock):
         self._require_started("positions")
         return self._pos.reshape(self.num_envs, 6).copy()
 
-
-
-    @property
-    def done(self) -> np.ndarray:
-        """``(N,)`` bool: the game's episode is over (terminated or truncated)."""
-        self._require_started("done")
-        return self._done.copy()
-
     @property
     def illegal_moves(self) -> np.ndarray:
         """``(N, 3)`` int64 illegal moves (evader, pursuer_0, pursuer_1) of each game's episode."""
         self._require_started("illegal_moves")
         return self._illegal.copy()
-
 
     # -- reset -------------------------------------------------------------------------------
 

@@ -40,8 +40,9 @@ class Phase(IntEnum):
 
 
 class BatchClock:
-    """What the batched envs share: the phase, the time steps and the started check (set
-    ``_phase``, ``_t`` (``(N,)`` int64) and ``_started`` in the env)."""
+    """What the batched envs share: the phase, the time steps, the ended games and the started
+    check (set ``_phase``, ``_t`` (``(N,)`` int64), ``_done`` (``(N,)`` bool) and ``_started`` in
+    the env)."""
 
     @property
     def phase(self) -> Phase:
@@ -53,9 +54,23 @@ class BatchClock:
         self._require_started("time_steps")
         return self._t.copy()
 
+    @property
+    def done(self) -> np.ndarray:
+        """``(N,)`` bool, the games whose episode has ended (a copy)."""
+        self._require_started("done")
+        return self._done.copy()
+
     def _require_started(self, what: str) -> None:
         if not self._started:
             raise ValueError(f"{what}: call reset() first")
+
+
+def reset_options_dict(reset_options) -> dict:
+    """A constructor's ``reset_options`` (None or a mapping) as a dict of its own; anything else
+    is a one-line ``ValueError``."""
+    if reset_options is not None and not isinstance(reset_options, Mapping):
+        raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
+    return dict(reset_options or {})
 
 
 def check_int(value, name: str, low: int = 1) -> int:
@@ -147,9 +162,7 @@ class TrackingEnvBase:
             )
         self.render_mode = render_mode
         self.render_size = check_int(render_size, "render_size", 16)
-        if reset_options is not None and not isinstance(reset_options, Mapping):
-            raise ValueError(f"reset_options {reset_options!r}: must be a dict of reset options")
-        self.reset_options = dict(reset_options or {})
+        self.reset_options = reset_options_dict(reset_options)
         self._np_random: np.random.Generator | None = None
         self._np_random_seed: int | None = None
         self._renderer = None
