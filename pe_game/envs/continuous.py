@@ -8,8 +8,6 @@ steps ``N`` of these games together in numpy, with the same results game for gam
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 from gymnasium import spaces
 
@@ -84,14 +82,7 @@ class ContinuousTrackingEnv(TrackingEnv):
 
     def step(self, actions: dict):
         """One phase with continuous actions; returns ``(obs, rewards, terminations, truncations, infos)``."""
-        if not self.agents:
-            if self._started:
-                raise ValueError("step: the episode is over; call reset() to start a new one")
-            raise ValueError("step: call reset() before step()")
-        if not isinstance(actions, Mapping):
-            raise ValueError(f"actions {actions!r}: must be a dict {{agent: action}}")
-        for agent in actions:
-            self._check_agent(agent)
+        self._check_step_actions(actions)
         mover = EVADER if self._phase == Phase.EVADER else PURSUER
         if actions.get(mover) is None:
             raise ValueError(f"actions: no action for {mover!r}, whose phase it is")

@@ -246,6 +246,19 @@ class TrackingEnvBase:
             raise ValueError(f"agent {agent!r}: unknown, the agents are {', '.join(self._n_actions)}")
         return agent
 
+    def _check_step_actions(self, actions) -> None:
+        """What every ``step`` refuses first, in one line each: a step before ``reset`` or after
+        the episode's end, ``actions`` that are not a dict, an agent the env does not have."""
+        if not self.agents:
+            if self._started:
+                raise ValueError("step: the episode is over; call reset() to start a new one")
+            raise ValueError("step: call reset() before step()")
+        if type(actions) is not dict and not isinstance(actions, Mapping):
+            raise ValueError(f"actions {actions!r}: must be a dict {{agent: action}}")
+        for agent in actions:
+            if agent not in self._n_actions:
+                raise ValueError(f"actions: unknown agent {agent!r}, the agents are {', '.join(self._n_actions)}")
+
     def _end_phase(self, visible: bool | None) -> tuple[float, bool, bool]:
         """Advance the clock after a phase; ``(pursuer reward, terminated, truncated)``.
 
@@ -430,17 +443,7 @@ class TrackingEnv(TrackingEnvBase, ParallelEnv):
 
     def step(self, actions: dict):
         """One phase of the ordered step; returns ``(obs, rewards, terminations, truncations, infos)``."""
-        if not self.agents:
-            if self._started:
-                raise ValueError("step: the episode is over; call reset() to start a new one")
-            raise ValueError("step: call reset() before step()")
-        if type(actions) is not dict and not isinstance(actions, Mapping):
-            raise ValueError(f"actions {actions!r}: must be a dict {{agent: action}}")
-        for agent in actions:
-            if agent not in self._n_actions:
-                raise ValueError(
-                    f"actions: unknown agent {agent!r}, the agents are {', '.join(AGENTS)}"
-                )
+        self._check_step_actions(actions)
         mover = EVADER if self._phase == Phase.EVADER else PURSUER
         if actions.get(mover) is None:
             raise ValueError(f"actions: no action for {mover!r}, whose phase it is")

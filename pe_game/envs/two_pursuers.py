@@ -10,7 +10,6 @@ convention.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping
 
 import numpy as np
 from pettingzoo import ParallelEnv
@@ -188,15 +187,7 @@ class TwoPursuerEnv(TrackingEnvBase, ParallelEnv):
 
     def _check_actions(self, actions) -> np.ndarray:
         """The movers' actions, validated (the state is untouched if anything is wrong)."""
-        if not self.agents:
-            if self._started:
-                raise ValueError("step: the episode is over; call reset() to start a new one")
-            raise ValueError("step: call reset() before step()")
-        if not isinstance(actions, Mapping):
-            raise ValueError(f"actions {actions!r}: must be a dict {{agent: action}}")
-        for agent in actions:
-            if agent not in self._n_actions:
-                raise ValueError(f"actions: unknown agent {agent!r}, the agents are {', '.join(AGENTS)}")
+        self._check_step_actions(actions)
         movers = self._movers()
         for agent in movers:
             if actions.get(agent) is None:
