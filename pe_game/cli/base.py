@@ -55,23 +55,28 @@ def add_slip_arguments(parser: argparse.ArgumentParser, what: str) -> None:
                              "(default 100)")
 
 
-def slip_from_args(args, rules):
-    """``rules`` with ``--slip`` applied, and the slip horizon (``--horizon``, default 100; only
-    with a slip): ``(rules, horizon or None)``; bad values are one line naming the option."""
-    from pe_game.rules import check_slip_value
+def slip_horizon_option(horizon, slip: float) -> int:
+    """The checked ``--horizon`` of a slip game (default :data:`pe_game.slip.DEFAULT_HORIZON`);
+    given without a slip, or out of range, it is one line naming the option."""
     from pe_game.slip import DEFAULT_HORIZON, check_slip_horizon
+
+    if horizon is not None and slip == 0:
+        raise ValueError(f"command line: key '--horizon' = {horizon}: only with a slip (--slip Q > 0)")
+    try:
+        return check_slip_horizon(DEFAULT_HORIZON if horizon is None else horizon)
+    except ValueError as exc:
+        raise ValueError(f"command line: key '--horizon': {exc}") from None
+
+
+def slip_from_args(args, rules):
+    """``rules`` with ``--slip`` applied, and the slip horizon (:func:`slip_horizon_option` of
+    ``--horizon``; None without a slip): ``(rules, horizon)``."""
+    from pe_game.rules import check_slip_value
 
     if getattr(args, "slip", None) is not None:
         rules = rules.with_(slip=check_slip_value(args.slip, "command line", "--slip"))
-    horizon = getattr(args, "slip_horizon", None)
-    if rules.slip == 0:
-        if horizon is not None:
-            raise ValueError(f"command line: key '--horizon' = {horizon}: only with a slip (--slip Q > 0)")
-        return rules, None
-    try:
-        return rules, check_slip_horizon(DEFAULT_HORIZON if horizon is None else horizon)
-    except ValueError as exc:
-        raise ValueError(f"command line: key '--horizon': {exc}") from None
+    horizon = slip_horizon_option(getattr(args, "slip_horizon", None), rules.slip)
+    return rules, (horizon if rules.slip else None)
 
 
 def rules_from_args(args, game_map=None):

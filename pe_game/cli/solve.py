@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pe_game.cli.base import add_game_arguments, add_parser, rules_from_args
+from pe_game.cli.base import add_game_arguments, add_parser, rules_from_args, slip_horizon_option
 
 #: Default horizon of the slip game on the command line (time steps).
 DEFAULT_SLIP_HORIZON = 100
@@ -90,9 +90,9 @@ def run(args) -> int:
 def variant_rules(args, rules):
     """``rules`` with ``--slip`` / ``--pursuers`` applied and checked for the exact solvers: a slip
     in ``[0, 1)``, at most two pursuers, not both; ``--horizon`` only with a slip (set to
-    :data:`DEFAULT_SLIP_HORIZON` when left out). One line naming the option otherwise."""
+    :data:`pe_game.slip.DEFAULT_HORIZON` when left out, :func:`~pe_game.cli.base.slip_horizon_option`).
+    One line naming the option otherwise."""
     from pe_game.rules import RulesError, check_pursuers_value, check_slip_value
-    from pe_game.slip import check_slip_horizon
 
     changes = {}
     if args.slip is not None:
@@ -108,12 +108,7 @@ def variant_rules(args, rules):
         raise RulesError(f"command line: key '--slip' = {slip} with {pursuers} pursuers: a slip is supported "
                          "with one pursuer only")
     rules = rules.with_(**changes) if changes else rules
-    if args.horizon is not None and rules.slip == 0:
-        raise ValueError(f"command line: key '--horizon' = {args.horizon}: only with a slip (--slip Q > 0)")
-    try:
-        args.horizon = check_slip_horizon(DEFAULT_SLIP_HORIZON if args.horizon is None else args.horizon)
-    except ValueError as exc:
-        raise ValueError(f"command line: key '--horizon': {exc}") from None
+    args.horizon = slip_horizon_option(args.horizon, rules.slip)
     return rules
 
 
