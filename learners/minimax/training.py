@@ -103,6 +103,8 @@ class _Run:
     oracle_best: dict = field(default_factory=dict)
     #: each measured round's networks (state dicts), in the order of ``population.rounds``
     round_nets: list[dict[str, dict]] = field(default_factory=list)
+    #: the round whose players ``best/`` holds (None: not written by this process yet)
+    published: int | None = None
     seconds: float = 0.0
     cpu_seconds: float = 0.0
     round: int = 0
@@ -145,19 +147,23 @@ class _Run:
         i = self.population.choice()
         k = self.population.rounds[i]
         nash_conv = next(r["nash_conv"] for r in self.curve if r["round"] == k)
+        changed = self.best.get("round") != k
         self.best = {"round": k, "nash_conv": nash_conv, "population_gap": float(self.population.gaps()[i])}
-        self.best_nets = {a: copy.deepcopy(self.nets[a]) for a in AGENTS}
-        for a in AGENTS:
-            self.best_nets[a].load_state_dict(self.round_nets[i][a])
+        if changed:
+            self.best_nets = {a: copy.deepcopy(self.nets[a]) for a in AGENTS}
+            for a in AGENTS:
+                self.best_nets[a].load_state_dict(self.round_nets[i][a])
 
     def save(self) -> None:
-        """``final/`` (and ``best/`` when this round is the best), the curve, then the training state."""
+        """``final/`` (and ``best/`` when the chosen round changed), the curve, then the training state."""
         if self.folder is None:
             return
         row = self.curve[-1]
         publish(self.folder.path / "final", self.cfg, self.sol, self.nets, row)
-        publish(self.folder.path / "best", self.cfg, self.sol, self.best_nets,
-                next(r for r in self.curve if r["round"] == self.best["round"]))
+        if self.published != self.best["round"]:
+            publish(self.folder.path / "best", self.cfg, self.sol, self.best_nets,
+                    next(r for r in self.curve if r["round"] == self.best["round"]))
+            self.published = self.best["round"]
         self.folder.write_curve(self.curve, CURVE_FIELDS, self.title, CURVE_SERIES, "seconds",
                                 "exact exploitability (time steps)", CURVE_STYLES)
         tensors, groups = {}, {}
