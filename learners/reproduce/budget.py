@@ -48,6 +48,7 @@ class Budget:
         distill_pairs: (map, res) pairs whose two players are distilled from the exact solution
             (the two-sided section), each beside its SMP pair.
         distill_preset: the ``learners/presets/distill.toml`` preset of those runs (None: the defaults).
+        distill_presets: (map, res) -> the preset of that pair's run, in place of ``distill_preset``.
         distill_settings: further settings of those runs (``DistillConfig`` keys), applied after the preset.
         minimax_runs: ``(map, res, preset)`` of the min-max RL runs of both players from play alone
             (``learners/presets/minimax.toml``).
@@ -76,6 +77,7 @@ class Budget:
     smp_offset_pursuers: dict = field(default_factory=dict)
     distill_pairs: tuple[tuple[str, int], ...] = ()
     distill_preset: str | None = None
+    distill_presets: dict = field(default_factory=dict)
     distill_settings: dict = field(default_factory=dict)
     minimax_runs: tuple[tuple[str, int, str | None], ...] = ()
     minimax_settings: dict = field(default_factory=dict)
@@ -128,6 +130,7 @@ FULL = Budget(
                          ("env3", 1): (32, 15, "adamw"), ("env4", 1): (96, 60, "adam"),
                          ("env1", 2): (32, 15, "adam")},
     distill_pairs=tuple((m, r) for m, r in THESIS_PAIRS if r <= 2),
+    distill_presets={("env1", 1): "many-offsets", ("env2", 1): "env2"},
     minimax_runs=(("env1", 1, "quick"),),
     league_maps=("env1", "env3"),
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
@@ -140,6 +143,7 @@ FULL = Budget(
     "the main table), plus our best "
     "variant (PPO + entropy, 32000 episodes); deployment SMPs (fit all, cosine) and pursuer SMPs "
     "trained with exactly labelled shifted-lattice games on env1-4 res 1 and env1 res 2; both players "
-    "distilled from the exact solution (default settings) on every thesis map at res 1 and 2, and trained "
+    "distilled from the exact solution on every thesis map at res 1 and 2 (presets many-offsets on env1 res 1 "
+    "and env2 on env2 res 1, the set-ups that meet the two-sided targets there; default settings elsewhere), and trained "
     "from play alone by min-max RL on env1 res 1 (preset quick), measured on 32 held-out offset games.",
 )

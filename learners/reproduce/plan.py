@@ -141,7 +141,7 @@ def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step
     deps = (f"smp/{m}/res{r}/evader", f"smp/{m}/res{r}/pursuer")
     steps = []
     if (m, r) in budget.distill_pairs:
-        kwargs = {"map": m, "res": r, **smp, "preset": budget.distill_preset, "test_games": budget.two_sided_games}
+        kwargs = {"map": m, "res": r, **smp, "preset": budget.distill_presets.get((m, r), budget.distill_preset), "test_games": budget.two_sided_games}
         if budget.distill_settings:
             kwargs["settings"] = dict(budget.distill_settings)
         steps.append(training_step("distill", f"distill/{m}/res{r}", kwargs, deps))

@@ -146,6 +146,10 @@ def test_checkpoint_steps_of_the_quick_plan():
     big = {s.name: s for s in checkpoint_steps(_fake_results(full), FULL, ["env3"])}
     assert "exact_truth" not in big["scenarios/env3/res1"].kwargs and "optimal_pair" not in big["scenarios/env3/res1"].kwargs
     assert "exploit/env3/res2" not in big and "rl/env3/mrmp/s9" in big and "rl/env3/best" in big
+    # --full distils each pair with the preset measured for it, the defaults elsewhere
+    every = {s.name: s for s in checkpoint_steps(_fake_results(plan(FULL, None)), FULL, None)}
+    assert every["distill/env1/res1"].kwargs["preset"] == "many-offsets"
+    assert every["distill/env2/res1"].kwargs["preset"] == "env2" and every["distill/env3/res2"].kwargs["preset"] is None
 
 
 def test_full_plan_budgets():
