@@ -15,6 +15,10 @@ THESIS_PAIRS = list(thesis.dataset_sizes())
 SCENARIO_KINDS = ("evader", "pursuer", "simultaneous", "generalization")
 RL_MAPS = ("env1", "env3")
 RL_ALGOS = ("rmp", "irmp", "mrmp")
+#: Sizes (H, W) of the generated maps of the generalist step: the thesis maps' range, with env2's 8 x 21.
+GENERALIST_SIZES = ((5, 10), (8, 10), (8, 21), (10, 10), (10, 15), (15, 15))
+#: Settings (``GeneralistConfig`` keys) the ``--full`` generalist run applies after its preset.
+GENERALIST_FULL_SETTINGS: dict = {}
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,12 @@ class Budget:
         league_maps: maps whose built-in resolution-1 league is played with the run's networks
             (:mod:`learners.reproduce.league`).
         league_settings: dotted league-file keys replaced in those leagues (e.g. ``games``).
+        generalist: the map-conditioned pair of both players (step ``generalist``, None: not run):
+            ``sizes`` (``[H, W]`` drawn per map), ``train`` / ``val`` / ``heldout`` (each
+            ``{"seed", "count"}``: maps ``0 .. count - 1`` of ``pe-game maps generate --seed``),
+            ``offset_games`` (shifted-lattice games per training map in the data set), ``preset``
+            (of ``learners/presets/generalist.toml``) and ``settings`` (``GeneralistConfig`` keys,
+            applied after the preset).
         note: the budget in words, printed at the top of the report.
     """
 
@@ -84,6 +94,7 @@ class Budget:
     two_sided_games: int = 32
     league_maps: tuple[str, ...] = ()
     league_settings: dict = field(default_factory=dict)
+    generalist: dict | None = None
     note: str = ""
 
 
@@ -102,6 +113,8 @@ QUICK = Budget(
     distill_preset="quick",
     minimax_runs=(("env1", 1, "quick"),),
     league_maps=("env1",),
+    generalist={"sizes": GENERALIST_SIZES, "train": {"seed": 100, "count": 20}, "val": {"seed": 102, "count": 2},
+                "heldout": {"seed": 101, "count": 5}, "offset_games": 2, "preset": "quick"},
     note="env1 at resolution 1 only (the other maps and resolutions are --full); SMPs: thesis "
     "architecture and optimiser (Adam, lr 1e-3, batch 256), up to 1000 epochs with early stopping after "
     "100 epochs without a better validation accuracy; pursuer RL on env1: thesis episodes (12000) and "
@@ -109,7 +122,9 @@ QUICK = Budget(
     "state, cosine learning rate, until every DMP decision is reproduced, at most 1000 epochs) and a "
     "pursuer SMP trained on the cell set plus 64 exactly labelled shifted-lattice games (60 epochs, cosine); "
     "both players distilled from the exact solution (preset quick: 4 epochs, 16 training offset games) and "
-    "trained from play alone by min-max RL (preset quick: 50 rounds), each measured on 32 held-out offset games.",
+    "trained from play alone by min-max RL (preset quick: 50 rounds), each measured on 32 held-out offset games; "
+    "one map-conditioned network per player (preset quick: 20 generated training maps, 3 epochs of 60 Adam steps) "
+    "measured on 5 held-out generated maps and the four thesis maps.",
 )
 FULL = Budget(
     name="full",
@@ -133,6 +148,9 @@ FULL = Budget(
     distill_presets={("env1", 1): "many-offsets", ("env2", 1): "env2"},
     minimax_runs=(("env1", 1, "quick"),),
     league_maps=("env1", "env3"),
+    generalist={"sizes": GENERALIST_SIZES, "train": {"seed": 100, "count": 200}, "val": {"seed": 102, "count": 2},
+                "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m100",
+                "settings": GENERALIST_FULL_SETTINGS},
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
     "network's thesis optimiser (Table 4.5 / C.1; Adam where the thesis gives none), up to 1000 epochs "
     "and at most 15000 gradient steps at resolution 1 (about 2 minutes on one core), all of them run "
@@ -145,5 +163,7 @@ FULL = Budget(
     "trained with exactly labelled shifted-lattice games on env1-4 res 1 and env1 res 2; both players "
     "distilled from the exact solution on every thesis map at res 1 and 2 (presets many-offsets on env1 res 1 "
     "and env2 on env2 res 1, the set-ups that meet the two-sided targets there; default settings elsewhere), and trained "
-    "from play alone by min-max RL on env1 res 1 (preset quick), measured on 32 held-out offset games.",
+    "from play alone by min-max RL on env1 res 1 (preset quick), measured on 32 held-out offset games; "
+    "one map-conditioned network per player (preset m100: 100 of 200 generated training maps, 2 offset games "
+    "per map, selected on 2 validation maps) measured on 20 held-out generated maps and the four thesis maps.",
 )

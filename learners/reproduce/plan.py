@@ -13,9 +13,11 @@ Steps (each cached by a content digest, see :mod:`learners.reproduce.pipeline`):
 6. ``distill/{map}/res{r}`` -- both players distilled from the exact solution, measured on the cell
    game and on held-out offset games beside the SMP pair (the two-sided section, beyond the thesis);
 7. ``league/{map}/res1`` -- the map's built-in league with the run's networks
-   (:mod:`learners.reproduce.league`), planned once the networks' steps ran.
+   (:mod:`learners.reproduce.league`), planned once the networks' steps ran;
+8. ``generalist`` -- one map-conditioned network per player trained on generated maps, measured on
+   held-out generated maps and the thesis maps (:func:`generalist_steps`, beyond the thesis).
 
-Steps 1-2 are planned up front (:func:`plan`); steps 3-6 take the SMP checkpoints' paths from the
+Steps 1-2 and 8 are planned up front (:func:`plan`, :func:`generalist_steps`); steps 3-6 take the SMP checkpoints' paths from the
 results of step 2 (:func:`checkpoint_steps`), so they are planned once those ran.
 The training steps (2, 5, 6) are made by :func:`learners.reproduce.trainers.training_step`, the
 builder of ``pe-game sweep``'s runs, from its table of trainers.
@@ -154,6 +156,20 @@ def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step
     return steps
 
 
+def generalist_steps(budget: Budget) -> list[Step]:
+    """The step ``generalist`` (one map-conditioned network per player on generated maps, measured on
+    held-out generated maps and the four thesis maps) where the budget has one; it needs no earlier
+    result and is planned for any ``--maps`` (it plays every thesis map)."""
+    g = budget.generalist
+    if g is None:
+        return []
+    kwargs = {"sizes": [list(s) for s in g["sizes"]], **{k: dict(g[k]) for k in ("train", "val", "heldout")},
+              "offset_games": g["offset_games"], "preset": g.get("preset")}
+    if g.get("settings"):
+        kwargs["settings"] = dict(g["settings"])
+    return [Step("generalist", f"{STEPS}:step_generalist", kwargs)]
+
+
 def checkpoint_steps(results: dict, budget: Budget, maps: list[str] | None) -> list[Step]:
     """The steps that need the SMP checkpoints' paths (known once the steps of :func:`plan` ran)."""
     out = []
@@ -170,7 +186,7 @@ def planned_steps(budget: Budget, maps: list[str] | None) -> list[Step]:
     names and CPUs are the real ones, their keywords are not)."""
     first = plan(budget, maps)
     placeholders = {s.name: {"checkpoint": "", "free_cells": 0} for s in first}
-    return first + checkpoint_steps(placeholders, budget, maps)
+    return first + generalist_steps(budget) + checkpoint_steps(placeholders, budget, maps)
 
 
 def step_names(budget: Budget, maps: list[str] | None) -> list[str]:
@@ -199,7 +215,7 @@ def reproduce(budget: Budget, out: Path, maps: list[str] | None = None, force: t
     pipe = Pipeline(out, force=force, jobs=jobs, log=log)
     pipe.check(planned_steps(budget, maps))  # too few CPUs on a cluster: refused before the folder is written
     pipe.log(f"reproduce --{budget.name}: {budget.note}")
-    first = plan(budget, maps)
+    first = plan(budget, maps) + generalist_steps(budget)
     results = pipe.run(first)
     steps = first + checkpoint_steps(results, budget, maps)
     results = pipe.run(steps)

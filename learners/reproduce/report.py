@@ -234,13 +234,55 @@ def two_sided_rows(results: dict) -> list[dict]:
     return rows
 
 
+def generalist_rows(results: dict) -> list[dict]:
+    """One row per set of maps the ``generalist`` step measured (training, held-out generated, thesis
+    maps): median and mean exact NashConv at the cell centres, each player's share of optimal
+    decisions (%), the share of maps where the pursuer holds >= 90 % of the infinite-E states (%);
+    the first row also gives the training (maps, best epoch, seconds) and the curve."""
+    r = results.get("generalist")
+    if r is None:
+        return []
+    rows = []
+    for s in r["sets"]:  # a list: a cached result keeps its order
+        if not s.get("maps"):
+            continue
+        rows.append({"set": s["set"], "maps": s["maps"], "nash_conv_median": rounded(s["nash_conv_median"], 4),
+                     "nash_conv_mean": rounded(s["nash_conv_mean"], 4), "evader_optimal": percent(s["evader_optimal"]),
+                     "pursuer_optimal": percent(s["pursuer_optimal"]), "hold90_share": percent(s["hold90_share"])})
+    if rows:
+        rows[0] |= {"train_maps": r["train_maps"], "best_epoch": r["best"]["epoch"], "seconds": r["seconds"],
+                    "preset": r.get("preset"), "figures": dict(r.get("figures") or {})}
+    return rows
+
+
+def generalist_map_rows(results: dict) -> list[dict]:
+    """One row per thesis map of the ``generalist`` step: each player's share of optimal decisions
+    (%) beside the thesis' SMP validation accuracy (%, resolution 1), and the pair's exact NashConv
+    beside the NashConv of this run's thesis-set-up SMP pair on the map (its ``exploit/MAP/res1``
+    step; None where the run has none), with the pursuer's held share (%)."""
+    r = results.get("generalist")
+    if r is None:
+        return []
+    smp = thesis.smp_training()
+    rows = []
+    for m in r["thesis_maps"]:
+        exploit = results.get(f"exploit/{m['map']}/res1", {}).get("pairs", {}).get("SMP", {})
+        acc = [smp.get((m["map"], 1, a), {}).get("val_acc") for a in ("evader", "pursuer")]
+        rows.append({"map": m["map"], "free_cells": m["free_cells"], "evader_optimal": percent(m["evader_optimal"]),
+                     "thesis_evader_acc": acc[0], "pursuer_optimal": percent(m["pursuer_optimal"]),
+                     "thesis_pursuer_acc": acc[1], "nash_conv": rounded(m["nash_conv"], 4),
+                     "smp_nash_conv": rounded(exploit.get("exploit/nash_conv"), 4), "hold": percent(m["hold"])})
+    return rows
+
+
 def build_report(budget: Budget, results: dict, status: dict, seconds: float) -> dict:
     """The report of one run: its budget and machine, each step's status, and every section's rows."""
     rl, rl_seeds = rl_sections(results)
     sections = {"datasets_and_E": solve_rows(results), "smp": smp_rows(results),
                 "scenarios": scenario_rows(results), "exploitability": exploit_rows(results),
                 "rl": rl, "rl_seeds": rl_seeds, "two_sided": two_sided_rows(results),
-                "league": league.league_rows(results)}
+                "league": league.league_rows(results), "generalist": generalist_rows(results),
+                "generalist_maps": generalist_map_rows(results)}
     step_seconds = sum(r.get("step_seconds", 0.0) for r in results.values())
     return {
         "title": "pe-game reproduction of the thesis 'Game based deep reinforcement learning for target tracking'",
@@ -297,6 +339,24 @@ def summary_rows(sections: dict) -> list[dict]:
                      "ours": f"{_cell(r['smp_nash_conv'])} -> {_cell(r['nash_conv'])}; "
                              f"{_cell(r['smp_offsets_nash_conv'])} -> {_cell(r['offsets_nash_conv'])}",
                      "thesis": "(not measured)"})
+    return rows + _generalist_summary(sections)
+
+
+def _generalist_summary(sections: dict) -> list[dict]:
+    """The generalist's headline rows: held-out generated maps, then each thesis map."""
+    rows = []
+    for r in sections.get("generalist", []):
+        if r["set"] == "held-out generated maps":
+            rows.append({"what": f"{r['maps']} unseen generated maps: one map-conditioned network per player, "
+                                 "median NashConv; maps held >= 90 % (%)",
+                         "ours": f"{_cell(r['nash_conv_median'])}; {_cell(r['hold90_share'])}",
+                         "thesis": "(not measured)"})
+    for r in sections.get("generalist_maps", []):
+        pair = "" if r["smp_nash_conv"] is None else f"{_cell(r['smp_nash_conv'])} -> "
+        rows.append({"what": f"{r['map']} res 1, never trained on: map-conditioned pair optimal % (evader / pursuer; "
+                             f"thesis: SMP accuracy %); NashConv{', SMP pair -> map-conditioned' if pair else ''}",
+                     "ours": f"{_slash((r['evader_optimal'], r['pursuer_optimal']))}; {pair}{_cell(r['nash_conv'])}",
+                     "thesis": _slash((r["thesis_evader_acc"], r["thesis_pursuer_acc"]))})
     return rows
 
 
@@ -359,6 +419,8 @@ SECTION_TITLES = {
     "rl_seeds": "Pursuer deep RL over training seeds (the thesis reports one run)",
     "two_sided": "Both players learned: from the exact solution, and from play alone, beside the SMP pair (beyond the thesis)",
     "league": league.TITLE,
+    "generalist": "Policies for unseen maps (one map-conditioned network per player)",
+    "generalist_maps": "Policies for unseen maps on the thesis maps, beside the thesis' SMPs and this run's SMP pair",
 }
 #: A paragraph under a section's title: what its less obvious columns mean.
 SECTION_NOTES = {
@@ -372,6 +434,17 @@ SECTION_NOTES = {
                  "where it holds at least 99 % of them; *leaks*: pursuer decisions that leave the infinite-E "
                  "region where a reply stays in it. The figures show the held region before (SMP pursuer) and "
                  "after.",
+    "generalist": "One network per player that reads the map (`pe-game train generalist`), trained on generated "
+                  "maps (`pe-game maps generate`, `pe-game dataset multimap`), the checkpoint chosen by exact NashConv "
+                  "on generated validation maps, measured exactly at the cell centres (H = 100) on the first training "
+                  "maps, on held-out generated maps and on the thesis maps, none of which it trained or was selected on. "
+                  "*Optimal %*: share of decision states where the greedy action (over legal moves) keeps the exact "
+                  "value; *maps held >= 90 %*: share of the maps where the pursuer keeps >= 90 % of the infinite-E "
+                  "states in sight forever against the evader's best response.",
+    "generalist_maps": "*Optimal %* accepts any optimal action, the thesis' SMP accuracy agreement with one DMP "
+                       "label (stricter): beside each other, not equal measures. *SMP pair NashConv*: this run's "
+                       "thesis-set-up SMP pair on the same map (the exploitability section, unmasked argmax), blank "
+                       "where the run trained none.",
     "scenarios": "Ground truth is `E` of the cells each start was drawn from (thesis 4.3). For the "
                  "generalization scenario on maps with few free cells, *exact-DMP pair Y+Z* is how often "
                  "optimal play from the perturbed starts itself disagrees with that reference, and "
@@ -431,6 +504,14 @@ SECTION_COLUMNS = {
                   ("smp_held_share", "SMP held"), ("held_share", "held"),
                   ("smp_held_enough_share", "SMP >= 99 % games"), ("held_enough_share", ">= 99 % games"),
                   ("smp_leaks", "SMP leaks"), ("leaks", "leaks"), ("test_games", "offset games")],
+    "generalist": [("set", "set of maps"), ("maps", "maps"), ("nash_conv_median", "median NashConv"),
+                   ("nash_conv_mean", "mean NashConv"), ("evader_optimal", "evader optimal %"),
+                   ("pursuer_optimal", "pursuer optimal %"), ("hold90_share", "maps held >= 90 % (%)"),
+                   ("train_maps", "training maps"), ("best_epoch", "best epoch"), ("seconds", "train (s)")],
+    "generalist_maps": [("map", "map"), ("free_cells", "free cells"), ("evader_optimal", "evader optimal %"),
+                        ("thesis_evader_acc", "thesis SMP evader acc %"), ("pursuer_optimal", "pursuer optimal %"),
+                        ("thesis_pursuer_acc", "thesis SMP pursuer acc %"), ("smp_nash_conv", "SMP pair NashConv"),
+                        ("nash_conv", "NashConv"), ("hold", "held %")],
     "exploitability": [("map", "map"), ("res", "res"), ("policies", "policies"),
                        ("evader_mean_gap", "evader mean gap"), ("evader_exploitable_share", "evader exploitable"),
                        ("pursuer_mean_gap", "pursuer mean gap"),

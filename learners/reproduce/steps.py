@@ -243,3 +243,78 @@ def step_minimax(out: Path, map: str, res: int, evader_checkpoint: str | None = 
             "rounds": cfg.rounds, "best_round": result.best["round"], "test_games": test_games,
             "policy": figures["policy"], "smp": figures.get("smp"),
             "figures": {"held_region": png, "curve": str((out / "run" / "curve.png").resolve())}}
+
+
+def _generated_maps(folder: Path, seed: int, count: int, sizes: list[tuple[int, int]]) -> list:
+    """Maps ``0 .. count - 1`` of ``seed`` (:func:`pe_game.mapgen.generate_maps`, default density)
+    written to ``folder`` as ``NAME.toml``; other map files there (of an earlier run) are removed,
+    since the trainer reads every map file of the folder."""
+    from pe_game import mapgen
+
+    maps = mapgen.generate_maps(count, seed, sizes)
+    names = {m.name for m in maps}
+    folder.mkdir(parents=True, exist_ok=True)
+    for stale in folder.glob("*.toml"):
+        if stale.stem not in names:
+            stale.unlink()
+    for m in maps:
+        write_text_atomic(folder / f"{m.name}.toml", m.to_toml())
+    return maps
+
+
+def _generalist_config(data: Path, val: Path, heldout: Path, preset: str | None, settings: dict | None):
+    """:class:`learners.generalist.config.GeneralistConfig` on these folders: the defaults, then
+    ``preset`` of ``learners/presets/generalist.toml``, then ``settings``; a bad name is one line."""
+    from learners.config import load_presets, with_settings
+    from learners.generalist.cli import PRESETS
+    from learners.generalist.config import GeneralistConfig, GeneralistError
+
+    cfg = GeneralistConfig(data=str(data), val=str(val), heldout=str(heldout))
+    if preset is not None:
+        table = load_presets(PRESETS)
+        if preset not in table:
+            raise GeneralistError(f"generalist: preset {preset!r} is not in {PRESETS.name} "
+                                  f"(presets: {', '.join(sorted(table))})")
+        cfg = with_settings(cfg, table[preset], f"generalist: preset {preset}:")
+    return with_settings(cfg, settings or {}, "generalist: settings:").validate()
+
+
+def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dict, offset_games: int = 2,
+                    preset: str | None = None, settings: dict | None = None) -> dict:
+    """One map-conditioned network per player on generated maps (``pe-game maps generate``,
+    ``pe-game dataset multimap``, ``pe-game train generalist``), in ``out``: ``maps/train``,
+    ``maps/val``, ``maps/heldout`` (maps ``0 .. count - 1`` of each ``{"seed", "count"}``, sizes
+    drawn from ``sizes``), ``data/`` (the multimap data set of the training maps with
+    ``offset_games`` shifted-lattice games per map, built inline), ``run/`` (the training run of
+    ``preset`` then ``settings``, with ``eval.json`` / ``eval.md``). The pair is measured by
+    :func:`learners.generalist.cli.evaluate` on training, held-out and the four thesis maps;
+    returns each set's summary (``sets``, a list in the evaluation's order) and the per-thesis-map
+    rows (exact figures at the cell centres)."""
+    import torch
+
+    from learners import multimap
+    from learners.executors import InlineExecutor
+    from learners.generalist.cli import evaluate
+    from learners.generalist.measure import markdown
+    from learners.generalist.training import train as train_generalist
+
+    torch.set_num_threads(1)
+    sizes = [tuple(int(v) for v in s) for s in sizes]
+    maps = {name: _generated_maps(out / "maps" / name, int(spec["seed"]), int(spec["count"]), sizes)
+            for name, spec in (("train", train), ("val", val), ("heldout", heldout))}
+    manifest = multimap.build(out / "data", maps["train"], multimap.MultimapSettings(offset_games=offset_games),
+                              InlineExecutor(), overwrite=True, log=lambda *a: None)
+    cfg = _generalist_config(out / "data", out / "maps" / "val", out / "maps" / "heldout", preset, settings)
+    res = train_generalist(cfg, out / "run", overwrite=True, progress=False)
+    report = evaluate(res, cfg, True) | {"settings": cfg.identity(), "curve": res.curve, "interrupted": res.interrupted}
+    write_json_atomic(out / "run" / "eval.json", report)
+    write_text_atomic(out / "run" / "eval.md", markdown(report))
+    keep = ("map", "free_cells", "nash_conv", "evader_gap", "pursuer_gap", "hold", "leaks", "evader_optimal",
+            "pursuer_optimal", "evader_optimal_nontrivial", "pursuer_optimal_nontrivial")
+    return {"preset": preset, "maps": {k: {"seed": int(v["seed"]), "count": int(v["count"])}
+                                       for k, v in (("train", train), ("val", val), ("heldout", heldout))},
+            "sizes": [list(s) for s in sizes], "offset_games": offset_games, "data": multimap.summarize(manifest),
+            "train_maps": report["train_maps"], "horizon": cfg.horizon, "best": res.best,
+            "seconds": round(res.seconds, 1), "sets": [{"set": k, **v} for k, v in report["summary"].items()],
+            "thesis_maps": [{k: r[k] for k in keep if k in r} for r in report["sets"]["thesis maps"]],
+            "figures": {"curve": str((out / "run" / "curve.png").resolve())}}

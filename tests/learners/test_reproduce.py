@@ -19,7 +19,11 @@ TINY = dataclasses.replace(QUICK, smp_epochs=3, smp_patience=None, rl_episodes={
                                              "val_games": 1, "dagger_games": 0}, two_sided_games=2,
                            minimax_settings={"rounds": 2, "steps": 2, "hidden": 16, "games": 8, "measure_every": 1,
                                              "offset_games": 1, "offset_every": 1},
-                           league_settings={"games": 12, "horizon": 40, "exploit.offsets": 1})
+                           league_settings={"games": 12, "horizon": 40, "exploit.offsets": 1},
+                           generalist={"sizes": [[5, 6]], "train": {"seed": 7, "count": 3}, "val": {"seed": 8, "count": 1},
+                                       "heldout": {"seed": 9, "count": 1}, "offset_games": 1, "preset": None,
+                                       "settings": {"epochs": 2, "steps": 3, "minibatch": 32, "channels": 1, "hidden": 8,
+                                                    "raster_h": 15, "raster_w": 21, "eval_train_maps": 1}})
 
 
 def _images(md: str) -> list[str]:
@@ -66,6 +70,13 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
     for two in sections["two_sided"]:
         assert abs(two["smp_nash_conv"] - sections["exploitability"][1]["nash_conv"]) < 1e-4  # the same SMP pair
         assert set(two["figures"]) == {"held_region", "curve"}
+    assert [(r["set"], r["maps"]) for r in sections["generalist"]] == [
+        ("training maps", 1), ("held-out generated maps", 1), ("thesis maps", 4)]
+    assert sections["generalist"][0]["train_maps"] == 3
+    by_map = {r["map"]: r for r in sections["generalist_maps"]}
+    assert list(by_map) == ["env1", "env2", "env3", "env4"]
+    assert abs(by_map["env1"]["smp_nash_conv"] - sections["exploitability"][1]["nash_conv"]) < 1e-4  # this run's SMPs
+    assert by_map["env2"]["smp_nash_conv"] is None and by_map["env1"]["thesis_evader_acc"] == 85.89
     out = tmp_path / "rep"
     folder = out / "report"  # written whole, then renamed into place
     assert json.loads((folder / "report.json").read_text()) == report
@@ -83,8 +94,8 @@ def test_tiny_reproduce_end_to_end_then_cached(tmp_path, monkeypatch):
     assert html.count('src="data:image/png;base64,') == len(images)
     ran = [line for line in logs if line.endswith(": running")]
     # solve, 2 SMPs, 2 deployment SMPs, 1 offset-trained pursuer, 3 x scenarios, exploit,
-    # 3 RL algorithms x 2 seeds, distill, minimax, the league
-    assert len(ran) == 19
+    # 3 RL algorithms x 2 seeds, distill, minimax, the league, the generalist
+    assert len(ran) == 20
     assert all(r["step_seconds"] >= 0 for r in json_results(out))
     # the thesis SMPs are published where the scenarios and train rl look
     smp = tmp_path / "runs" / "smp" / "env1" / "res1"
