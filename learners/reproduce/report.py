@@ -353,8 +353,8 @@ def _generalist_summary(sections: dict) -> list[dict]:
                          "thesis": "(not measured)"})
     for r in sections.get("generalist_maps", []):
         pair = "" if r["smp_nash_conv"] is None else f"{_cell(r['smp_nash_conv'])} -> "
-        rows.append({"what": f"{r['map']} res 1, never trained on: map-conditioned pair optimal % (evader / pursuer; "
-                             f"thesis: SMP accuracy %); NashConv{', SMP pair -> map-conditioned' if pair else ''}",
+        rows.append({"what": f"{r['map']} res 1 (a map it never trained on): map-conditioned pair, optimal % evader / "
+                             f"pursuer (thesis: SMP accuracy %); NashConv{' (SMP pair -> map-conditioned)' if pair else ''}",
                      "ours": f"{_slash((r['evader_optimal'], r['pursuer_optimal']))}; {pair}{_cell(r['nash_conv'])}",
                      "thesis": _slash((r["thesis_evader_acc"], r["thesis_pursuer_acc"]))})
     return rows

@@ -13,7 +13,7 @@ from pe_game.cli import main
     (["--full", "--maps", "env1,env5"], "'env5' is not in the --full plan (maps: env1, env2, env3, env4)"),
     (["--jobs", "0"], "--jobs 0: must be >= 1"),
     (["--force", "smpx"], "--force 'smpx': no step of the --quick plan is named so or lies under it "
-                          "(step prefixes: solve, smp, smp-all, smp-offsets, scenarios, scenarios-all, "
+                          "(step prefixes: solve, smp, smp-all, smp-offsets, generalist, scenarios, scenarios-all, "
                           "scenarios-offsets, exploit, rl, distill, minimax, league;"),
     (["--force", "smp", "--force", "rl/env3"], "--force 'rl/env3': no step of the --quick plan"),
     (["--full", "--maps", "env1", "--force", "smp/env2"], "--force 'smp/env2': no step of the --full plan"),

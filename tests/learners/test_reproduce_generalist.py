@@ -15,7 +15,15 @@ from learners.config import load_presets
 from learners.generalist.cli import PRESETS
 from learners.reproduce import steps as step_functions
 from learners.reproduce.budget import FULL, GENERALIST_SIZES, QUICK
-from learners.reproduce.plan import check_force, generalist_steps, planned_steps, step_names
+from learners.reproduce.pipeline import Pipeline
+from learners.reproduce.plan import (
+    check_force,
+    checkpoint_steps,
+    generalist_steps,
+    plan,
+    planned_steps,
+    step_names,
+)
 from learners.reproduce.report import (
     SECTION_COLUMNS,
     SECTION_TITLES,
@@ -47,6 +55,16 @@ def test_quick_and_full_plan_the_generalist_step():
         check_force(("generalist",), budget, None)
         fn = getattr(step_functions, generalist_steps(budget)[0].func.partition(":")[2])
         inspect.signature(fn).bind(Path("."), **generalist_steps(budget)[0].kwargs)
+
+
+def test_the_quick_generalist_digest_is_pinned_and_the_other_steps_keep_theirs(tmp_path):
+    # the quick step's digest as first planned (2026-12-15): a changed keyword re-runs cached runs
+    assert Pipeline(tmp_path).digest(generalist_steps(QUICK)[0])[:16] == "510fd3a6a3e502d6"
+    # planned beside plan() and checkpoint_steps(), whose digests test_sweep_trainers pins
+    for budget in (QUICK, FULL):
+        first = plan(budget, None)
+        later = checkpoint_steps({s.name: {"checkpoint": "", "free_cells": 0} for s in first}, budget, None)
+        assert "generalist" not in [s.name for s in first + later]
 
 
 def test_the_presets_of_both_budgets_build_a_configuration(tmp_path):
@@ -104,9 +122,9 @@ def test_the_generalist_sections_render_beside_the_thesis_and_this_runs_smp_pair
     assert "<td class=''>53.31</td><td class=''>0.7105</td>" in html
     summary = {r["what"].split(":")[0]: r for r in report["summary"]}
     assert summary["20 unseen generated maps"]["ours"] == "8.165; 95"
-    assert summary["env1 res 1, never trained on"]["ours"] == "100 / 99.72; 53.31 -> 0.7105"
-    assert summary["env1 res 1, never trained on"]["thesis"] == "85.89 / 86.62"
-    assert summary["env2 res 1, never trained on"]["ours"] == "100 / 99.72; 3.823"
+    assert summary["env1 res 1 (a map it never trained on)"]["ours"] == "100 / 99.72; 53.31 -> 0.7105"
+    assert summary["env1 res 1 (a map it never trained on)"]["thesis"] == "85.89 / 86.62"
+    assert summary["env2 res 1 (a map it never trained on)"]["ours"] == "100 / 99.72; 3.823"
     assert [c for c, _ in SECTION_COLUMNS["generalist_maps"]][-3:] == ["smp_nash_conv", "nash_conv", "hold"]
 
 
