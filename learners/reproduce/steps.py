@@ -306,6 +306,8 @@ def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dic
                               InlineExecutor(), overwrite=True, log=lambda *a: None)
     cfg = _generalist_config(out / "data", out / "maps" / "val", out / "maps" / "heldout", preset, settings)
     res = train_generalist(cfg, out / "run", overwrite=True, progress=False)
+    if res.interrupted:  # a Ctrl-C during training: stop the run rather than cache a shortened step
+        raise KeyboardInterrupt("generalist: training interrupted")
     report = evaluate(res, cfg, True) | {"settings": cfg.identity(), "curve": res.curve, "interrupted": res.interrupted}
     write_json_atomic(out / "run" / "eval.json", report)
     write_text_atomic(out / "run" / "eval.md", markdown(report))
