@@ -68,8 +68,11 @@ def encoding(agent: str, moves: int = 4) -> list[str]:
 #: set without the field was made for the default.
 VARIANT_DEFAULTS = {"moves": 4, "range": None, "slip": 0.0, "pursuers": 1}
 #: ``raw``: the thesis input as it is; ``relative``: each coordinate scaled to ``[-1, 1]`` by the
-#: map extent, plus the evader-minus-pursuer offset ``(e - p) / extent`` (6 features).
-INPUT_MODES = ("raw", "relative")
+#: map extent, plus the evader-minus-pursuer offset ``(e - p) / extent`` (6 features);
+#: ``subcell``: the ``relative`` features plus each coordinate's offset from the centre of its
+#: subcell at resolution ``res``, in half subcells (``2 (x r - floor(x r)) - 1``, in ``[-1, 1)``;
+#: 10 features), so that a game off the cell centres is told apart from the cell game.
+INPUT_MODES = ("raw", "relative", "subcell")
 
 
 class ThesisMLP(nn.Module):
@@ -80,9 +83,10 @@ class ThesisMLP(nn.Module):
         hidden: width of every hidden layer, or a sequence of widths (then ``depth`` is ignored).
         depth: number of hidden layers when ``hidden`` is an int.
         in_features: observation width (4 for the thesis inputs).
-        inputs: ``"raw"`` (thesis) or ``"relative"`` (:data:`INPUT_MODES`); ``relative`` needs
-            ``in_features == 4``.
+        inputs: ``"raw"`` (thesis), ``"relative"`` or ``"subcell"`` (:data:`INPUT_MODES`); the
+            last two need ``in_features == 4``.
         extent: ``(height, width)`` of the map in unit cells, used by the input transform.
+        res: grid resolution (subcells per unit cell) of the ``subcell`` offsets.
 
     Attributes:
         body: the ``nn.Sequential`` of linear and ReLU layers (last layer linear, logits).
@@ -96,6 +100,7 @@ class ThesisMLP(nn.Module):
         in_features: int = 4,
         inputs: str = "raw",
         extent: Sequence[float] = (1.0, 1.0),
+        res: int = 1,
     ):
         super().__init__()
         if inputs not in INPUT_MODES:
@@ -111,6 +116,9 @@ class ThesisMLP(nn.Module):
         self.widths = widths
         self.in_features = int(in_features)
         self.inputs = inputs
+        if isinstance(res, bool) or not isinstance(res, int) or res < 1:
+            raise ValueError(f"res {res!r}: must be an integer >= 1")
+        self.res = res
         ext = torch.tensor([float(extent[0]), float(extent[1])] * 2, dtype=torch.float32)
         if (ext <= 0).any():
             raise ValueError(f"extent {list(extent)!r}: must be positive")
@@ -128,7 +136,11 @@ class ThesisMLP(nn.Module):
         if self.inputs == "raw":
             return obs
         scaled = obs / self.extent
-        return torch.cat([scaled * 2 - 1, scaled[:, 0:2] - scaled[:, 2:4]], dim=1)
+        features = [scaled * 2 - 1, scaled[:, 0:2] - scaled[:, 2:4]]
+        if self.inputs == "subcell":
+            sub = obs * self.res
+            features.append(2 * (sub - torch.floor(sub)) - 1)
+        return torch.cat(features, dim=1)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Logits ``(N, n_actions)`` for float32 observations ``(N, in_features)``."""
@@ -147,7 +159,10 @@ class ThesisMLP(nn.Module):
     def folded(self) -> ThesisMLP:
         """An equivalent ``inputs="raw"`` network: the input transform (affine in the observation)
         folded into the first linear layer. Outputs agree up to float rounding; a ``relative``
-        net is thus a thesis-architecture net, reparametrised."""
+        net is thus a thesis-architecture net, reparametrised. A ``subcell`` net has no such
+        form (its offsets are not affine in the observation): ValueError."""
+        if self.inputs == "subcell":
+            raise ValueError("inputs 'subcell': the subcell offsets are not affine in the observation; nothing to fold")
         out = ThesisMLP(
             self.n_actions,
             tuple(self.widths),
@@ -182,12 +197,15 @@ class ThesisMLP(nn.Module):
             "inputs": self.inputs,
             "extent": [float(v) for v in self.extent[:2].tolist()],
         }
+        if self.inputs == "subcell":
+            arch["res"] = self.res
         return arch
 
 
 def body_inputs(in_features: int, inputs: str) -> int:
-    """Width of the first linear layer's input: the ``relative`` inputs add the evader-pursuer offset."""
-    return in_features + (2 if inputs == "relative" else 0)
+    """Width of the first linear layer's input: ``relative`` adds the evader-pursuer offset,
+    ``subcell`` that and the four subcell offsets."""
+    return in_features + {"relative": 2, "subcell": 6}.get(inputs, 0)
 
 
 def build_model(arch: Mapping) -> ThesisMLP:
@@ -207,6 +225,7 @@ def build_model(arch: Mapping) -> ThesisMLP:
         in_features=int(arch.get("in_features", 4)),
         inputs=str(arch.get("inputs", "raw")),
         extent=tuple(arch.get("extent", (1.0, 1.0))),
+        res=int(arch.get("res", 1)),
     )
 
 

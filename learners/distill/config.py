@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from learners.config import check_integer
-from learners.nets import check_network_size
+from learners.nets import INPUT_MODES, body_inputs, check_network_size
 from pe_game.analysis.exploit import DEFAULT_HORIZON
 from pe_game.limits import MAX_HORIZON
 
@@ -41,7 +41,7 @@ class DistillConfig:
         regret_weight: a state's weight is (1 + regret_weight * regret / H) times its growth factor; regret = the H-step value its worst legal action loses (0 = uniform).
         offset_sd: sd of the offsets in subcells (normal, clipped inside the subcell); 0.25 = the generalization scenario's 1/(4r).
         hidden: width of the 4 hidden layers (thesis: 256).
-        inputs: network input transform: raw (thesis) or relative (scaled, plus e - p).
+        inputs: network input transform: raw (thesis), relative (scaled, plus e - p) or subcell (relative plus each coordinate's offset inside its subcell).
         lr: Adam learning rate of both networks at epoch 1; epoch k uses lr * (1 + cos(pi (k - 1) / epochs)) / 2.
         minibatch: states per Adam step, drawn with probability proportional to their weights.
         steps: Adam steps per epoch and network.
@@ -87,7 +87,7 @@ class DistillConfig:
             check_integer(self, name, 1, high, DistillError)
         for name, high in (("offset_games", MAX_OFFSET_GAMES), ("dagger_games", MAX_OFFSET_GAMES), ("seed", None)):
             check_integer(self, name, 0, high, DistillError)
-        check_network_size(6, [self.hidden] * 4, 5, f"hidden = {self.hidden}", "choose a smaller hidden")
+        check_network_size(body_inputs(4, self.inputs) if self.inputs in INPUT_MODES else 6, [self.hidden] * 4, 5, f"hidden = {self.hidden}", "choose a smaller hidden")
         _number(self, "growth", 1.0, None)
         _number(self, "max_weight", 1.0, None)
         _number(self, "regret_weight", 0.0, None)
@@ -101,8 +101,8 @@ class DistillConfig:
             raise DistillError("bfloat16 true with init: the generalist networks train in float32; set bfloat16=false")
         if not isinstance(self.bfloat16, bool):
             raise DistillError(f"bfloat16 {self.bfloat16!r}: must be true or false")
-        if self.inputs not in ("raw", "relative"):
-            raise DistillError(f"inputs {self.inputs!r}: must be raw or relative")
+        if self.inputs not in INPUT_MODES:
+            raise DistillError(f"inputs {self.inputs!r}: must be one of {', '.join(INPUT_MODES)}")
         return self
 
     def learning_rate(self, k: int) -> float:

@@ -178,7 +178,7 @@ def _networks(cfg: DistillConfig, sol: Solution, folder: Path | None = None) -> 
     torch.manual_seed(cfg.seed)
     if cfg.init is None and folder is None:
         extent = (float(sol.grid.map.height), float(sol.grid.map.width))
-        return {a: ThesisMLP(N_ACTIONS[a], cfg.hidden, 4, inputs=cfg.inputs, extent=extent).eval() for a in AGENTS}
+        return {a: ThesisMLP(N_ACTIONS[a], cfg.hidden, 4, inputs=cfg.inputs, extent=extent, res=cfg.res).eval() for a in AGENTS}
     from learners.generalist.model import BoundNet, RasterError, check_fits, load_generalist
 
     root = Path(cfg.init if folder is None else folder)

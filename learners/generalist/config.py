@@ -35,11 +35,8 @@ class GeneralistConfig:
         hidden: width of the head's hidden layer.
         epochs: most epochs (each: steps Adam steps per network, then the exact NashConv on the val maps).
         steps: Adam steps per epoch and network.
-        minibatch: rows per Adam step, drawn from the non-trivial decision states with probability proportional to (1 + regret_weight * regret / H) times the row's growth factor.
-        regret_weight: weight of a row's regret (the H-step value its worst legal action loses) in its drawing probability (0 = uniform).
-        growth: factor applied to a row's growth factor (1 at the start) each epoch its greedy action was wrong when drawn (1 = off).
-        max_weight: cap on a row's growth factor.
-        bfloat16: the Adam steps' forward passes run under CPU bfloat16 autocast (faster on CPUs with bfloat16 units); the weights, the measurement, the selection and the published networks stay float32.
+        minibatch: rows per Adam step, drawn uniformly from the non-trivial decision states.
+        bfloat16: the Adam steps' forward passes run under CPU bfloat16 autocast (1.6x faster per step on a CPU with bfloat16 units); the weights, the measurement, the selection and the published networks stay float32.
         lr: Adam learning rate at epoch 1; epoch k uses lr * (1 + cos(pi (k - 1) / epochs)) / 2.
         horizon: H in time steps of the exact exploitability.
         eval_train_maps: training maps measured in the final evaluation (the first N).
@@ -58,9 +55,6 @@ class GeneralistConfig:
     epochs: int = 10
     steps: int = 100
     minibatch: int = 256
-    regret_weight: float = 0.0
-    growth: float = 1.0
-    max_weight: float = 64.0
     bfloat16: bool = False
     lr: float = 2e-3
     horizon: int = DEFAULT_HORIZON
@@ -75,11 +69,8 @@ class GeneralistConfig:
                                 ("steps", 1, MAX_STEPS), ("minibatch", 1, 1 << 14), ("horizon", 1, MAX_HORIZON),
                                 ("eval_train_maps", 0, None), ("seed", 0, None), ("threads", 1, os.cpu_count() or 1)):
             check_integer(self, name, low, high, GeneralistError)
-        for name, low, strict in (("lr", 0.0, True), ("regret_weight", 0.0, False), ("growth", 1.0, False),
-                                  ("max_weight", 1.0, False)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or (v <= low if strict else v < low):
-                raise GeneralistError(f"{name} {v!r}: must be a number {'>' if strict else '>='} {low:g}")
+        if isinstance(self.lr, bool) or not isinstance(self.lr, int | float) or not math.isfinite(self.lr) or self.lr <= 0:
+            raise GeneralistError(f"lr {self.lr!r}: must be a number > 0")
         if not isinstance(self.bfloat16, bool):
             raise GeneralistError(f"bfloat16 {self.bfloat16!r}: must be true or false")
         if not str(self.val).strip():
@@ -95,11 +86,9 @@ class GeneralistConfig:
         return (self.raster_h, self.raster_w)
 
     def identity(self) -> dict:
-        """The settings that make a run what it is: all but ``threads`` (``regret_weight``,
-        ``growth``, ``max_weight`` and ``bfloat16`` only when not the default)."""
+        """The settings that make a run what it is: all but ``threads`` (``bfloat16`` only when set)."""
         d = asdict(self)
         d.pop("threads")
-        for k, v in (("regret_weight", 0.0), ("growth", 1.0), ("max_weight", 64.0), ("bfloat16", False)):
-            if d[k] == v:
-                d.pop(k)
+        if not self.bfloat16:
+            d.pop("bfloat16")
         return d

@@ -29,7 +29,7 @@ from learners.generalist.model import (
     planes,
     save_generalist,
 )
-from learners.multimap import MULTIMAP_VERSION, MultimapError, collect_maps, read_shard
+from learners.multimap import MultimapError, collect_maps, read_shard
 from learners.runs import RunFolder, StopFlag
 from pe_game.grid import Grid
 from pe_game.maps import parse_map
@@ -45,8 +45,7 @@ CURVE_FIELDS = ["epoch", "seconds", "val_nash_conv", "val_nash_conv_max", "val_h
 class Rows:
     """One agent's non-trivial training rows (every legal action optimal, or none: left out):
     map ``m``, cells ``e``, ``p`` (int64), offsets ``d`` ``(N, 4)`` unit coordinates, ``legal``
-    and ``optimal`` ``(N, A)`` bool, ``regret`` ``(N,)`` float32: the H-step value (time steps)
-    the row's worst legal action loses against an optimal one."""
+    and ``optimal`` ``(N, A)`` bool."""
 
     m: torch.Tensor
     e: torch.Tensor
@@ -54,7 +53,6 @@ class Rows:
     d: torch.Tensor
     legal: torch.Tensor
     optimal: torch.Tensor
-    regret: torch.Tensor
 
 
 @dataclass
@@ -72,12 +70,7 @@ def _unbits(bits: np.ndarray, n: int) -> np.ndarray:
     return ((bits[:, None].astype(np.int64) >> np.arange(n)) & 1).astype(bool)
 
 
-def _capped(values: np.ndarray, horizon: int) -> np.ndarray:
-    """Shard values (-1 = infinite) as H-step values: ``min(value, H)``."""
-    return np.where(values < 0, horizon, np.minimum(values, horizon)).astype(np.float32)
-
-
-def _shard_rows(arrays: dict, agent: str, n_maps: int, horizon: int) -> dict[str, np.ndarray]:
+def _shard_rows(arrays: dict, agent: str, n_maps: int) -> dict[str, np.ndarray]:
     A = N_ACTIONS[agent]
     segs = arrays[f"{agent}_segments"]
     first = int(segs[0, 0]) if len(segs) else 0
@@ -90,11 +83,8 @@ def _shard_rows(arrays: dict, agent: str, n_maps: int, horizon: int) -> dict[str
     legal, optimal = _unbits(arrays[f"{agent}_legal"], A), _unbits(arrays[f"{agent}_optimal"], A)
     take &= (optimal != legal).any(axis=1) & optimal.any(axis=1)
     s = arrays[f"{agent}_states"]
-    # the best action's value: E itself for the pursuer, E - 1 for the evader (its move is one step)
-    best = arrays[f"{agent}_E"][take] - (agent == "evader") * (arrays[f"{agent}_E"][take] >= 0)
-    regret = np.abs(_capped(best, horizon) - _capped(arrays[f"{agent}_worst"][take], horizon))
     return {"m": m[take], "e": s[take, 0].astype(np.int64), "p": s[take, 1].astype(np.int64), "d": d[take],
-            "legal": legal[take], "optimal": optimal[take], "regret": regret}
+            "legal": legal[take], "optimal": optimal[take]}
 
 
 def load_data(cfg: GeneralistConfig) -> TrainData:
@@ -105,10 +95,6 @@ def load_data(cfg: GeneralistConfig) -> TrainData:
     except (OSError, ValueError) as exc:
         raise GeneralistError(f"data {cfg.data!r}: not a multimap data set ({exc}); build one with "
                               "'pe-game dataset multimap'") from None
-    if manifest.get("version") != MULTIMAP_VERSION:
-        raise GeneralistError(f"data {cfg.data!r}: a multimap data set of version {manifest.get('version')!r}, this "
-                              f"pe-game reads version {MULTIMAP_VERSION!r}; rebuild it with 'pe-game dataset multimap "
-                              "... --overwrite'")
     if not manifest.get("complete"):
         raise GeneralistError(f"data {cfg.data!r}: the data set is incomplete; run 'pe-game dataset multimap' again")
     n = len(manifest["maps"]) if cfg.train_maps == 0 else min(cfg.train_maps, len(manifest["maps"]))
@@ -126,9 +112,9 @@ def load_data(cfg: GeneralistConfig) -> TrainData:
         except MultimapError as exc:
             raise GeneralistError(str(exc)) from None
         for a in AGENTS:
-            parts[a].append(_shard_rows(arrays, a, n, cfg.horizon))
+            parts[a].append(_shard_rows(arrays, a, n))
     rows = {a: Rows(*(torch.from_numpy(np.concatenate([p[k] for p in parts[a]]))
-                      for k in ("m", "e", "p", "d", "legal", "optimal", "regret"))) for a in AGENTS}
+                      for k in ("m", "e", "p", "d", "legal", "optimal"))) for a in AGENTS}
     vis = [visibility_table(g, settings["rule"]).visible for g in grids]
     game = {k: settings[k] for k in ("res", "rule", "pursuer_stay")}
     return TrainData(grids, [m["digest"] for m in manifest["maps"][:n]], map_tables(grids, vis, cfg.raster), rows, game)
@@ -159,36 +145,21 @@ def bound(nets: dict[str, MapNet], sol: Solution) -> dict[str, BoundNet]:
     return {a: BoundNet(nets[a], sol.grid, sol.visible) for a in AGENTS}
 
 
-def sampling_weights(rows: Rows, growth: np.ndarray, cfg: GeneralistConfig) -> np.ndarray:
-    """``(N,)`` float64 probabilities of drawing each row: ``(1 + regret_weight * regret / H)``
-    times its growth factor, normalised."""
-    w = (1.0 + cfg.regret_weight * rows.regret.numpy().astype(np.float64) / cfg.horizon) * growth
-    return w / w.sum()
-
-
-def _pass(net: MapNet, opt, rows: Rows, growth: np.ndarray, tables: MapTables, cfg: GeneralistConfig, rng) -> float:
-    """``cfg.steps`` Adam steps on minibatches drawn from ``rows`` (:func:`sampling_weights`); the
-    mean loss. Every drawn row whose greedy action was not optimal at its step has its growth
-    factor multiplied by ``cfg.growth`` (at most ``cfg.max_weight``) after the pass."""
-    draws = torch.from_numpy(rng.choice(len(rows.m), size=(cfg.steps, cfg.minibatch), p=sampling_weights(rows, growth, cfg)))
+def _pass(net: MapNet, opt, rows: Rows, tables: MapTables, cfg: GeneralistConfig, rng) -> float:
+    """``cfg.steps`` Adam steps on uniform minibatches of ``rows``; the mean loss."""
+    draws = torch.from_numpy(rng.integers(0, len(rows.m), size=(cfg.steps, cfg.minibatch)))
     ones = torch.ones(cfg.minibatch)
-    losses, played_wrong = [], []
+    losses = []
     net.train()
     for b in draws:
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bfloat16):
             logits = net(*planes(tables, rows.m[b], rows.e[b], rows.p[b], rows.d[b]))
-        logits = logits.float()
-        loss = set_loss(logits, rows.legal[b], rows.optimal[b], ones)
+        loss = set_loss(logits.float(), rows.legal[b], rows.optimal[b], ones)
         opt.zero_grad()
         loss.backward()
         opt.step()
         losses.append(float(loss.detach()))
-        greedy = logits.detach().masked_fill(~rows.legal[b], -torch.inf).argmax(dim=1)
-        played_wrong.append(b[~rows.optimal[b].gather(1, greedy[:, None])[:, 0]])
     net.eval()
-    if cfg.growth > 1.0:
-        bad = torch.unique(torch.cat(played_wrong)).numpy()
-        growth[bad] = np.minimum(growth[bad] * cfg.growth, cfg.max_weight)
     return float(np.mean(losses))
 
 
@@ -248,7 +219,6 @@ def train(cfg: GeneralistConfig, out: str | Path | None = None, *, overwrite: bo
         opts = {a: torch.optim.Adam(nets[a].parameters(), lr=cfg.lr) for a in AGENTS}
         curve = [{"epoch": 0, "seconds": 0.0, **validate(nets, val, cfg.horizon), "evader_loss": 0.0, "pursuer_loss": 0.0}]
         best, best_state, seconds, interrupted = dict(curve[0]), _state(nets), 0.0, False
-        growth = {a: np.ones(len(data.rows[a].m)) for a in AGENTS}
         _publish(folder, nets, data, best, cfg)
         with StopFlag("epoch") as flag, tqdm(total=cfg.epochs, desc="generalist", unit="epoch", disable=not progress) as bar:
             for k in range(1, cfg.epochs + 1):
@@ -259,7 +229,7 @@ def train(cfg: GeneralistConfig, out: str | Path | None = None, *, overwrite: bo
                 for a in AGENTS:
                     for group in opts[a].param_groups:
                         group["lr"] = cfg.learning_rate(k)
-                    losses[a] = _pass(nets[a], opts[a], data.rows[a], growth[a], data.tables, cfg, rng)
+                    losses[a] = _pass(nets[a], opts[a], data.rows[a], data.tables, cfg, rng)
                 row = {"epoch": k, **validate(nets, val, cfg.horizon), "evader_loss": losses["evader"],
                        "pursuer_loss": losses["pursuer"]}
                 seconds += time.perf_counter() - t0

@@ -36,7 +36,7 @@ def new_networks(cfg: MinimaxConfig, game_map: GameMap, moves: int = 4) -> dict[
         check_network_size(4, widths, sizes[a], f"the {a} network", "use a smaller hidden or depth")
     torch.manual_seed(int(np.random.default_rng([cfg.seed, 0]).integers(2**62)))
     extent = (float(game_map.height), float(game_map.width))
-    return {a: ThesisMLP(sizes[a], cfg.hidden, cfg.depth, inputs=cfg.inputs, extent=extent).eval() for a in AGENTS}
+    return {a: ThesisMLP(sizes[a], cfg.hidden, cfg.depth, inputs=cfg.inputs, extent=extent, res=cfg.res).eval() for a in AGENTS}
 
 
 def player_metadata(cfg: MinimaxConfig, sol: Solution, agent: str, row: dict) -> dict:

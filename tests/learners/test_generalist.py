@@ -147,46 +147,15 @@ def test_scenario_file_plays_the_generalist_on_a_map_file(setup, capsys):
     assert json.loads((root / "ev" / "report.json").read_text())["games"] == 12
 
 
-def test_row_regrets_equal_the_distillation_targets(setup):
-    """The regret a row carries (read from the shard's E and worst) is the one the per-map
-    distillation computes from the solved game."""
-    from learners.distill.targets import cell_game, regrets
-    from learners.generalist.training import load_data
 
-    root, cfg, _ = setup
-    data = load_data(cfg)
-    manifest = json.loads((root / "data" / "manifest.json").read_text())
-    from pe_game.maps import parse_map
-
-    game_map = parse_map(manifest["maps"][0]["geometry"])
-    sol = solve(game_map)
-    for agent in ("evader", "pursuer"):
-        rows = data.rows[agent]
-        cell = (rows.m == 0) & (rows.d.abs().sum(dim=1) == 0)
-        states, _, mask = cell_game(sol).batch(agent)
-        expect = dict(zip(map(tuple, states.tolist()), regrets(sol, agent, states, mask, cfg.horizon).tolist(), strict=True))
-        got = list(zip(rows.e[cell].tolist(), rows.p[cell].tolist(), rows.regret[cell].tolist(), strict=True))
-        assert got and all(expect[(e, p)] == pytest.approx(r) for e, p, r in got)
-        assert (rows.regret > 0).all()
-
-
-def test_weighted_sampling_and_bfloat16_are_deterministic(setup):
+def test_bfloat16_training_is_deterministic_and_publishes_float32(setup, tmp_path):
     root, cfg, res = setup
-    weighted = dataclasses.replace(cfg, regret_weight=10.0, growth=2.0, bfloat16=True)
-    a, b = train(weighted), train(weighted)
+    fast = dataclasses.replace(cfg, bfloat16=True)
+    a, b = train(fast, tmp_path / "run"), train(fast)
     assert [r["val_nash_conv"] for r in a.curve] == [r["val_nash_conv"] for r in b.curve]
     assert [r["evader_loss"] for r in a.curve] != [r["evader_loss"] for r in res.curve]
-    assert "growth" in weighted.identity() and "growth" not in cfg.identity()
-    with pytest.raises(GeneralistError, match="growth 0.5: must be a number >= 1"):
-        train(dataclasses.replace(cfg, growth=0.5))
-
-
-def test_a_data_set_of_another_version_is_refused(setup, tmp_path):
-    import shutil
-
-    root, cfg, _ = setup
-    shutil.copytree(root / "data", tmp_path / "old")
-    manifest = json.loads((tmp_path / "old" / "manifest.json").read_text())
-    (tmp_path / "old" / "manifest.json").write_text(json.dumps(manifest | {"version": "1"}))
-    with pytest.raises(GeneralistError, match="version '1'.*rebuild it"):
-        train(dataclasses.replace(cfg, data=str(tmp_path / "old")))
+    net, meta = load_generalist(tmp_path / "run" / "best" / "evader.safetensors")
+    assert meta["settings"]["bfloat16"] is True and "bfloat16" not in cfg.identity()
+    assert all(p.dtype == torch.float32 for p in net.parameters())
+    with pytest.raises(GeneralistError, match="bfloat16 'yes': must be true or false"):
+        train(dataclasses.replace(cfg, bfloat16="yes"))

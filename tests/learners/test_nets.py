@@ -200,6 +200,20 @@ def test_input_variants_fold_into_the_thesis_architecture(inputs):
     assert (raw(x).argmax(1) == net(x).argmax(1)).float().mean() > 0.999  # up to near-ties
 
 
+def test_subcell_inputs_carry_the_subcell_offsets_and_round_trip(tmp_path):
+    net = ThesisMLP(4, 8, 2, inputs="subcell", extent=(5, 10), res=2)
+    x = torch.tensor([[0.25, 0.75, 1.25, 9.75], [0.30, 0.75, 1.2, 9.99]])  # subcell centres, then off them
+    f = net.transform(x)
+    assert f.shape == (2, 10) and torch.allclose(f[0, 6:], torch.zeros(4))
+    assert torch.allclose(f[1, 6:], torch.tensor([0.2, 0.0, -0.2, 0.96]), atol=1e-5)
+    assert torch.allclose(f[:, :6], ThesisMLP(4, 8, 2, inputs="relative", extent=(5, 10)).transform(x))
+    path = save_checkpoint(tmp_path / "l.safetensors", net, _meta())
+    back, _ = load_checkpoint(path)
+    assert back.res == 2 and back.inputs == "subcell" and torch.equal(back(x), net(x))
+    with pytest.raises(ValueError, match="not affine"):
+        net.folded()
+
+
 def test_checkpoint_with_a_removed_input_mode_fails_in_one_line_saying_retrain(tmp_path):
     net = _net(4)
     path = save_checkpoint(tmp_path / "old.safetensors", net, _meta())
