@@ -25,8 +25,9 @@ from pe_game.solver import Solution
 
 #: The thesis' per-map SMP validation accuracy (%), evader / pursuer, resolution 1.
 THESIS_SMP_ACCURACY = {"env1": (85.89, 86.62), "env2": (90.11, 97.29), "env3": (94.41, 92.86), "env4": (73.58, 74.03)}
-#: Exact NashConv at the centres of the per-map thesis-set-up SMP pair, measured (README, env1 res 1).
-SMP_PAIR_NASH_CONV = {"env1": 53.31}
+#: Exact NashConv (H = 100) at the centres of each map's own thesis-set-up SMP pair, res 1, measured:
+#: ``pe-game train smp MAP --agent both``, then ``pe-game exploit MAP --evader SMP --pursuer SMP``.
+SMP_PAIR_NASH_CONV = {"env1": 53.31, "env2": 27.03, "env3": 19.80, "env4": 47.21}
 HOLD_TARGET = 0.9
 
 

@@ -145,11 +145,12 @@ FULL = Budget(
                          ("env3", 1): (32, 15, "adamw"), ("env4", 1): (96, 60, "adam"),
                          ("env1", 2): (32, 15, "adam")},
     distill_pairs=tuple((m, r) for m, r in THESIS_PAIRS if r <= 2),
-    distill_presets={("env1", 1): "many-offsets", ("env2", 1): "env2"},
+    distill_presets={("env1", 1): "many-offsets", ("env2", 1): "env2", ("env3", 1): "env3", ("env4", 1): "env2",
+                     **{(m, 2): "res2" for m in ("env1", "env2", "env3", "env4")}},
     minimax_runs=(("env1", 1, "quick"),),
     league_maps=("env1", "env3"),
     generalist={"sizes": GENERALIST_SIZES, "train": {"seed": 100, "count": 200}, "val": {"seed": 102, "count": 2},
-                "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m100",
+                "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m200",
                 "settings": GENERALIST_FULL_SETTINGS},
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
     "network's thesis optimiser (Table 4.5 / C.1; Adam where the thesis gives none), up to 1000 epochs "
@@ -161,9 +162,9 @@ FULL = Budget(
     "the main table), plus our best "
     "variant (PPO + entropy, 32000 episodes); deployment SMPs (fit all, cosine) and pursuer SMPs "
     "trained with exactly labelled shifted-lattice games on env1-4 res 1 and env1 res 2; both players "
-    "distilled from the exact solution on every thesis map at res 1 and 2 (presets many-offsets on env1 res 1 "
-    "and env2 on env2 res 1, the set-ups that meet the two-sided targets there; default settings elsewhere), and trained "
+    "distilled from the exact solution on every thesis map at res 1 and 2 (presets many-offsets on env1, env2 on "
+    "env2 and env4, env3 on env3, res2 at res 2), and trained "
     "from play alone by min-max RL on env1 res 1 (preset quick), measured on 32 held-out offset games; "
-    "one map-conditioned network per player (preset m100: 100 of 200 generated training maps, 2 offset games "
-    "per map, selected on 2 validation maps) measured on 20 held-out generated maps and the four thesis maps.",
+    "one map-conditioned network per player (preset m200: 200 generated training maps, 2 offset games "
+    "per map, 8 epochs of 1200 steps, selected on 2 validation maps) measured on 20 held-out generated maps and the four thesis maps.",
 )

@@ -43,7 +43,7 @@ def test_quick_and_full_plan_the_generalist_step():
                             "heldout": {"seed": 101, "count": 5}, "offset_games": 2, "preset": "quick"}
     (full,) = generalist_steps(FULL)
     assert full.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 200}, "val": {"seed": 102, "count": 2},
-                           "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m100"}
+                           "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m200"}
     assert SIZES == [[5, 10], [8, 10], [8, 21], [10, 10], [10, 15], [15, 15]]
     # the lead's settings reach the step after the preset; none: no keyword (the digest stays)
     tuned = dataclasses.replace(FULL, generalist=FULL.generalist | {"settings": {"epochs": 12}})

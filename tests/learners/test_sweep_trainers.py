@@ -39,7 +39,7 @@ def test_the_plans_keep_their_digests_so_earlier_run_folders_are_reused(tmp_path
     # Every step's digest (its function, keywords and dependencies) as pe-game 2026-12-15 planned
     # them: a changed keyword, name or function makes every cached run of the plan run again.
     assert _fingerprint(_plan(QUICK), tmp_path) == "dca1d712b66133b3"
-    assert _fingerprint(_plan(FULL), tmp_path) == "2936ddd8340de601"  # --full distils env1/env2 res 1 with their presets
+    assert _fingerprint(_plan(FULL), tmp_path) == "d17fc25a257e634a"  # --full distils each thesis pair with its preset
 
 
 def _training_steps():
