@@ -38,7 +38,7 @@ class MinimaxConfig:
         minibatch: states per Adam step.
         lr: Adam learning rate of both networks.
         hidden, depth: width and number of hidden layers of both networks.
-        inputs: network input mode (raw = thesis inputs; relative = scaled coordinates plus the evader-minus-pursuer offset).
+        inputs: network input mode (raw = thesis inputs; relative = scaled coordinates plus the evader-minus-pursuer offset; subcell = relative plus each coordinate's offset inside its subcell).
         measure_every: rounds between two exact measurements (curve points, checkpoint choice).
         horizon: H in time steps of the measured exploitability (the H-step game).
         offset_games: shifted-lattice games (perturbed starts, never trained on) the greedy pair is also measured in, exactly; 0 = none.

@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from learners.minimax.config import MinimaxConfig
-from learners.nets import ThesisMLP, check_network_size, game_fields, save_checkpoint
+from learners.nets import ThesisMLP, body_inputs, check_network_size, game_fields, save_checkpoint
 from pe_game.grid import n_actions
 from pe_game.maps import GameMap
 from pe_game.policies.base import AGENTS
@@ -33,7 +33,7 @@ def new_networks(cfg: MinimaxConfig, game_map: GameMap, moves: int = 4) -> dict[
     widths = [cfg.hidden] * cfg.depth
     sizes = n_actions(moves)
     for a in AGENTS:
-        check_network_size(4, widths, sizes[a], f"the {a} network", "use a smaller hidden or depth")
+        check_network_size(body_inputs(4, cfg.inputs), widths, sizes[a], f"the {a} network", "use a smaller hidden or depth")
     torch.manual_seed(int(np.random.default_rng([cfg.seed, 0]).integers(2**62)))
     extent = (float(game_map.height), float(game_map.width))
     return {a: ThesisMLP(sizes[a], cfg.hidden, cfg.depth, inputs=cfg.inputs, extent=extent, res=cfg.res).eval() for a in AGENTS}

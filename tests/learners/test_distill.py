@@ -209,6 +209,16 @@ def test_bfloat16_and_screening_in_turn_keep_seeding_and_resume_exact(tmp_path):
         assert all(t.dtype == torch.float32 for t in net.state_dict().values())
 
 
+def test_subcell_inputs_train_publish_and_play_off_the_centres(tmp_path, sol):
+    cfg = replace(DistillConfig(**TINY), res=2, inputs="subcell")
+    res = train(cfg, tmp_path / "s")
+    net, meta = load_checkpoint(tmp_path / "s" / "best" / "pursuer.safetensors")
+    assert meta["architecture"]["inputs"] == "subcell" and meta["architecture"]["res"] == 2
+    obs = torch.tensor([[0.25, 0.25, 1.25, 0.75], [0.3, 0.25, 1.25, 0.75]])
+    assert torch.equal(net(obs), res.nets["pursuer"](obs))
+    assert torch.equal(net.transform(obs)[0, 6:], torch.zeros(4)) and net.transform(obs)[1, 6] != 0
+
+
 def test_run_folder_misuse_is_refused(tmp_path):
     cfg = DistillConfig(**TINY)
     with pytest.raises(RunDirError, match="nothing to resume"):
