@@ -165,6 +165,10 @@ def generalist_steps(budget: Budget) -> list[Step]:
         return []
     kwargs = {"sizes": [list(s) for s in g["sizes"]], **{k: dict(g[k]) for k in ("train", "val", "heldout")},
               "offset_games": g["offset_games"], "preset": g.get("preset")}
+    if g.get("preset") is not None:  # carried with its settings, so an edited preset runs the step again
+        from learners.reproduce.steps import generalist_preset
+
+        kwargs["preset_settings"] = generalist_preset(g["preset"])
     if g.get("settings"):
         kwargs["settings"] = dict(g["settings"])
     return [Step("generalist", f"{STEPS}:step_generalist", kwargs)]

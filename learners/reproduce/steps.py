@@ -262,31 +262,43 @@ def _generated_maps(folder: Path, seed: int, count: int, sizes: list[tuple[int, 
     return maps
 
 
-def _generalist_config(data: Path, val: Path, heldout: Path, preset: str | None, settings: dict | None):
-    """:class:`learners.generalist.config.GeneralistConfig` on these folders: the defaults, then
-    ``preset`` of ``learners/presets/generalist.toml``, then ``settings``; a bad name is one line."""
-    from learners.config import load_presets, with_settings
+def generalist_preset(preset: str | None) -> dict:
+    """The settings of ``preset`` in ``learners/presets/generalist.toml`` (None: none); a bad name is one line."""
+    from learners.config import load_presets
     from learners.generalist.cli import PRESETS
-    from learners.generalist.config import GeneralistConfig, GeneralistError
+    from learners.generalist.config import GeneralistError
+
+    if preset is None:
+        return {}
+    table = load_presets(PRESETS)
+    if preset not in table:
+        raise GeneralistError(f"generalist: preset {preset!r} is not in {PRESETS.name} "
+                              f"(presets: {', '.join(sorted(table))})")
+    return table[preset]
+
+
+def _generalist_config(data: Path, val: Path, heldout: Path, preset: str | None, settings: dict | None,
+                       preset_settings: dict | None = None):
+    """:class:`learners.generalist.config.GeneralistConfig` on these folders: the defaults, then
+    ``preset`` (``preset_settings`` if given, else :func:`generalist_preset`), then ``settings``."""
+    from learners.config import with_settings
+    from learners.generalist.config import GeneralistConfig
 
     cfg = GeneralistConfig(data=str(data), val=str(val), heldout=str(heldout))
     if preset is not None:
-        table = load_presets(PRESETS)
-        if preset not in table:
-            raise GeneralistError(f"generalist: preset {preset!r} is not in {PRESETS.name} "
-                                  f"(presets: {', '.join(sorted(table))})")
-        cfg = with_settings(cfg, table[preset], f"generalist: preset {preset}:")
+        table = generalist_preset(preset) if preset_settings is None else preset_settings
+        cfg = with_settings(cfg, table, f"generalist: preset {preset}:")
     return with_settings(cfg, settings or {}, "generalist: settings:").validate()
 
 
 def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dict, offset_games: int = 2,
-                    preset: str | None = None, settings: dict | None = None) -> dict:
+                    preset: str | None = None, settings: dict | None = None, preset_settings: dict | None = None) -> dict:
     """One map-conditioned network per player on generated maps (``pe-game maps generate``,
     ``pe-game dataset multimap``, ``pe-game train generalist``), in ``out``: ``maps/train``,
     ``maps/val``, ``maps/heldout`` (maps ``0 .. count - 1`` of each ``{"seed", "count"}``, sizes
     drawn from ``sizes``), ``data/`` (the multimap data set of the training maps with
     ``offset_games`` shifted-lattice games per map, built inline), ``run/`` (the training run of
-    ``preset`` then ``settings``, with ``eval.json`` / ``eval.md``). The pair is measured by
+    ``preset`` (its ``preset_settings``) then ``settings``, with ``eval.json`` / ``eval.md``). The pair is measured by
     :func:`learners.generalist.cli.evaluate` on training, held-out and the four thesis maps;
     returns each set's summary (``sets``, a list in the evaluation's order) and the per-thesis-map
     rows (exact figures at the cell centres)."""
@@ -304,7 +316,7 @@ def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dic
             for name, spec in (("train", train), ("val", val), ("heldout", heldout))}
     manifest = multimap.build(out / "data", maps["train"], multimap.MultimapSettings(offset_games=offset_games),
                               InlineExecutor(), overwrite=True, log=lambda *a: None)
-    cfg = _generalist_config(out / "data", out / "maps" / "val", out / "maps" / "heldout", preset, settings)
+    cfg = _generalist_config(out / "data", out / "maps" / "val", out / "maps" / "heldout", preset, settings, preset_settings)
     res = train_generalist(cfg, out / "run", overwrite=True, progress=False)
     if res.interrupted:  # a Ctrl-C during training: stop the run rather than cache a shortened step
         raise KeyboardInterrupt("generalist: training interrupted")

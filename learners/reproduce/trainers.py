@@ -145,5 +145,15 @@ def configure(trainer: str, preset: str | None = None, settings: dict | None = N
 def training_step(trainer: str, name: str, kwargs: dict, deps: tuple[str, ...] = ()) -> Step:
     """The pipeline step ``name`` that runs ``trainer`` with ``kwargs``: the keywords of its step
     function, JSON-able, and the step's digest is taken over exactly these (so a keyword left out
-    takes the step function's default, and a plan that leaves it out keeps its cached steps)."""
-    return Step(name, TRAINERS[trainer].func, dict(kwargs), tuple(deps))
+    takes the step function's default, and a plan that leaves it out keeps its cached steps). A
+    named ``preset`` is carried with its settings (``preset_settings``, read from the presets file
+    unless given), so an edited preset makes its steps run again."""
+    kwargs = dict(kwargs)
+    preset = kwargs.get("preset")
+    if preset is not None and kwargs.get("preset_settings") is None:
+        table = TRAINERS[trainer].preset_table()
+        if preset not in table:
+            raise ValueError(f"{name}: preset {preset!r} is not in {TRAINERS[trainer].presets.name} "
+                             f"(presets: {', '.join(sorted(table))})")
+        kwargs["preset_settings"] = table[preset]
+    return Step(name, TRAINERS[trainer].func, kwargs, tuple(deps))

@@ -40,10 +40,12 @@ def test_quick_and_full_plan_the_generalist_step():
     (quick,) = generalist_steps(QUICK)
     assert (quick.name, quick.func, quick.deps) == ("generalist", "learners.reproduce.steps:step_generalist", ())
     assert quick.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 20}, "val": {"seed": 102, "count": 2},
-                            "heldout": {"seed": 101, "count": 5}, "offset_games": 2, "preset": "quick"}
+                            "heldout": {"seed": 101, "count": 5}, "offset_games": 2, "preset": "quick",
+                            "preset_settings": {"train_maps": 20, "epochs": 3, "steps": 60, "eval_train_maps": 3}}
     (full,) = generalist_steps(FULL)
     assert full.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 200}, "val": {"seed": 102, "count": 2},
-                           "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m200"}
+                           "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m200",
+                           "preset_settings": {"train_maps": 200, "epochs": 8, "steps": 1200, "bfloat16": True}}
     assert SIZES == [[5, 10], [8, 10], [8, 21], [10, 10], [10, 15], [15, 15]]
     # the lead's settings reach the step after the preset; none: no keyword (the digest stays)
     tuned = dataclasses.replace(FULL, generalist=FULL.generalist | {"settings": {"epochs": 12}})
@@ -58,8 +60,8 @@ def test_quick_and_full_plan_the_generalist_step():
 
 
 def test_the_quick_generalist_digest_is_pinned_and_the_other_steps_keep_theirs(tmp_path):
-    # the quick step's digest as first planned (2026-12-15): a changed keyword re-runs cached runs
-    assert Pipeline(tmp_path).digest(generalist_steps(QUICK)[0])[:16] == "510fd3a6a3e502d6"
+    # the quick step's digest (2026-12-15, with its preset's settings): a changed keyword or preset re-runs cached runs
+    assert Pipeline(tmp_path).digest(generalist_steps(QUICK)[0])[:16] == "eaa2ca444a814ddb"
     # planned beside plan() and checkpoint_steps(), whose digests test_sweep_trainers pins
     for budget in (QUICK, FULL):
         first = plan(budget, None)

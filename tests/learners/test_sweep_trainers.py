@@ -6,7 +6,7 @@ import hashlib
 import importlib
 import inspect
 import json
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import pytest
@@ -38,8 +38,9 @@ def _fingerprint(steps, root: Path) -> str:
 def test_the_plans_keep_their_digests_so_earlier_run_folders_are_reused(tmp_path):
     # Every step's digest (its function, keywords and dependencies) as pe-game 2026-12-15 planned
     # them: a changed keyword, name or function makes every cached run of the plan run again.
-    assert _fingerprint(_plan(QUICK), tmp_path) == "dca1d712b66133b3"
-    assert _fingerprint(_plan(FULL), tmp_path) == "d17fc25a257e634a"  # --full distils each thesis pair with its preset
+    # A step with a named preset carries the preset's settings, so an edited preset runs it again.
+    assert _fingerprint(_plan(QUICK), tmp_path) == "38e71389aaa46c0a"
+    assert _fingerprint(_plan(FULL), tmp_path) == "86037bacce15cab6"  # --full distils each thesis pair with its preset
 
 
 def _training_steps():
@@ -58,6 +59,20 @@ def test_every_training_step_of_both_commands_binds_to_its_step_function():
         bound = inspect.signature(fn).bind(Path("."), **s.kwargs)
         extra = bound.arguments.get("config", {})  # step_smp: TrainConfig fields
         assert not set(extra) - {f.name for f in fields(TRAINERS["smp"].config_class())}, s.name
+
+
+def test_a_named_preset_is_carried_with_its_settings_so_an_edit_changes_the_digest(tmp_path, monkeypatch):
+    from learners.reproduce.trainers import training_step
+
+    step = training_step("distill", "distill/env1/res1", {"map": "env1", "res": 1, "preset": "quick"})
+    assert step.kwargs["preset_settings"] == {"epochs": 4, "offset_games": 16, "val_games": 4}
+    edited = tmp_path / "distill.toml"
+    edited.write_text("[quick]\nepochs = 5\n")
+    monkeypatch.setitem(TRAINERS, "distill", replace(TRAINERS["distill"], presets=edited))
+    again = training_step("distill", "distill/env1/res1", {"map": "env1", "res": 1, "preset": "quick"})
+    assert Pipeline(tmp_path).digest(again) != Pipeline(tmp_path).digest(step)
+    with pytest.raises(ValueError, match=r"^distill/env1/res1: preset 'fast' is not in distill.toml"):
+        training_step("distill", "distill/env1/res1", {"map": "env1", "res": 1, "preset": "fast"})
 
 
 def test_configure_applies_defaults_then_the_preset_then_the_settings():
