@@ -149,8 +149,8 @@ FULL = Budget(
                      **{(m, 2): "res2" for m in ("env1", "env2", "env3", "env4")}},
     minimax_runs=(("env1", 1, "quick"),),
     league_maps=("env1", "env3"),
-    generalist={"sizes": GENERALIST_SIZES, "train": {"seed": 100, "count": 200}, "val": {"seed": 102, "count": 2},
-                "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m200",
+    generalist={"sizes": GENERALIST_SIZES, "train": {"seed": 100, "count": 1000}, "val": {"seed": 102, "count": 2},
+                "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m1000",
                 "settings": GENERALIST_FULL_SETTINGS},
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "
     "network's thesis optimiser (Table 4.5 / C.1; Adam where the thesis gives none), up to 1000 epochs "
@@ -165,6 +165,6 @@ FULL = Budget(
     "distilled from the exact solution on every thesis map at res 1 and 2 (presets many-offsets on env1, env2 on "
     "env2 and env4, env3 on env3, res2 at res 2), and trained "
     "from play alone by min-max RL on env1 res 1 (preset quick), measured on 32 held-out offset games; "
-    "one map-conditioned network per player (preset m200: 200 generated training maps, 2 offset games "
+    "one map-conditioned network per player (preset m1000: 1000 generated training maps, 2 offset games "
     "per map, 8 epochs of 1200 steps, selected on 2 validation maps) measured on 20 held-out generated maps and the four thesis maps.",
 )

@@ -43,9 +43,9 @@ def test_quick_and_full_plan_the_generalist_step():
                             "heldout": {"seed": 101, "count": 5}, "offset_games": 2, "preset": "quick",
                             "preset_settings": {"train_maps": 20, "epochs": 3, "steps": 60, "eval_train_maps": 3}}
     (full,) = generalist_steps(FULL)
-    assert full.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 200}, "val": {"seed": 102, "count": 2},
-                           "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m200",
-                           "preset_settings": {"train_maps": 200, "epochs": 8, "steps": 1200, "bfloat16": True}}
+    assert full.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 1000}, "val": {"seed": 102, "count": 2},
+                           "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m1000",
+                           "preset_settings": {"train_maps": 1000, "epochs": 8, "steps": 1200, "bfloat16": True}}
     assert SIZES == [[5, 10], [8, 10], [8, 21], [10, 10], [10, 15], [15, 15]]
     # the lead's settings reach the step after the preset; none: no keyword (the digest stays)
     tuned = dataclasses.replace(FULL, generalist=FULL.generalist | {"settings": {"epochs": 12}})
@@ -74,8 +74,8 @@ def test_the_presets_of_both_budgets_build_a_configuration(tmp_path):
     assert table["quick"] == {"train_maps": 20, "epochs": 3, "steps": 60, "eval_train_maps": 3}
     cfg = step_functions._generalist_config(tmp_path / "d", tmp_path / "v", tmp_path / "h", "m100", {"epochs": 9})
     assert (cfg.train_maps, cfg.epochs, cfg.steps, cfg.val) == (100, 9, 300, str(tmp_path / "v"))
-    with pytest.raises(ValueError, match=r"^generalist: preset 'm1000' is not in generalist.toml \(presets: "):
-        step_functions._generalist_config(tmp_path, tmp_path, tmp_path, "m1000", None)
+    with pytest.raises(ValueError, match=r"^generalist: preset 'm5000' is not in generalist.toml \(presets: "):
+        step_functions._generalist_config(tmp_path, tmp_path, tmp_path, "m5000", None)
     with pytest.raises(ValueError, match=r"^generalist: settings: epoch = 3: no setting 'epoch'"):
         step_functions._generalist_config(tmp_path, tmp_path, tmp_path, None, {"epoch": 3})
 
