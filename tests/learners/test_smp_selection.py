@@ -116,6 +116,7 @@ def test_first_ctrl_c_stops_after_the_epoch_and_keeps_the_best_weights():
 
     x = random_features(100, seed=6)
     ds = synthetic(x, np.random.default_rng(8).integers(0, 5, 100))
+    before = signal.getsignal(signal.SIGINT)  # the default handler, or SIG_IGN under nohup / a background job
 
     def interrupt_at_epoch_2(row):
         if row["epoch"] == 2:
@@ -125,4 +126,4 @@ def test_first_ctrl_c_stops_after_the_epoch_and_keeps_the_best_weights():
     h, s = result.history, result.summary
     assert s["stop_reason"] == "interrupted" and len(h) == 2
     assert s["val_acc"] == max(r["val_acc"] for r in h)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before  # the handler it found is back
