@@ -46,13 +46,13 @@ from pe_game.envs.parallel import (
     DEFAULT_HORIZON,
     BatchClock,
     Phase,
-    check_int,
+    check_horizon,
+    check_num_envs,
     check_one_pursuer,
+    checked_reset_options,
     make_game,
-    reset_options_dict,
 )
 from pe_game.game import Game
-from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
 from pe_game.maps import GameMap
 from pe_game.states import check_states, draw_states
 
@@ -91,14 +91,12 @@ class BatchedTrackingEnv(BatchClock, EnvBase):
         device: str | torch.device = "cpu",
         rules=None,
     ):
-        n = check_count(check_int(num_envs, "num_envs"), MAX_GAMES, "num_envs")
+        n = check_num_envs(num_envs)
         super().__init__(batch_size=torch.Size([n]), device=device)
         self.game = make_game(map, res, rule, pursuer_stay, rules)
         check_one_pursuer(self.game, "BatchedTrackingEnv")
-        self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
-        self.reset_options = reset_options_dict(reset_options)
-        self._pools: dict = {}
-        draw_states(self.game, 0, 1, self.reset_options, self._pools)  # fail early on bad options
+        self.horizon = check_horizon(horizon)
+        self.reset_options, self._pools = checked_reset_options(self.game, reset_options)
         self.num_envs = n
         self._n_actions = dict(self.game.n_actions)
         self._rng = np.random.default_rng(seed)

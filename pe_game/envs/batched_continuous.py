@@ -39,13 +39,13 @@ from pe_game.envs.parallel import (
     DEFAULT_HORIZON,
     BatchClock,
     Phase,
-    check_int,
+    check_horizon,
+    check_num_envs,
     check_one_pursuer,
+    checked_reset_options,
     make_game,
-    reset_options_dict,
 )
 from pe_game.game import Game
-from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
 from pe_game.maps import GameMap
 from pe_game.states import check_states, draw_states
 
@@ -77,20 +77,18 @@ class BatchedContinuousEnv(BatchClock):
         rules=None,
         r_max: float | None = None,
     ):
-        self.num_envs = check_count(check_int(num_envs, "num_envs"), MAX_GAMES, "num_envs")
+        self.num_envs = check_num_envs(num_envs)
         self.game = make_game(map, res, rule, pursuer_stay, rules)
         check_one_pursuer(self.game, "BatchedContinuousEnv")
         if self.game.rules.slip:
             raise ValueError(f"rules slip = {self.game.rules.slip!r}: continuous actions have no slip (use slip = 0)")
-        self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
+        self.horizon = check_horizon(horizon)
         r = default_r_max(self.game.res) if r_max is None else r_max
         if isinstance(r, bool) or not isinstance(r, int | float) or not np.isfinite(r) or r <= 0:
             raise ValueError(f"r_max {r_max!r}: must be a finite number > 0 (unit cells)")
         self.r_max = float(r)
         self._limit = max(float(np.float32(self.r_max)), self.r_max)  # the float32 Box's rounded top
-        self.reset_options = reset_options_dict(reset_options)
-        self._pools: dict = {}
-        draw_states(self.game, 0, 1, self.reset_options, self._pools)  # fail early on bad options
+        self.reset_options, self._pools = checked_reset_options(self.game, reset_options)
         self._rng = np.random.default_rng(seed)
         self._started = False
         self._phase = Phase.EVADER

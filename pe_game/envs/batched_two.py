@@ -29,10 +29,16 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from pe_game.envs.parallel import DEFAULT_HORIZON, BatchClock, Phase, check_int, make_game
+from pe_game.envs.parallel import (
+    DEFAULT_HORIZON,
+    BatchClock,
+    Phase,
+    check_horizon,
+    check_num_envs,
+    make_game,
+)
 from pe_game.envs.two_pursuers import AGENTS, EVADER, PURSUERS, two_rules
 from pe_game.game import Game
-from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
 from pe_game.maps import GameMap
 from pe_game.states import check_states
 
@@ -61,9 +67,9 @@ class BatchedTwoPursuerEnv(BatchClock):
         pursuer_stay: bool = True,
         rules=None,
     ):
-        self.num_envs = check_count(check_int(num_envs, "num_envs"), MAX_GAMES, "num_envs")
+        self.num_envs = check_num_envs(num_envs)
         self.game = make_game(map, res, rule, pursuer_stay, two_rules(rules))
-        self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
+        self.horizon = check_horizon(horizon)
         self.n_actions = {EVADER: self.game.n_actions["evader"], **dict.fromkeys(PURSUERS, self.game.n_actions["pursuer"])}
         self._rng = np.random.default_rng(seed)
         centres = self.game.grid.centres

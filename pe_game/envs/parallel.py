@@ -18,7 +18,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from pe_game.game import Game
-from pe_game.limits import MAX_HORIZON, check_count
+from pe_game.limits import MAX_GAMES, MAX_HORIZON, check_count
 from pe_game.maps import GameMap
 from pe_game.rules import Rules
 from pe_game.states import draw_states
@@ -78,6 +78,25 @@ def check_int(value, name: str, low: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
         raise ValueError(f"{name} {value!r}: must be an integer >= {low}")
     return int(value)
+
+
+def check_horizon(horizon) -> int:
+    """An env's ``horizon`` (time steps): an integer in ``[1, MAX_HORIZON]``, else one line."""
+    return check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
+
+
+def check_num_envs(num_envs) -> int:
+    """A batched env's ``num_envs``: an integer in ``[1, MAX_GAMES]``, else one line."""
+    return check_count(check_int(num_envs, "num_envs"), MAX_GAMES, "num_envs")
+
+
+def checked_reset_options(game: Game, reset_options) -> tuple[dict, dict]:
+    """``(options, pools)``: a constructor's ``reset_options`` as a dict of its own
+    (:func:`reset_options_dict`) and the start-state pools of :func:`~pe_game.states.draw_states`,
+    after one draw so that bad options fail in the constructor, not at the first reset."""
+    options, pools = reset_options_dict(reset_options), {}
+    draw_states(game, 0, 1, options, pools)
+    return options, pools
 
 
 def make_game(
@@ -154,7 +173,7 @@ class TrackingEnvBase:
         """Store the game and the checked constructor arguments (one-line ``ValueError`` each);
         no episode runs until ``reset``."""
         self.game = game
-        self.horizon = check_count(check_int(horizon, "horizon"), MAX_HORIZON, "horizon")
+        self.horizon = check_horizon(horizon)
         self.max_cycles = None if max_cycles is None else check_int(max_cycles, "max_cycles")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
