@@ -87,7 +87,7 @@ class DistillConfig:
             check_integer(self, name, 1, high, DistillError)
         for name, high in (("offset_games", MAX_OFFSET_GAMES), ("dagger_games", MAX_OFFSET_GAMES), ("seed", None)):
             check_integer(self, name, 0, high, DistillError)
-        check_network_size(body_inputs(4, self.inputs) if self.inputs in INPUT_MODES else 6, [self.hidden] * 4, 5, f"hidden = {self.hidden}", "choose a smaller hidden")
+        check_network_size(body_inputs(4, self.inputs), [self.hidden] * 4, 5, f"hidden = {self.hidden}", "choose a smaller hidden")
         _number(self, "growth", 1.0, None)
         _number(self, "max_weight", 1.0, None)
         _number(self, "regret_weight", 0.0, None)

@@ -266,15 +266,9 @@ def generalist_preset(preset: str | None) -> dict:
     """The settings of ``preset`` in ``learners/presets/generalist.toml`` (None: none); a bad name is one line."""
     from learners.config import load_presets
     from learners.generalist.cli import PRESETS
-    from learners.generalist.config import GeneralistError
+    from learners.reproduce.trainers import named_preset
 
-    if preset is None:
-        return {}
-    table = load_presets(PRESETS)
-    if preset not in table:
-        raise GeneralistError(f"generalist: preset {preset!r} is not in {PRESETS.name} "
-                              f"(presets: {', '.join(sorted(table))})")
-    return table[preset]
+    return {} if preset is None else named_preset(load_presets(PRESETS), preset, PRESETS.name, "generalist")
 
 
 def _generalist_config(data: Path, val: Path, heldout: Path, preset: str | None, settings: dict | None,

@@ -123,6 +123,14 @@ TRAINERS: dict[str, Trainer] = {
 }
 
 
+def named_preset(table: dict[str, dict], preset: str, presets_file: str, source: str) -> dict:
+    """The settings of ``preset`` in ``table`` (the presets file ``presets_file``'s); a name it lacks
+    is one ``ValueError`` line naming ``source`` and the presets there are."""
+    if preset not in table:
+        raise ValueError(f"{source}: preset {preset!r} is not in {presets_file} (presets: {', '.join(sorted(table))})")
+    return table[preset]
+
+
 def configure(trainer: str, preset: str | None = None, settings: dict | None = None,
               preset_settings: dict | None = None, source: str = "settings", **fields):
     """The configuration of ``trainer``: its class built with ``fields`` (e.g. ``map``, ``res``),
@@ -133,11 +141,7 @@ def configure(trainer: str, preset: str | None = None, settings: dict | None = N
     t = TRAINERS[trainer]
     cfg = t.config_class()(**fields)
     if preset_settings is None and preset is not None:
-        table = t.preset_table()
-        if preset not in table:
-            raise ValueError(f"{source}: preset {preset!r} is not in {t.presets.name} "
-                             f"(presets: {', '.join(sorted(table))})")
-        preset_settings = table[preset]
+        preset_settings = named_preset(t.preset_table(), preset, t.presets.name, source)
     cfg = with_settings(cfg, preset_settings or {}, f"{source}: preset {preset}:")
     return with_settings(cfg, settings or {}, f"{source}: [set]" if source != "settings" else "settings:")
 
@@ -151,9 +155,6 @@ def training_step(trainer: str, name: str, kwargs: dict, deps: tuple[str, ...] =
     kwargs = dict(kwargs)
     preset = kwargs.get("preset")
     if preset is not None and kwargs.get("preset_settings") is None:
-        table = TRAINERS[trainer].preset_table()
-        if preset not in table:
-            raise ValueError(f"{name}: preset {preset!r} is not in {TRAINERS[trainer].presets.name} "
-                             f"(presets: {', '.join(sorted(table))})")
-        kwargs["preset_settings"] = table[preset]
+        t = TRAINERS[trainer]
+        kwargs["preset_settings"] = named_preset(t.preset_table(), preset, t.presets.name, name)
     return Step(name, TRAINERS[trainer].func, kwargs, tuple(deps))
