@@ -51,14 +51,19 @@ def evaluate(res, cfg: GeneralistConfig, thesis: bool) -> dict:
             "seconds": round(res.seconds, 2), "sets": rows, "summary": {k: set_figures(v) for k, v in rows.items()}}
 
 
+def write_evaluation(res, cfg: GeneralistConfig, out: Path, thesis: bool) -> dict:
+    """:func:`evaluate` with the run's settings and curve, written to ``out/eval.json`` and ``out/eval.md``."""
+    report = evaluate(res, cfg, thesis) | {"settings": cfg.identity(), "curve": res.curve, "interrupted": res.interrupted}
+    write_json_atomic(Path(out) / "eval.json", report)
+    write_text_atomic(Path(out) / "eval.md", markdown(report))
+    return report
+
+
 def run(args: argparse.Namespace) -> int:
     cfg = dataclasses.replace(config_from_args(GeneralistConfig, args), data=str(args.data)).validate()
     out = args.out or Path("runs") / "generalist" / f"{Path(cfg.data).name}-n{cfg.train_maps or 'all'}"
     res = train(cfg, out, overwrite=args.overwrite, progress=not args.no_progress)
-    report = evaluate(res, cfg, not args.no_thesis) | {"settings": cfg.identity(), "curve": res.curve,
-                                                        "interrupted": res.interrupted}
-    write_json_atomic(Path(out) / "eval.json", report)
-    write_text_atomic(Path(out) / "eval.md", markdown(report))
+    report = write_evaluation(res, cfg, out, not args.no_thesis)
     if args.json:
         print(json.dumps({k: report[k] for k in ("train_maps", "best", "seconds", "summary")}, indent=1))
         return 130 if res.interrupted else 0

@@ -293,15 +293,14 @@ def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dic
     drawn from ``sizes``), ``data/`` (the multimap data set of the training maps with
     ``offset_games`` shifted-lattice games per map, built inline), ``run/`` (the training run of
     ``preset`` (its ``preset_settings``) then ``settings``, with ``eval.json`` / ``eval.md``). The pair is measured by
-    :func:`learners.generalist.cli.evaluate` on training, held-out and the four thesis maps;
+    :func:`learners.generalist.cli.write_evaluation` on training, held-out and the four thesis maps;
     returns each set's summary (``sets``, a list in the evaluation's order) and the per-thesis-map
     rows (exact figures at the cell centres)."""
     import torch
 
     from learners import multimap
     from learners.executors import InlineExecutor
-    from learners.generalist.cli import evaluate
-    from learners.generalist.measure import markdown
+    from learners.generalist.cli import write_evaluation
     from learners.generalist.training import train as train_generalist
 
     torch.set_num_threads(1)
@@ -314,9 +313,7 @@ def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dic
     res = train_generalist(cfg, out / "run", overwrite=True, progress=False)
     if res.interrupted:  # a Ctrl-C during training: stop the run rather than cache a shortened step
         raise KeyboardInterrupt("generalist: training interrupted")
-    report = evaluate(res, cfg, True) | {"settings": cfg.identity(), "curve": res.curve, "interrupted": res.interrupted}
-    write_json_atomic(out / "run" / "eval.json", report)
-    write_text_atomic(out / "run" / "eval.md", markdown(report))
+    report = write_evaluation(res, cfg, out / "run", thesis=True)
     keep = ("map", "free_cells", "nash_conv", "evader_gap", "pursuer_gap", "hold", "leaks", "evader_optimal",
             "pursuer_optimal", "evader_optimal_nontrivial", "pursuer_optimal_nontrivial")
     return {"preset": preset, "maps": {k: {"seed": int(v["seed"]), "count": int(v["count"])}
