@@ -190,7 +190,7 @@ def _networks(cfg: DistillConfig, sol: Solution, folder: Path | None = None) -> 
             check_fits(sol.grid, net.raster, f"init {str(root)!r}")
         except (ValueError, RasterError) as exc:
             raise DistillError(f"init {str(root)!r}: {exc}") from None
-        nets[a] = BoundNet(net, sol.grid, sol.visible).eval()
+        nets[a] = BoundNet(net, sol.grid, sol.visible, sol.pursuer_stay).eval()
     return nets
 
 

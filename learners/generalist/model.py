@@ -11,6 +11,10 @@ decision state gives :data:`N_PLANES` planes of ``(H, W)`` float32:
 3, 4  one-hot of the evader's / the pursuer's subcell
 5, 6  the evader's offset from its subcell's centre ``(dy, dx)`` in subcells, at its subcell
 7, 8  the same for the pursuer
+9     seen from at least one of the pursuer's replies (stay included where the game allows it): a
+      cell the evader can step to outside this plane escapes at once
+10    the cells that see every move of the evader (from where the pursuer keeps sight whatever
+      the evader's next step)
 ====  =========================================================================================
 
 plus the vector ``(e - p) / (H, W)`` (subcells). The observation the network acts on is always
@@ -58,12 +62,13 @@ from learners.nets import (
 from pe_game.atomic import write_bytes_atomic
 from pe_game.grid import Grid
 from pe_game.policies.base import AGENTS, N_ACTIONS
+from pe_game.solver import pursuer_replies
 
 CHECKPOINT_KIND = "pe-game/generalist"
 #: Bump when the planes, the network or the checkpoint fields change meaning.
-GENERALIST_VERSION = "1"
-N_PLANES = 9
-#: Rows per forward pass of :class:`BoundNet` (bounds the planes' memory: 9 x H x W floats a row).
+GENERALIST_VERSION = "2"
+N_PLANES = 11
+#: Rows per forward pass of :class:`BoundNet` (bounds the planes' memory: 11 x H x W floats a row).
 CHUNK = 2048
 #: The 3 x 3 window read around each player's subcell.
 WINDOW = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
@@ -76,7 +81,7 @@ class RasterError(ValueError):
 class MapNet(nn.Module):
     """The map-conditioned policy network (see the module docstring).
 
-    ``forward(planes (B, 9, H, W), at (B, 2) int64 flat raster indices of the evader's and the
+    ``forward(planes (B, 11, H, W), at (B, 2) int64 flat raster indices of the evader's and the
     pursuer's subcells, rel (B, 2) float32)`` -> logits ``(B, n_actions)``.
     """
 
@@ -123,11 +128,15 @@ def build_mapnet(arch: Mapping) -> MapNet:
 class MapTables:
     """The per-map rasters of one or more maps, stacked (map ``m``'s cell ``i`` has global number
     ``base[m] + i``): ``blocked`` ``(M, H, W)`` float32, ``flat`` ``(cells,)`` int64 flat raster
-    index of each cell, ``sees`` ``(cells, H * W)`` bool the raster cells each cell sees."""
+    index of each cell, ``sees`` ``(cells, H * W)`` bool the raster cells each cell sees, ``reach``
+    the same seen from at least one of a pursuer's replies at that cell, ``cover`` the raster cells
+    that see every move of an evader at that cell."""
 
     blocked: torch.Tensor
     flat: torch.Tensor
     sees: torch.Tensor
+    reach: torch.Tensor
+    cover: torch.Tensor
     base: torch.Tensor
     raster: tuple[int, int]
     res: int
@@ -141,23 +150,43 @@ def check_fits(grid: Grid, raster: Sequence[int], source: str = "map") -> None:
                           f"the network's raster {H} x {W}; train a generalist with a larger raster")
 
 
-def map_tables(grids: Sequence[Grid], visibles: Sequence[np.ndarray], raster: Sequence[int]) -> MapTables:
-    """:class:`MapTables` of ``grids`` with their ``(n, n)`` visibility tables."""
+def _lookahead(grid: Grid, vis: np.ndarray, pursuer_stay: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(reach, cover)`` ``(n, n)`` bool over cells: ``reach[p, x]`` some reply of a pursuer at ``p``
+    sees ``x``; ``cover[e, x]`` a pursuer at ``x`` sees every move of an evader at ``e``."""
+    sees = vis.T  # sees[p, x]: a pursuer at p sees x
+    reach = np.zeros_like(sees)
+    for col in pursuer_replies(grid, pursuer_stay).T:
+        ok = col >= 0
+        reach[ok] |= sees[col[ok]]
+    cover = np.ones_like(sees)
+    for col in grid.evader_next.T:
+        ok = col >= 0
+        cover[ok] &= vis[col[ok]]
+    return reach, cover
+
+
+def map_tables(grids: Sequence[Grid], visibles: Sequence[np.ndarray], raster: Sequence[int],
+               pursuer_stay: bool = True) -> MapTables:
+    """:class:`MapTables` of ``grids`` with their ``(n, n)`` visibility tables (``vis[e, p]``: a
+    pursuer at ``p`` sees an evader at ``e``) in a game with or without the pursuer's stay."""
     H, W = int(raster[0]), int(raster[1])
     blocked = np.ones((len(grids), H, W), dtype=np.float32)
-    flats, sees, base = [], [], [0]
+    flats, tabs, base = [], {"sees": [], "reach": [], "cover": []}, [0]
     for m, (grid, vis) in enumerate(zip(grids, visibles, strict=True)):
         check_fits(grid, (H, W))
         h, w = grid.shape
         blocked[m, :h, :w] = ~grid.free
         flat = grid.cells[:, 0] * W + grid.cells[:, 1]
-        s = np.zeros((grid.n, H * W), dtype=bool)
-        s[:, flat] = np.asarray(vis, dtype=bool).T  # row p: the cells p sees (visibility is read as vis[e, p])
+        vis = np.asarray(vis, dtype=bool)
+        for name, cells in zip(tabs, (vis.T, *_lookahead(grid, vis, pursuer_stay)), strict=True):
+            s = np.zeros((grid.n, H * W), dtype=bool)
+            s[:, flat] = cells
+            tabs[name].append(s)
         flats.append(flat)
-        sees.append(s)
         base.append(base[-1] + grid.n)
     return MapTables(torch.from_numpy(blocked), torch.from_numpy(np.concatenate(flats)),
-                     torch.from_numpy(np.concatenate(sees)), torch.tensor(base[:-1]), (H, W), grids[0].res)
+                     *(torch.from_numpy(np.concatenate(v)) for v in tabs.values()), torch.tensor(base[:-1]),
+                     (H, W), grids[0].res)
 
 
 def planes(t: MapTables, m: torch.Tensor, e: torch.Tensor, p: torch.Tensor, d: torch.Tensor) -> tuple:
@@ -172,6 +201,8 @@ def planes(t: MapTables, m: torch.Tensor, e: torch.Tensor, p: torch.Tensor, d: t
     x[:, 0] = t.blocked[m].reshape(B, -1)
     x[:, 1] = t.sees[gp].float()
     x[:, 2] = t.sees[ge].float()
+    x[:, 9] = t.reach[gp].float()
+    x[:, 10] = t.cover[ge].float()
     rows = torch.arange(B)
     x[rows, 3, at[:, 0]] = 1.0
     x[rows, 4, at[:, 1]] = 1.0
@@ -187,11 +218,11 @@ class BoundNet(nn.Module):
     """A :class:`MapNet` bound to one map: ``forward(obs (N, 4))`` -> logits, on the thesis input,
     so :class:`~learners.nets.NetPolicy` and the exact measurements read it as any network."""
 
-    def __init__(self, net: MapNet, grid: Grid, visible: np.ndarray):
+    def __init__(self, net: MapNet, grid: Grid, visible: np.ndarray, pursuer_stay: bool = True):
         super().__init__()
         self.net, self.grid = net.eval(), grid
         self.n_actions = net.n_actions
-        self.tables = map_tables([grid], [visible], net.raster)
+        self.tables = map_tables([grid], [visible], net.raster, pursuer_stay)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         pts = obs.detach().double().numpy().reshape(-1, 2)

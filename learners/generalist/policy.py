@@ -41,8 +41,8 @@ def generalist_policy(params: Mapping, ctx: PolicyContext) -> NetPolicy:
     except (ValueError, RasterError) as exc:
         raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: {exc}") from None
     visible = ctx.game.solution.visible if ctx.game is not None else visibility_table(ctx.grid, ctx.rule).visible
-    return NetPolicy(BoundNet(net, ctx.grid, visible), ctx.agent, params.get("name") or f"generalist-{ctx.agent}",
-                     spec["masked"])
+    bound = BoundNet(net, ctx.grid, visible, bool(ctx.pursuer_stay))
+    return NetPolicy(bound, ctx.agent, params.get("name") or f"generalist-{ctx.agent}", spec["masked"])
 
 
 def make_generalist_policy(params: dict, ctx: PolicyContext) -> NetPolicy:

@@ -117,7 +117,8 @@ def load_data(cfg: GeneralistConfig) -> TrainData:
                       for k in ("m", "e", "p", "d", "legal", "optimal"))) for a in AGENTS}
     vis = [visibility_table(g, settings["rule"]).visible for g in grids]
     game = {k: settings[k] for k in ("res", "rule", "pursuer_stay")}
-    return TrainData(grids, [m["digest"] for m in manifest["maps"][:n]], map_tables(grids, vis, cfg.raster), rows, game)
+    tables = map_tables(grids, vis, cfg.raster, game["pursuer_stay"])
+    return TrainData(grids, [m["digest"] for m in manifest["maps"][:n]], tables, rows, game)
 
 
 def solved_maps(spec: str, game: dict, raster, what: str, exclude: list[str] = ()) -> list[Solution]:
@@ -142,7 +143,7 @@ def solved_maps(spec: str, game: dict, raster, what: str, exclude: list[str] = (
 
 def bound(nets: dict[str, MapNet], sol: Solution) -> dict[str, BoundNet]:
     """Both networks bound to the map of ``sol``."""
-    return {a: BoundNet(nets[a], sol.grid, sol.visible) for a in AGENTS}
+    return {a: BoundNet(nets[a], sol.grid, sol.visible, sol.pursuer_stay) for a in AGENTS}
 
 
 def _pass(net: MapNet, opt, rows: Rows, tables: MapTables, cfg: GeneralistConfig, rng) -> float:

@@ -163,8 +163,11 @@ def generalist_steps(budget: Budget) -> list[Step]:
     g = budget.generalist
     if g is None:
         return []
+    # the network's version keys the step too: new planes or a new network run it again
+    from learners.generalist.model import GENERALIST_VERSION
+
     kwargs = {"sizes": [list(s) for s in g["sizes"]], **{k: dict(g[k]) for k in ("train", "val", "heldout")},
-              "offset_games": g["offset_games"], "preset": g.get("preset")}
+              "offset_games": g["offset_games"], "preset": g.get("preset"), "network_version": GENERALIST_VERSION}
     if g.get("preset") is not None:  # carried with its settings, so an edited preset runs the step again
         from learners.reproduce.steps import generalist_preset
 

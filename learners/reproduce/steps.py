@@ -286,13 +286,15 @@ def _generalist_config(data: Path, val: Path, heldout: Path, preset: str | None,
 
 
 def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dict, offset_games: int = 2,
-                    preset: str | None = None, settings: dict | None = None, preset_settings: dict | None = None) -> dict:
+                    preset: str | None = None, settings: dict | None = None, preset_settings: dict | None = None,
+                    network_version: str | None = None) -> dict:
     """One map-conditioned network per player on generated maps (``pe-game maps generate``,
     ``pe-game dataset multimap``, ``pe-game train generalist``), in ``out``: ``maps/train``,
     ``maps/val``, ``maps/heldout`` (maps ``0 .. count - 1`` of each ``{"seed", "count"}``, sizes
     drawn from ``sizes``), ``data/`` (the multimap data set of the training maps with
     ``offset_games`` shifted-lattice games per map, built inline), ``run/`` (the training run of
-    ``preset`` (its ``preset_settings``) then ``settings``, with ``eval.json`` / ``eval.md``). The pair is measured by
+    ``preset`` (its ``preset_settings``) then ``settings``, with ``eval.json`` / ``eval.md``;
+    ``network_version`` only keys the cache to the network's version). The pair is measured by
     :func:`learners.generalist.cli.write_evaluation` on training, held-out and the four thesis maps;
     returns each set's summary (``sets``, a list in the evaluation's order) and the per-thesis-map
     rows (exact figures at the cell centres)."""

@@ -299,9 +299,10 @@ def test_fine_tuning_a_generalist_publishes_generalist_players(tmp_path, sol):
     for a in AGENTS:
         net = MapNet(4 if a == "evader" else 5, (8, 12), 4, 16)
         save_generalist(init / f"{a}.safetensors", net, a, {"res": 1, "rule": "thesis", "pursuer_stay": True})
-    cfg = replace(DistillConfig(**TINY), init=str(init))
+    cfg = replace(DistillConfig(**TINY), init=str(init), steps=15)  # enough steps to move past the start
     assert cfg.identity()["init"] == str(init)
     res = train(cfg, tmp_path / "run")
+    assert res.best["epoch"] >= 1
     assert values(train(cfg, None).curve) == values(res.curve)
     for a in AGENTS:
         net, meta = load_generalist(tmp_path / "run" / "best" / f"{a}.safetensors")

@@ -58,6 +58,21 @@ def test_planes_mark_the_players_and_what_they_see():
     assert (seen == vis[:, 20]).all() and at.tolist() == [[ey * 12 + ex, py * 12 + px]]
 
 
+@pytest.mark.parametrize("stay", [True, False])
+def test_lookahead_planes_match_a_literal_reading_of_the_moves(stay):
+    grid = Grid("env1")
+    vis = visibility_table(grid).visible
+    t = map_tables([grid], [vis], (8, 12), pursuer_stay=stay)
+    e, p = 7, 20
+    x = planes(t, torch.tensor([0]), torch.tensor([e]), torch.tensor([p]), torch.zeros(1, 4))[0][0]
+    replies = [q for q in grid.pursuer_next[p][(0 if stay else 1):] if q >= 0]
+    moves = [q for q in grid.evader_next[e] if q >= 0]
+    for c, (y, xx) in enumerate(grid.cells):
+        assert bool(x[9, y, xx]) == any(vis[c, q] for q in replies)
+        assert bool(x[10, y, xx]) == all(vis[q, c] for q in moves)
+    assert not x[9, 5:, :].any() and not x[10, :, 10:].any()  # nothing on the padding
+
+
 def test_training_is_deterministic_and_selects_by_validation(setup):
     root, cfg, res = setup
     again = train(cfg)

@@ -12,7 +12,9 @@ from pathlib import Path
 import pytest
 
 from learners.config import load_presets
+from learners.generalist import model as generalist_model
 from learners.generalist.cli import PRESETS
+from learners.generalist.model import GENERALIST_VERSION
 from learners.reproduce import steps as step_functions
 from learners.reproduce.budget import FULL, GENERALIST_SIZES, QUICK
 from learners.reproduce.pipeline import Pipeline
@@ -41,11 +43,13 @@ def test_quick_and_full_plan_the_generalist_step():
     assert (quick.name, quick.func, quick.deps) == ("generalist", "learners.reproduce.steps:step_generalist", ())
     assert quick.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 20}, "val": {"seed": 102, "count": 2},
                             "heldout": {"seed": 101, "count": 5}, "offset_games": 2, "preset": "quick",
-                            "preset_settings": {"train_maps": 20, "epochs": 3, "steps": 60, "eval_train_maps": 3}}
+                            "preset_settings": {"train_maps": 20, "epochs": 3, "steps": 60, "eval_train_maps": 3},
+                            "network_version": GENERALIST_VERSION}
     (full,) = generalist_steps(FULL)
     assert full.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 1000}, "val": {"seed": 102, "count": 2},
                            "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m1000",
-                           "preset_settings": {"train_maps": 1000, "epochs": 8, "steps": 1200, "bfloat16": True}}
+                           "preset_settings": {"train_maps": 1000, "epochs": 8, "steps": 1200, "bfloat16": True},
+                           "network_version": GENERALIST_VERSION}
     assert SIZES == [[5, 10], [8, 10], [8, 21], [10, 10], [10, 15], [15, 15]]
     # the lead's settings reach the step after the preset; none: no keyword (the digest stays)
     tuned = dataclasses.replace(FULL, generalist=FULL.generalist | {"settings": {"epochs": 12}})
@@ -59,9 +63,12 @@ def test_quick_and_full_plan_the_generalist_step():
         inspect.signature(fn).bind(Path("."), **generalist_steps(budget)[0].kwargs)
 
 
-def test_the_quick_generalist_digest_is_pinned_and_the_other_steps_keep_theirs(tmp_path):
-    # the quick step's digest (2026-12-15, with its preset's settings): a changed keyword or preset re-runs cached runs
-    assert Pipeline(tmp_path).digest(generalist_steps(QUICK)[0])[:16] == "eaa2ca444a814ddb"
+def test_the_quick_generalist_digest_is_pinned_and_the_other_steps_keep_theirs(tmp_path, monkeypatch):
+    # the quick step's digest (2026-12-15, with its preset's settings and the network's version 2): a changed
+    # keyword, preset or network re-runs cached runs
+    assert Pipeline(tmp_path).digest(generalist_steps(QUICK)[0])[:16] == "fec43ca14c7d7316"
+    monkeypatch.setattr(generalist_model, "GENERALIST_VERSION", "3")
+    assert Pipeline(tmp_path).digest(generalist_steps(QUICK)[0])[:16] != "fec43ca14c7d7316"
     # planned beside plan() and checkpoint_steps(), whose digests test_sweep_trainers pins
     for budget in (QUICK, FULL):
         first = plan(budget, None)
