@@ -154,6 +154,21 @@ def test_a_deeper_trunk_round_trips_through_its_checkpoint(tmp_path):
     assert "depth" not in GeneralistConfig(val="x").identity() and GeneralistConfig(val="x", depth=3).identity()["depth"] == 3
 
 
+def test_the_losing_moves_term_changes_the_training_and_old_data_is_refused(setup, tmp_path):
+    root, cfg, res = setup
+    weighted = train(dataclasses.replace(cfg, losing_weight=4.0))
+    assert [r["evader_loss"] for r in weighted.curve[1:]] != [r["evader_loss"] for r in res.curve[1:]]
+    assert weighted.curve[1]["evader_loss"] > res.curve[1]["evader_loss"]  # a second, non-negative term
+    with pytest.raises(GeneralistError, match=r"losing_weight -1: must be a number in \[0, 1000\]"):
+        dataclasses.replace(cfg, losing_weight=-1).validate()
+    old = tmp_path / "old"
+    old.mkdir()
+    manifest = json.loads((root / "data" / "manifest.json").read_text()) | {"version": "1"}
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(GeneralistError, match=r"field 'version' = '1', this pe-game reads '2'; rebuild it"):
+        train(dataclasses.replace(cfg, data=str(old)))
+
+
 def test_command_writes_the_evaluation(setup, capsys):
     root = setup[0]
     sets = [f"--set={k}={v}" for k, v in TINY.items()]
