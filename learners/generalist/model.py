@@ -121,11 +121,11 @@ class MapNet(nn.Module):
 
 
 def build_mapnet(arch: Mapping) -> MapNet:
-    """The module an :meth:`MapNet.architecture` dict describes (fresh weights)."""
+    """The module an :meth:`MapNet.architecture` dict describes (fresh weights; no ``depth``: 2)."""
     if arch.get("class") != "MapNet":
         raise ValueError(f"architecture class {arch.get('class')!r}: expected 'MapNet'")
     return MapNet(int(arch["n_actions"]), tuple(arch["raster"]), int(arch["channels"]), int(arch["hidden"]),
-                  int(arch["depth"]))
+                  int(arch.get("depth", 2)))
 
 
 @dataclass

@@ -145,6 +145,9 @@ def test_a_deeper_trunk_round_trips_through_its_checkpoint(tmp_path):
     save_generalist(tmp_path / "e.safetensors", net, "evader", {"res": 1, "rule": "thesis", "pursuer_stay": True})
     back, meta = load_generalist(tmp_path / "e.safetensors")
     assert meta["architecture"]["depth"] == 4 and back.depth == 4
+    from learners.generalist.model import build_mapnet
+
+    assert build_mapnet({k: v for k, v in MapNet(4).architecture().items() if k != "depth"}).depth == 2
     obs = torch.tensor([[0.5, 0.5, 0.5, 1.5], [1.5, 0.5, 0.5, 2.5]])
     grid = Grid("env1")
     vis = visibility_table(grid).visible
