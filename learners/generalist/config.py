@@ -33,8 +33,6 @@ class GeneralistConfig:
         raster_w: raster width in subcells.
         channels: convolution channels at full resolution (twice as many after pooling).
         hidden: width of the head's hidden layer.
-        depth: 3 x 3 convolutions at full resolution (their reach around each player grows by one
-            subcell per layer).
         epochs: most epochs (each: steps Adam steps per network, then the exact NashConv on the val maps).
         steps: Adam steps per epoch and network.
         minibatch: rows per Adam step, drawn uniformly from the non-trivial decision states.
@@ -57,7 +55,6 @@ class GeneralistConfig:
     raster_w: int = 24
     channels: int = 16
     hidden: int = 128
-    depth: int = 2
     epochs: int = 10
     steps: int = 100
     minibatch: int = 256
@@ -72,7 +69,7 @@ class GeneralistConfig:
     def validate(self) -> GeneralistConfig:
         """Check every field; raises :class:`GeneralistError` naming the field and its value."""
         for name, low, high in (("train_maps", 0, None), ("raster_h", 3, MAX_RASTER), ("raster_w", 3, MAX_RASTER),
-                                ("channels", 1, 256), ("hidden", 1, 4096), ("depth", 1, 16), ("epochs", 1, MAX_EPOCHS),
+                                ("channels", 1, 256), ("hidden", 1, 4096), ("epochs", 1, MAX_EPOCHS),
                                 ("steps", 1, MAX_STEPS), ("minibatch", 1, 1 << 14), ("horizon", 1, MAX_HORIZON),
                                 ("eval_train_maps", 0, None), ("seed", 0, None), ("threads", 1, os.cpu_count() or 1)):
             check_integer(self, name, low, high, GeneralistError)
@@ -97,13 +94,11 @@ class GeneralistConfig:
 
     def identity(self) -> dict:
         """The settings that make a run what it is: all but ``threads`` (``bfloat16`` only when set,
-        ``depth`` and ``losing_weight`` only when not at their defaults)."""
+        ``losing_weight`` only when not 0)."""
         d = asdict(self)
         d.pop("threads")
         if not self.bfloat16:
             d.pop("bfloat16")
-        if self.depth == 2:
-            d.pop("depth")
         if self.losing_weight == 0:
             d.pop("losing_weight")
         return d

@@ -21,7 +21,7 @@ plus the vector ``(e - p) / (H, W)`` (subcells). The observation the network act
 the thesis input ``[e_y, e_x, p_y, p_x]`` (unit coordinates, the evader's new position for the
 pursuer); :class:`BoundNet` turns it into these planes for one map.
 
-**Network** (:class:`MapNet`). ``depth`` (default 2) 3 x 3 convolutions at full resolution give a feature map
+**Network** (:class:`MapNet`). Two 3 x 3 convolutions at full resolution give a feature map
 ``f``; two more after 2 x 2 max pools, then a global max, give a map-wide vector ``g``. The head
 (one hidden layer, ReLU) reads ``g``, the features of ``f`` in the 3 x 3 windows around the
 evader's and the pursuer's subcells (the moves of both players lead there), and ``(e - p)``; it
@@ -85,16 +85,13 @@ class MapNet(nn.Module):
     pursuer's subcells, rel (B, 2) float32)`` -> logits ``(B, n_actions)``.
     """
 
-    def __init__(self, n_actions: int, raster: Sequence[int] = (16, 24), channels: int = 16, hidden: int = 128,
-                 depth: int = 2):
+    def __init__(self, n_actions: int, raster: Sequence[int] = (16, 24), channels: int = 16, hidden: int = 128):
         super().__init__()
         self.n_actions, self.raster = int(n_actions), (int(raster[0]), int(raster[1]))
-        self.channels, self.hidden, self.depth = int(channels), int(hidden), int(depth)
+        self.channels, self.hidden = int(channels), int(hidden)
         c = self.channels
-        layers = [nn.Conv2d(N_PLANES, c, 3, padding=1), nn.ReLU()]
-        for _ in range(self.depth - 1):
-            layers += [nn.Conv2d(c, c, 3, padding=1), nn.ReLU()]
-        self.local = nn.Sequential(*layers)
+        self.local = nn.Sequential(nn.Conv2d(N_PLANES, c, 3, padding=1), nn.ReLU(),
+                                   nn.Conv2d(c, c, 3, padding=1), nn.ReLU())
         self.wide = nn.Sequential(nn.MaxPool2d(2, ceil_mode=True), nn.Conv2d(c, 2 * c, 3, padding=1), nn.ReLU(),
                                   nn.MaxPool2d(2, ceil_mode=True), nn.Conv2d(2 * c, 2 * c, 3, padding=1), nn.ReLU())
         self.head = nn.Sequential(nn.Linear(2 * c + 2 * len(WINDOW) * c + 2, self.hidden), nn.ReLU(),
@@ -117,15 +114,14 @@ class MapNet(nn.Module):
     def architecture(self) -> dict:
         """JSON-able; :func:`build_mapnet` rebuilds the same module from it."""
         return {"class": "MapNet", "n_actions": self.n_actions, "raster": list(self.raster),
-                "channels": self.channels, "hidden": self.hidden, "depth": self.depth}
+                "channels": self.channels, "hidden": self.hidden}
 
 
 def build_mapnet(arch: Mapping) -> MapNet:
-    """The module an :meth:`MapNet.architecture` dict describes (fresh weights; no ``depth``: 2)."""
+    """The module an :meth:`MapNet.architecture` dict describes (fresh weights)."""
     if arch.get("class") != "MapNet":
         raise ValueError(f"architecture class {arch.get('class')!r}: expected 'MapNet'")
-    return MapNet(int(arch["n_actions"]), tuple(arch["raster"]), int(arch["channels"]), int(arch["hidden"]),
-                  int(arch.get("depth", 2)))
+    return MapNet(int(arch["n_actions"]), tuple(arch["raster"]), int(arch["channels"]), int(arch["hidden"]))
 
 
 @dataclass

@@ -195,7 +195,7 @@ class GeneralistResult:
 
 def _networks(cfg: GeneralistConfig) -> dict[str, MapNet]:
     torch.manual_seed(cfg.seed)
-    return {a: MapNet(N_ACTIONS[a], cfg.raster, cfg.channels, cfg.hidden, cfg.depth).eval() for a in AGENTS}
+    return {a: MapNet(N_ACTIONS[a], cfg.raster, cfg.channels, cfg.hidden).eval() for a in AGENTS}
 
 
 def _publish(folder: RunFolder | None, nets, data: TrainData, row: dict, cfg: GeneralistConfig) -> None:

@@ -136,27 +136,6 @@ def test_bad_settings_are_one_line(setup):
         train(dataclasses.replace(cfg, data=str(root / "val")))
 
 
-def test_a_deeper_trunk_round_trips_through_its_checkpoint(tmp_path):
-    from learners.generalist.model import save_generalist
-
-    torch.manual_seed(0)
-    net = MapNet(4, (8, 12), 4, 16, depth=4)
-    assert sum(isinstance(m, torch.nn.Conv2d) for m in net.local) == 4
-    save_generalist(tmp_path / "e.safetensors", net, "evader", {"res": 1, "rule": "thesis", "pursuer_stay": True})
-    back, meta = load_generalist(tmp_path / "e.safetensors")
-    assert meta["architecture"]["depth"] == 4 and back.depth == 4
-    from learners.generalist.model import build_mapnet
-
-    assert build_mapnet({k: v for k, v in MapNet(4).architecture().items() if k != "depth"}).depth == 2
-    obs = torch.tensor([[0.5, 0.5, 0.5, 1.5], [1.5, 0.5, 0.5, 2.5]])
-    grid = Grid("env1")
-    vis = visibility_table(grid).visible
-    assert torch.equal(BoundNet(back, grid, vis)(obs), BoundNet(net, grid, vis)(obs))
-    with pytest.raises(GeneralistError, match="depth"):
-        GeneralistConfig(val="x", depth=0).validate()
-    assert "depth" not in GeneralistConfig(val="x").identity() and GeneralistConfig(val="x", depth=3).identity()["depth"] == 3
-
-
 def test_the_losing_moves_term_changes_the_training_and_old_data_is_refused(setup, tmp_path):
     root, cfg, res = setup
     weighted = train(dataclasses.replace(cfg, losing_weight=4.0))
