@@ -149,7 +149,7 @@ FULL = Budget(
                      **{(m, 2): "res2" for m in ("env1", "env2", "env3", "env4")}},
     minimax_runs=(("env1", 1, "quick"),),
     league_maps=("env1", "env3"),
-    generalist={"sizes": GENERALIST_SIZES, "train": {"seed": 100, "count": 1000}, "val": {"seed": 102, "count": 2},
+    generalist={"sizes": GENERALIST_SIZES, "train": {"seed": 100, "count": 1000}, "val": {"seed": 102, "count": 6},
                 "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m1000",
                 "settings": GENERALIST_FULL_SETTINGS},
     note="every thesis map and resolution; SMPs: thesis architecture, batch 256, lr 1e-3 and each "

@@ -46,9 +46,9 @@ def test_quick_and_full_plan_the_generalist_step():
                             "preset_settings": {"train_maps": 20, "epochs": 3, "steps": 60, "eval_train_maps": 3},
                             "network_version": GENERALIST_VERSION}
     (full,) = generalist_steps(FULL)
-    assert full.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 1000}, "val": {"seed": 102, "count": 2},
+    assert full.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 1000}, "val": {"seed": 102, "count": 6},
                            "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m1000",
-                           "preset_settings": {"train_maps": 1000, "epochs": 8, "steps": 1200, "bfloat16": True},
+                           "preset_settings": {"train_maps": 1000, "epochs": 8, "steps": 2400, "bfloat16": True},
                            "network_version": GENERALIST_VERSION}
     assert SIZES == [[5, 10], [8, 10], [8, 21], [10, 10], [10, 15], [15, 15]]
     # the lead's settings reach the step after the preset; none: no keyword (the digest stays)
