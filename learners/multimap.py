@@ -17,16 +17,13 @@ pursuer   ``(e', p)``: ``p`` sees ``e'`` now or   bit ``b`` set when reply ``b``
 ========  ======================================  ===========================================
 
 (optimal sets as :func:`learners.distill.targets.optimal_sets`: every move of the evader is
-optimal where ``E`` is infinite). Per row also ``legal`` (bit mask of legal moves),
-``infinite`` (``E`` infinite; ``E`` is then -1) and ``losing`` (bit mask of the moves that lose
-everything: an evader move after which the pursuer can keep sight forever where ``E`` is finite;
-a pursuer reply after which the evader escapes where the pursuer could keep sight forever). ``E``
-counts time steps.
+optimal where ``E`` is infinite). Per row also ``legal`` (bit mask of legal moves) and
+``infinite`` (``E`` infinite; ``E`` is then -1). ``E`` counts time steps.
 
 Layout of ``DIR``: ``manifest.json`` (settings, every map with its geometry and digest, every
 shard with its maps, row counts, bytes and content digest) and ``shards/shard-NNNNN.npz``, each
 holding ``maps_per_shard`` consecutive maps. Arrays of a shard, per ``A`` in evader, pursuer:
-``A_states`` int32 ``(N, 2)``, ``A_optimal`` / ``A_legal`` / ``A_losing`` uint8 ``(N,)``, ``A_E`` int32,
+``A_states`` int32 ``(N, 2)``, ``A_optimal`` / ``A_legal`` uint8 ``(N,)``, ``A_E`` int32,
 ``A_infinite`` bool, ``A_segments`` int64 ``(S, 4)`` = (map index in the data set, game index,
 first row, end row); and ``offsets`` float32 ``(maps, offset_games + 1, 4)`` = ``(d_e, d_p)``
 in unit coordinates. A state's positions are its cells' centres plus its game's offsets
@@ -51,9 +48,9 @@ from pathlib import Path
 import numpy as np
 
 #: Bump when what a shard contains changes.
-MULTIMAP_VERSION = "2"
+MULTIMAP_VERSION = "1"
 AGENTS = ("evader", "pursuer")
-ROW_ARRAYS = ("states", "optimal", "legal", "E", "infinite", "losing")
+ROW_ARRAYS = ("states", "optimal", "legal", "E", "infinite")
 #: Most offset games per map.
 MAX_OFFSET_GAMES = 256
 STEP = "learners.multimap:build_shard"
@@ -125,17 +122,14 @@ def label_map(game_map, settings: MultimapSettings) -> tuple[dict[str, list[dict
         for agent in AGENTS:
             states, _, mask = game.batch(agent)
             optimal = optimal_sets(game.solution, agent, states, mask)
-            values = action_values(game.solution, agent, states)
             if agent == "evader":
                 value = game.solution.E[states[:, 0], states[:, 1]].astype(np.int64)
-                losing = mask & (values >= int(INF)) & (value < int(INF))[:, None]
             else:
-                value = values.max(axis=1)
-                losing = mask & (values >= 0) & (values < int(INF)) & (value >= int(INF))[:, None]
+                value = action_values(game.solution, agent, states).max(axis=1)
             infinite = value >= int(INF)
             out[agent].append({"states": states.astype(np.int32), "optimal": _bits(optimal),
                                "legal": _bits(mask), "E": np.where(infinite, -1, value).astype(np.int32),
-                               "infinite": infinite, "losing": _bits(losing)})
+                               "infinite": infinite})
     offsets = np.array([np.concatenate([g.d_e, g.d_p]) for g in games], dtype=np.float32)
     return out, offsets
 

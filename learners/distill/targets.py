@@ -140,11 +140,3 @@ def set_loss(logits: torch.Tensor, mask: torch.Tensor, optimal: torch.Tensor, we
     logp = torch.log_softmax(logits.masked_fill(~mask, -1e9), dim=1)
     per = -torch.logsumexp(logp.masked_fill(~optimal, -1e9), dim=1)
     return (weight * per).sum() / weight.sum()
-
-
-def losing_loss(logits: torch.Tensor, mask: torch.Tensor, losing: torch.Tensor) -> torch.Tensor:
-    """Mean over the rows of ``-log (1 - P(losing))``: the softmax over the legal moves (``mask``)
-    of ``logits`` ``(B, A)``, summed over the ``losing`` actions (rows with none add 0)."""
-    p = torch.softmax(logits.masked_fill(~mask, -1e9), dim=1)
-    lost = (p * losing).sum(dim=1).clamp(max=1.0 - 1e-6)
-    return -torch.log1p(-lost).mean()

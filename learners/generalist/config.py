@@ -37,9 +37,6 @@ class GeneralistConfig:
         steps: Adam steps per epoch and network.
         minibatch: rows per Adam step, drawn uniformly from the non-trivial decision states.
         bfloat16: the Adam steps' forward passes run under CPU bfloat16 autocast (1.6x faster per step on a CPU with bfloat16 units); the weights, the measurement, the selection and the published networks stay float32.
-        losing_weight: weight of a second loss term, ``-log (1 - P(losing moves))``, on the rows that
-            have moves losing everything (an evader step into a state the pursuer holds forever, a
-            pursuer reply that lets a held evader go); 0 = the optimal-set loss alone.
         lr: Adam learning rate at epoch 1; epoch k uses lr * (1 + cos(pi (k - 1) / epochs)) / 2.
         horizon: H in time steps of the exact exploitability.
         eval_train_maps: training maps measured in the final evaluation (the first N).
@@ -59,7 +56,6 @@ class GeneralistConfig:
     steps: int = 100
     minibatch: int = 256
     bfloat16: bool = False
-    losing_weight: float = 0.0
     lr: float = 2e-3
     horizon: int = DEFAULT_HORIZON
     eval_train_maps: int = 20
@@ -75,9 +71,6 @@ class GeneralistConfig:
             check_integer(self, name, low, high, GeneralistError)
         if isinstance(self.lr, bool) or not isinstance(self.lr, int | float) or not math.isfinite(self.lr) or self.lr <= 0:
             raise GeneralistError(f"lr {self.lr!r}: must be a number > 0")
-        lw = self.losing_weight
-        if isinstance(lw, bool) or not isinstance(lw, int | float) or not math.isfinite(lw) or not 0 <= lw <= 1000:
-            raise GeneralistError(f"losing_weight {lw!r}: must be a number in [0, 1000]")
         if not isinstance(self.bfloat16, bool):
             raise GeneralistError(f"bfloat16 {self.bfloat16!r}: must be true or false")
         if not str(self.val).strip():
@@ -93,12 +86,9 @@ class GeneralistConfig:
         return (self.raster_h, self.raster_w)
 
     def identity(self) -> dict:
-        """The settings that make a run what it is: all but ``threads`` (``bfloat16`` only when set,
-        ``losing_weight`` only when not 0)."""
+        """The settings that make a run what it is: all but ``threads`` (``bfloat16`` only when set)."""
         d = asdict(self)
         d.pop("threads")
         if not self.bfloat16:
             d.pop("bfloat16")
-        if self.losing_weight == 0:
-            d.pop("losing_weight")
         return d

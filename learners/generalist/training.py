@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from learners.distill.measure import measure
-from learners.distill.targets import cell_game, losing_loss, set_loss
+from learners.distill.targets import cell_game, set_loss
 from learners.generalist.config import GeneralistConfig, GeneralistError
 from learners.generalist.model import (
     BoundNet,
@@ -44,8 +44,8 @@ CURVE_FIELDS = ["epoch", "seconds", "val_nash_conv", "val_nash_conv_max", "val_h
 @dataclass
 class Rows:
     """One agent's non-trivial training rows (every legal action optimal, or none: left out):
-    map ``m``, cells ``e``, ``p`` (int64), offsets ``d`` ``(N, 4)`` unit coordinates, ``legal``,
-    ``optimal`` and ``losing`` ``(N, A)`` bool."""
+    map ``m``, cells ``e``, ``p`` (int64), offsets ``d`` ``(N, 4)`` unit coordinates, ``legal``
+    and ``optimal`` ``(N, A)`` bool."""
 
     m: torch.Tensor
     e: torch.Tensor
@@ -53,7 +53,6 @@ class Rows:
     d: torch.Tensor
     legal: torch.Tensor
     optimal: torch.Tensor
-    losing: torch.Tensor
 
 
 @dataclass
@@ -85,7 +84,7 @@ def _shard_rows(arrays: dict, agent: str, n_maps: int) -> dict[str, np.ndarray]:
     take &= (optimal != legal).any(axis=1) & optimal.any(axis=1)
     s = arrays[f"{agent}_states"]
     return {"m": m[take], "e": s[take, 0].astype(np.int64), "p": s[take, 1].astype(np.int64), "d": d[take],
-            "legal": legal[take], "optimal": optimal[take], "losing": _unbits(arrays[f"{agent}_losing"], A)[take]}
+            "legal": legal[take], "optimal": optimal[take]}
 
 
 def load_data(cfg: GeneralistConfig) -> TrainData:
@@ -118,7 +117,7 @@ def load_data(cfg: GeneralistConfig) -> TrainData:
         for a in AGENTS:
             parts[a].append(_shard_rows(arrays, a, n))
     rows = {a: Rows(*(torch.from_numpy(np.concatenate([p[k] for p in parts[a]]))
-                      for k in ("m", "e", "p", "d", "legal", "optimal", "losing"))) for a in AGENTS}
+                      for k in ("m", "e", "p", "d", "legal", "optimal"))) for a in AGENTS}
     vis = [visibility_table(g, settings["rule"]).visible for g in grids]
     game = {k: settings[k] for k in ("res", "rule", "pursuer_stay")}
     tables = map_tables(grids, vis, cfg.raster, game["pursuer_stay"])
@@ -160,8 +159,6 @@ def _pass(net: MapNet, opt, rows: Rows, tables: MapTables, cfg: GeneralistConfig
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bfloat16):
             logits = net(*planes(tables, rows.m[b], rows.e[b], rows.p[b], rows.d[b]))
         loss = set_loss(logits.float(), rows.legal[b], rows.optimal[b], ones)
-        if cfg.losing_weight > 0:
-            loss = loss + cfg.losing_weight * losing_loss(logits.float(), rows.legal[b], rows.losing[b])
         opt.zero_grad()
         loss.backward()
         opt.step()

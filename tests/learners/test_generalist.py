@@ -136,18 +136,13 @@ def test_bad_settings_are_one_line(setup):
         train(dataclasses.replace(cfg, data=str(root / "val")))
 
 
-def test_the_losing_moves_term_changes_the_training_and_old_data_is_refused(setup, tmp_path):
-    root, cfg, res = setup
-    weighted = train(dataclasses.replace(cfg, losing_weight=4.0))
-    assert [r["evader_loss"] for r in weighted.curve[1:]] != [r["evader_loss"] for r in res.curve[1:]]
-    assert weighted.curve[1]["evader_loss"] > res.curve[1]["evader_loss"]  # a second, non-negative term
-    with pytest.raises(GeneralistError, match=r"losing_weight -1: must be a number in \[0, 1000\]"):
-        dataclasses.replace(cfg, losing_weight=-1).validate()
+def test_a_data_set_of_another_version_is_refused(setup, tmp_path):
+    root, cfg, _ = setup
     old = tmp_path / "old"
     old.mkdir()
-    manifest = json.loads((root / "data" / "manifest.json").read_text()) | {"version": "1"}
+    manifest = json.loads((root / "data" / "manifest.json").read_text()) | {"version": "0"}
     (old / "manifest.json").write_text(json.dumps(manifest))
-    with pytest.raises(GeneralistError, match=r"field 'version' = '1', this pe-game reads '2'; rebuild it"):
+    with pytest.raises(GeneralistError, match=r"field 'version' = '0', this pe-game reads '1'; rebuild it"):
         train(dataclasses.replace(cfg, data=str(old)))
 
 

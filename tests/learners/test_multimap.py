@@ -62,27 +62,6 @@ def test_labels_are_exact(tmp_path, maps):
         assert (arrays["evader_E"][lo:hi] == exact).all()
 
 
-def test_losing_moves_match_a_literal_reading_of_the_solution(tmp_path, maps):
-    manifest, _ = _build(tmp_path, maps)
-    arrays = multimap.read_shard(tmp_path / "shards" / "shard-00000.npz", manifest["shards"]["shard-00000"]["sha256"])
-    sol = solve(maps[0])
-    grid, E, replies = sol.grid, sol.E, sol.replies
-    seen = {"evader": 0, "pursuer": 0}
-    for agent in ("evader", "pursuer"):
-        lo, hi = {(m, g): (a, b) for m, g, a, b in arrays[f"{agent}_segments"].tolist()}[(0, 0)]
-        for (i, j), bits in zip(arrays[f"{agent}_states"][lo:hi].tolist(), arrays[f"{agent}_losing"][lo:hi].tolist(),
-                                strict=True):
-            if agent == "evader":
-                moves = grid.evader_next[i]
-                want = [E[i, j] < INF and q >= 0 and any(E[q, r] == INF for r in replies[j] if r >= 0) for q in moves]
-            else:
-                held = any(E[i, r] == INF for r in replies[j] if r >= 0)
-                want = [held and r >= 0 and E[i, r] < INF for r in replies[j]]
-            assert [bool((bits >> a) & 1) for a in range(len(want))] == want
-            seen[agent] += bits != 0
-    assert seen["evader"] > 0 and seen["pursuer"] > 0  # the map has such moves for both
-
-
 def test_resume_keeps_good_shards_and_rebuilds_damaged_ones(tmp_path, maps):
     first, lines = _build(tmp_path, maps)
     assert first["complete"] and len(first["shards"]) == 3 and "0 kept, 3 to build" in lines[0]
