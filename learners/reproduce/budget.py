@@ -166,5 +166,5 @@ FULL = Budget(
     "env2 and env4, env3 on env3, res2 at res 2), and trained "
     "from play alone by min-max RL on env1 res 1 (preset quick), measured on 32 held-out offset games; "
     "one map-conditioned network per player (preset m1000: 1000 generated training maps, 2 offset games "
-    "per map, 8 epochs of 1200 steps, selected on 2 validation maps) measured on 20 held-out generated maps and the four thesis maps.",
+    "per map, selected on 6 validation maps) measured on 20 held-out generated maps and the four thesis maps.",
 )
