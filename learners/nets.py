@@ -43,12 +43,14 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 from torch import nn
 
+from learners.search import SearchNet, partner_checkpoint, search_settings, shared_pair
 from pe_game.atomic import write_bytes_atomic
 from pe_game.grid import EvaderAction, PursuerAction
 from pe_game.limits import check_memory
 from pe_game.maps import GameMap, load_map
 from pe_game.policies.base import AGENTS, N_ACTIONS, PolicyContext, PolicyError
 from pe_game.spec import GameSpec
+from pe_game.visibility import visibility_table
 
 #: Action names by index per agent (thesis encoding), stored in every checkpoint.
 ENCODING: dict[str, list[str]] = {
@@ -599,7 +601,7 @@ KINDS = {
     # map-conditioned: its own checkpoint format and factory (learners.generalist.policy)
     "generalist": {"agents": AGENTS, "masked": True, "train": "pe-game train generalist DATA --val MAPS"},
 }
-PARAMS = ("checkpoint", "mask_illegal", "name")
+PARAMS = ("checkpoint", "mask_illegal", "name", "search", "rollout")
 
 
 def _default_name(kind: str, agent: str, meta: Mapping, masked: bool) -> str:
@@ -613,8 +615,11 @@ def network_policy(kind: str, params: Mapping, ctx: PolicyContext) -> NetPolicy:
 
     ``checkpoint``: a ``.safetensors`` file, or a folder holding ``AGENT.safetensors`` (e.g. a
     distillation run's ``best/``); ``mask_illegal``: argmax over the legal moves only (default: true
-    for ``rl`` and ``distill``, false for ``smp``, as the thesis plays its SMPs); ``name``.
-    The checkpoint must belong to the context's game (:func:`game_fields`).
+    for ``rl`` and ``distill``, false for ``smp``, as the thesis plays its SMPs); ``name``;
+    ``search`` / ``rollout``: play the search of :mod:`learners.search` (depth, default 0 = the
+    network alone; play-out steps, default 20) over both players' networks, the other player's
+    being ``OTHER.safetensors`` in the folder or beside the file.
+    The checkpoints must belong to the context's game (:func:`game_fields`).
     """
     spec = KINDS[kind]
     extra = sorted(set(params) - set(PARAMS))
@@ -630,14 +635,45 @@ def network_policy(kind: str, params: Mapping, ctx: PolicyContext) -> NetPolicy:
     masked = params.get("mask_illegal", spec["masked"])
     if not isinstance(masked, bool):
         raise PolicyError(f"{ctx.source}: field 'mask_illegal' = {masked!r}: must be true or false")
-    path = ctx.resolve(given)
-    if path.is_dir():
-        path = path / f"{ctx.agent}.safetensors"
-    if not path.exists():
-        how = spec["train"].format(map=ctx.game_map.name, agent=ctx.agent, res=ctx.res)
-        raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: {path} not found; train it with '{how}'")
     try:
-        expect = game_fields(ctx.game_map, ctx.res, agent=ctx.agent, rules=ctx.game_rules)
+        search = search_settings(params, ctx.source)
+    except ValueError as exc:
+        raise PolicyError(str(exc)) from None
+    if search.depth and spec["agents"] != AGENTS:
+        raise PolicyError(f"{ctx.source}: field 'search' = {search.depth}: kind {kind!r} has no network for both players")
+    root = ctx.resolve(given)
+    own = root / f"{ctx.agent}.safetensors" if root.is_dir() else root
+    agents = AGENTS if search.depth else (ctx.agent,)
+    loaded = {a: _load_network(kind, own if a == ctx.agent else partner_checkpoint(root, a), given, ctx, a) for a in agents}
+    net, meta = loaded[ctx.agent]
+    name = params.get("name") or _default_name(kind, ctx.agent, meta, masked) + (f"-search{search.depth}" if search.depth else "")
+    n_actions = len(encoding(ctx.agent, ctx.game_rules.moves))
+    if not search.depth:
+        return NetPolicy(net, ctx.agent, name, masked, n_actions)
+    rules = ctx.game_rules
+    visible = ctx.game.solution.visible if ctx.game is not None else visibility_of(ctx.grid, rules)
+    key = tuple(loaded[a][1].get("sha256", str(own)) for a in AGENTS)
+    try:
+        pair = shared_pair({a: v[0] for a, v in loaded.items()}, key, ctx.grid, visible, rules, ctx.pursuer_stay, search)
+    except ValueError as exc:
+        raise PolicyError(f"{ctx.source}: field 'search' = {search.depth}: {exc}") from None
+    return NetPolicy(SearchNet(pair, ctx.agent), ctx.agent, name, masked, n_actions)
+
+
+def visibility_of(grid, rules) -> np.ndarray:
+    """The cell game's ``(n, n)`` visibility of ``grid`` under ``rules`` (rule and sight range)."""
+    return visibility_table(grid, rules.rule, rules.sight_range).visible
+
+
+def _load_network(kind: str, path: Path, given, ctx: PolicyContext, agent: str) -> tuple[nn.Module, dict]:
+    """``(net, metadata)`` of ``agent``'s checkpoint of ``kind`` at ``path``, checked against the game."""
+    spec = KINDS[kind]
+    if not path.exists():
+        how = spec["train"].format(map=ctx.grid.map.name, agent=agent, res=ctx.res)
+        why = "" if agent == ctx.agent else f" (search reads the {agent}'s network, kept beside the {ctx.agent}'s)"
+        raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: {path} not found{why}; train it with '{how}'")
+    try:
+        expect = game_fields(ctx.game_map, ctx.res, agent=agent, rules=ctx.game_rules)
         if "pursuer_stay" not in read_metadata(path):
             del expect["pursuer_stay"]
         net, meta = load_checkpoint(path, expect=expect)
@@ -648,8 +684,7 @@ def network_policy(kind: str, params: Mapping, ctx: PolicyContext) -> NetPolicy:
             f"{ctx.source}: {path} was trained with the removed option actions = "
             f"{meta['settings']['actions']!r}; retrain it with 'pe-game train rl'"
         )
-    return NetPolicy(net, ctx.agent, params.get("name") or _default_name(kind, ctx.agent, meta, masked), masked,
-                     len(encoding(ctx.agent, ctx.game_rules.moves)))
+    return net, meta
 
 
 def make_smp_policy(params: dict, ctx: PolicyContext) -> NetPolicy:

@@ -22,12 +22,20 @@ from collections import OrderedDict
 
 import numpy as np
 
+from pe_game.grid import Grid
 from pe_game.solver import INF, Solution, escape_table
 from pe_game.visibility import ContinuousVisibility
 
 #: offsets are rounded to this many decimals to key the games: policies see float32
 #: observations (about 1e-6 absolute on these maps), so two positions of one game must share a key
 OFFSET_DECIMALS = 5
+
+
+def shifted_visibility(grid: Grid, continuous: ContinuousVisibility, d_e: np.ndarray, d_p: np.ndarray) -> np.ndarray:
+    """``(n, n)`` bool ``[e, p]``: the pursuer at ``centre[p] + d_p`` sees the evader at ``centre[e] + d_e``."""
+    c, n = grid.centres, grid.n
+    e_index, p_index = np.repeat(np.arange(n), n), np.tile(np.arange(n), n)
+    return continuous.visible(c[p_index] + np.asarray(d_p), c[e_index] + np.asarray(d_e)).reshape(n, n)
 
 
 class OffsetGames:
@@ -49,9 +57,6 @@ class OffsetGames:
         self.continuous = ContinuousVisibility(self.grid.map, solution.rule, solution.sight_range)
         self.max_cached = max_cached
         self._cache: OrderedDict[tuple, Solution] = OrderedDict()
-        n = self.grid.n
-        self._e_index = np.repeat(np.arange(n), n)
-        self._p_index = np.tile(np.arange(n), n)
         self._ids: dict[tuple, int] = {}
         self._keys: list[tuple] = []
         self._last_keys: np.ndarray | None = None
@@ -75,11 +80,7 @@ class OffsetGames:
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
-        c = self.grid.centres
-        n = self.grid.n
-        visible = self.continuous.visible(
-            c[self._p_index] + np.asarray(d_p), c[self._e_index] + np.asarray(d_e)
-        ).reshape(n, n)
+        visible = shifted_visibility(self.grid, self.continuous, d_e, d_p)
         E = escape_table(visible, self.grid, self.base.replies)
         sol = Solution(self.grid, self.base.rule, self.base.pursuer_stay, visible, E, 0.0, 0.0,
                        sight_range=self.base.sight_range)

@@ -30,7 +30,7 @@ MAY_IMPORT = {
     "cli": set(LAYERS),
 }
 #: The shared layer of the learners: it imports no trainer.
-LEARNERS_BASE = ("learners.nets", "learners.runs", "learners.config")
+LEARNERS_BASE = ("learners.nets", "learners.runs", "learners.config", "learners.search")
 
 
 def _modules() -> dict[str, Path]:

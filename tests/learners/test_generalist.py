@@ -83,12 +83,14 @@ def test_training_is_deterministic_and_selects_by_validation(setup):
     assert (root / "run" / "curve.csv").exists()
 
 
-def test_policy_kind_plays_an_unseen_map_in_exploit_and_the_env(setup):
+@pytest.mark.parametrize("search", [0, 2])
+def test_policy_kind_plays_an_unseen_map_in_exploit_and_the_env(setup, search):
     root = setup[0]
     game_map = mapgen.generate_map(9, 0, sizes=[(6, 7)], density=0.2)
     sol = solve(game_map)
-    pols = {a: make_policy({"kind": "generalist", "checkpoint": str(root / "run" / "best")},
+    pols = {a: make_policy({"kind": "generalist", "checkpoint": str(root / "run" / "best"), "search": search},
                            PolicyContext(a, game_map, 1)) for a in ("evader", "pursuer")}
+    assert pols["evader"].name == "generalist-evader" + ("-search2" if search else "")
     res = exploitability(sol, evader=pols["evader"], pursuer=pols["pursuer"])
     assert res.nash_conv >= 0
     from pe_game.envs.parallel import Phase, TrackingEnv
@@ -166,7 +168,7 @@ def test_scenario_file_plays_the_generalist_on_a_map_file(setup, capsys):
     best = root / "run" / "best"
     (root / "sc" / "s.toml").write_text(
         f'name = "gen"\nmap = "m.toml"\nres = 1\ngames = 12\nhorizon = 30\nseed = 0\n'
-        f'[evader]\nkind = "generalist"\ncheckpoint = "{best}"\n[pursuer]\nkind = "generalist"\ncheckpoint = "{best}"\n'
+        f'[evader]\nkind = "generalist"\ncheckpoint = "{best}"\nsearch = 1\n[pursuer]\nkind = "generalist"\ncheckpoint = "{best}"\n'
         f'[initial]\nmode = "perturbed"\n')
     assert main(["evaluate", str(root / "sc" / "s.toml"), "--out", str(root / "ev"), "--no-plots", "--json"]) == 0
     assert json.loads((root / "ev" / "report.json").read_text())["games"] == 12
