@@ -129,6 +129,13 @@ class RunFolder:
         )
         return False
 
+    def held_identity(self) -> dict:
+        """The identity of the run this folder holds; :class:`RunDirError` (one line) when it holds none."""
+        run_file = self.file("run.json")
+        if not run_file.exists():
+            raise RunDirError(f"{self.path}: no run.json, so it holds no run; train one there first")
+        return self._held(run_file)
+
     def _held(self, run_file: Path) -> dict:
         """The identity in ``run.json``; older or foreign folders are refused."""
         try:

@@ -38,6 +38,9 @@ from pe_game.policies.base import AGENTS, N_ACTIONS
 from pe_game.solver import pursuer_replies
 from pe_game.visibility import ContinuousVisibility
 
+#: The depth the evaluations use: the best measured on held-out generated maps and the thesis maps
+#: (deeper searches cost little more: the networks are read once per lattice either way).
+DEFAULT_SEARCH = 4
 #: Most search depth and roll-out length (time steps) a policy accepts.
 MAX_DEPTH = 6
 MAX_ROLLOUT = 1000

@@ -65,8 +65,9 @@ class Budget:
             ``sizes`` (``[H, W]`` drawn per map), ``train`` / ``val`` / ``heldout`` (each
             ``{"seed", "count"}``: maps ``0 .. count - 1`` of ``pe-game maps generate --seed``),
             ``offset_games`` (shifted-lattice games per training map in the data set), ``preset``
-            (of ``learners/presets/generalist.toml``) and ``settings`` (``GeneralistConfig`` keys,
-            applied after the preset).
+            (of ``learners/presets/generalist.toml``), ``settings`` (``GeneralistConfig`` keys,
+            applied after the preset) and ``search`` (depth of the second evaluation, default
+            ``learners.search.DEFAULT_SEARCH``).
         note: the budget in words, printed at the top of the report.
     """
 

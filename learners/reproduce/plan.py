@@ -135,7 +135,10 @@ def _policy_steps(results: dict, budget: Budget, m: str) -> list[Step]:
 
 
 def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step]:
-    """The two-sided section's steps of one (map, res): each trainer of both players beside the SMP pair."""
+    """The two-sided section's steps of one (map, res): each trainer of both players beside the SMP
+    pair, measured as networks and playing the search of depth ``DEFAULT_SEARCH``."""
+    from learners.search import DEFAULT_SEARCH
+
     if (m, r) not in set(budget.distill_pairs) | {(mm, rr) for mm, rr, _ in budget.minimax_runs}:
         return []
     smp = {"evader_checkpoint": results[f"smp/{m}/res{r}/evader"]["checkpoint"],
@@ -143,13 +146,15 @@ def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step
     deps = (f"smp/{m}/res{r}/evader", f"smp/{m}/res{r}/pursuer")
     steps = []
     if (m, r) in budget.distill_pairs:
-        kwargs = {"map": m, "res": r, **smp, "preset": budget.distill_presets.get((m, r), budget.distill_preset), "test_games": budget.two_sided_games}
+        kwargs = {"map": m, "res": r, **smp, "preset": budget.distill_presets.get((m, r), budget.distill_preset),
+                  "test_games": budget.two_sided_games, "search": DEFAULT_SEARCH}
         if budget.distill_settings:
             kwargs["settings"] = dict(budget.distill_settings)
         steps.append(training_step("distill", f"distill/{m}/res{r}", kwargs, deps))
     for map_name, res, preset in budget.minimax_runs:
         if (map_name, res) == (m, r):
-            kwargs = {"map": m, "res": r, **smp, "preset": preset, "test_games": budget.two_sided_games}
+            kwargs = {"map": m, "res": r, **smp, "preset": preset, "test_games": budget.two_sided_games,
+                      "search": DEFAULT_SEARCH}
             if budget.minimax_settings:
                 kwargs["settings"] = dict(budget.minimax_settings)
             steps.append(training_step("minimax", f"minimax/{m}/res{r}", kwargs, deps))
@@ -165,9 +170,11 @@ def generalist_steps(budget: Budget) -> list[Step]:
         return []
     # the network's version keys the step too: new planes or a new network run it again
     from learners.generalist.model import GENERALIST_VERSION
+    from learners.search import DEFAULT_SEARCH
 
     kwargs = {"sizes": [list(s) for s in g["sizes"]], **{k: dict(g[k]) for k in ("train", "val", "heldout")},
-              "offset_games": g["offset_games"], "preset": g.get("preset"), "network_version": GENERALIST_VERSION}
+              "offset_games": g["offset_games"], "preset": g.get("preset"), "network_version": GENERALIST_VERSION,
+              "search": int(g.get("search", DEFAULT_SEARCH))}
     if g.get("preset") is not None:  # carried with its settings, so an edited preset runs the step again
         from learners.reproduce.steps import generalist_preset
 

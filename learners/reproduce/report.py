@@ -228,9 +228,11 @@ def two_sided_rows(results: dict) -> list[dict]:
         for r in _of(results, prefix):
             row = {"trainer": r["trainer"], "map": r["map"], "res": r["res"], "seconds": r["seconds"],
                    "test_games": r["test_games"]}
-            row |= _pair_cells("", r["policy"]) | _pair_cells("smp_", r["smp"])
-            row["figures"] = dict(r.get("figures") or {})
-            rows.append(row)
+            smp = _pair_cells("smp_", r["smp"])
+            rows.append(row | _pair_cells("", r["policy"]) | smp | {"figures": dict(r.get("figures") or {})})
+            if r.get("search"):
+                rows.append(row | {"trainer": f"{r['trainer']} + search {r['search_depth']}"}
+                            | _pair_cells("", r["search"]) | smp)
     return rows
 
 
@@ -264,14 +266,19 @@ def generalist_map_rows(results: dict) -> list[dict]:
     if r is None:
         return []
     smp = thesis.smp_training()
+    searched = {m["map"]: m for m in r.get("thesis_maps_search", [])}
     rows = []
     for m in r["thesis_maps"]:
         exploit = results.get(f"exploit/{m['map']}/res1", {}).get("pairs", {}).get("SMP", {})
         acc = [smp.get((m["map"], 1, a), {}).get("val_acc") for a in ("evader", "pursuer")]
+        s = searched.get(m["map"], {})
         rows.append({"map": m["map"], "free_cells": m["free_cells"], "evader_optimal": percent(m["evader_optimal"]),
                      "thesis_evader_acc": acc[0], "pursuer_optimal": percent(m["pursuer_optimal"]),
                      "thesis_pursuer_acc": acc[1], "nash_conv": rounded(m["nash_conv"], 4),
-                     "smp_nash_conv": rounded(exploit.get("exploit/nash_conv"), 4), "hold": percent(m["hold"])})
+                     "smp_nash_conv": rounded(exploit.get("exploit/nash_conv"), 4), "hold": percent(m["hold"]),
+                     "search_evader_optimal": percent(s.get("evader_optimal")),
+                     "search_pursuer_optimal": percent(s.get("pursuer_optimal")),
+                     "search_nash_conv": rounded(s.get("nash_conv"), 4), "search_hold": percent(s.get("hold"))})
     return rows
 
 
@@ -346,16 +353,20 @@ def _generalist_summary(sections: dict) -> list[dict]:
     """The generalist's headline rows: held-out generated maps, then each thesis map."""
     rows = []
     for r in sections.get("generalist", []):
-        if r["set"] == "held-out generated maps":
-            rows.append({"what": f"{r['maps']} unseen generated maps: one map-conditioned network per player, "
-                                 "median NashConv; maps held >= 90 % (%)",
+        name, _, search = r["set"].partition(", ")
+        if name == "held-out generated maps":
+            how = f"playing the {search}" if search else "one map-conditioned network per player"
+            rows.append({"what": f"{r['maps']} unseen generated maps: {how}, median NashConv; maps held >= 90 % (%)",
                          "ours": f"{_cell(r['nash_conv_median'])}; {_cell(r['hold90_share'])}",
                          "thesis": "(not measured)"})
     for r in sections.get("generalist_maps", []):
         pair = "" if r["smp_nash_conv"] is None else f"{_cell(r['smp_nash_conv'])} -> "
+        searched = "" if r["search_nash_conv"] is None else f" -> {_cell(r['search_nash_conv'])} with search"
         rows.append({"what": f"{r['map']} res 1 (a map it never trained on): map-conditioned pair, optimal % evader / "
-                             f"pursuer (thesis: SMP accuracy %); NashConv{' (SMP pair -> map-conditioned)' if pair else ''}",
-                     "ours": f"{_slash((r['evader_optimal'], r['pursuer_optimal']))}; {pair}{_cell(r['nash_conv'])}",
+                             f"pursuer (thesis: SMP accuracy %); NashConv{' (SMP pair -> map-conditioned)' if pair else ''}"
+                             f"{' -> with search' if searched else ''}",
+                     "ours": f"{_slash((r['evader_optimal'], r['pursuer_optimal']))}; {pair}{_cell(r['nash_conv'])}"
+                             f"{searched.replace(' with search', '')}",
                      "thesis": _slash((r["thesis_evader_acc"], r["thesis_pursuer_acc"]))})
     return rows
 
@@ -511,7 +522,10 @@ SECTION_COLUMNS = {
     "generalist_maps": [("map", "map"), ("free_cells", "free cells"), ("evader_optimal", "evader optimal %"),
                         ("thesis_evader_acc", "thesis SMP evader acc %"), ("pursuer_optimal", "pursuer optimal %"),
                         ("thesis_pursuer_acc", "thesis SMP pursuer acc %"), ("smp_nash_conv", "SMP pair NashConv"),
-                        ("nash_conv", "NashConv"), ("hold", "held %")],
+                        ("nash_conv", "NashConv"), ("hold", "held %"),
+                        ("search_evader_optimal", "search: evader optimal %"),
+                        ("search_pursuer_optimal", "search: pursuer optimal %"),
+                        ("search_nash_conv", "search: NashConv"), ("search_hold", "search: held %")],
     "exploitability": [("map", "map"), ("res", "res"), ("policies", "policies"),
                        ("evader_mean_gap", "evader mean gap"), ("evader_exploitable_share", "evader exploitable"),
                        ("pursuer_mean_gap", "pursuer mean gap"),

@@ -167,13 +167,16 @@ def step_rl(out: Path, map: str, algo: str, episodes: int | None = None, smp_che
 
 
 def _two_sided_figures(out: Path, map: str, res: int, nets: dict, label: str, evader_checkpoint: str | None,
-                       pursuer_checkpoint: str | None, sol, horizon: int, test_games: int) -> tuple[dict, str]:
+                       pursuer_checkpoint: str | None, sol, horizon: int, test_games: int,
+                       search: int = 0) -> tuple[dict, str]:
     """The trained pair's two-sided figures on the cell game and ``test_games`` held-out offset
     games (:func:`learners.distill.pair_figures`), beside the SMP pair's on the same games when
-    both checkpoints are given; ``held_region.png``: the held region of the SMP pursuer (if any)
-    and of the trained one."""
+    both checkpoints are given, and (``search`` > 0, key ``search``) the pair playing the search of
+    that depth (:mod:`learners.search`); ``held_region.png``: the held region of the SMP pursuer
+    (if any) and of the trained one."""
     from learners.distill import pair_figures
     from learners.nets import NetPolicy
+    from learners.search import SearchNet, SearchPair, SearchSettings
     from pe_game.analysis.exploit import exploitability
     from pe_game.analysis.exploit_plots import plot_held_region
     from pe_game.analysis.plots import save_figure
@@ -187,6 +190,9 @@ def _two_sided_figures(out: Path, map: str, res: int, nets: dict, label: str, ev
     if evader_checkpoint is not None:
         pairs["smp"] = {a: make_policy({"kind": "smp", "checkpoint": ck}, PolicyContext(a, game_map, res))
                         for a, ck in (("evader", evader_checkpoint), ("pursuer", pursuer_checkpoint))}
+    if search:
+        pair = SearchPair(nets, sol.grid, sol.visible, sol.rule, sol.sight_range, sol.pursuer_stay, SearchSettings(search))
+        pairs["search"] = {a: NetPolicy(SearchNet(pair, a), a, f"{label}-{a}-search{search}") for a in nets}
     figures = {k: pair_figures(sol, p["evader"], p["pursuer"], test_games, horizon) for k, p in pairs.items()}
     shown = [k for k in ("smp", "policy") if k in pairs]
     held = [exploitability(sol, pairs[k]["evader"], pairs[k]["pursuer"], horizon=horizon) for k in shown]
@@ -198,11 +204,12 @@ def _two_sided_figures(out: Path, map: str, res: int, nets: dict, label: str, ev
 
 def step_distill(out: Path, map: str, res: int, evader_checkpoint: str | None = None,
                  pursuer_checkpoint: str | None = None, preset: str | None = None, test_games: int = 32,
-                 settings: dict | None = None, seed: int | None = None, preset_settings: dict | None = None) -> dict:
+                 settings: dict | None = None, seed: int | None = None, preset_settings: dict | None = None,
+                 search: int = 0) -> dict:
     """Both players distilled from the exact solution (``pe-game train distill``: settings of
     ``preset`` in ``learners/presets/distill.toml``, None = the defaults, then ``settings``, then
     ``seed``), then the distilled pair's two-sided figures, beside the SMP pair of the same game
-    when its checkpoints are given (:func:`_two_sided_figures`)."""
+    when its checkpoints are given, and playing the search of depth ``search`` (:func:`_two_sided_figures`)."""
     import torch
 
     from learners.distill import train
@@ -213,16 +220,17 @@ def step_distill(out: Path, map: str, res: int, evader_checkpoint: str | None = 
     cfg = cfg if seed is None else replace(cfg, seed=seed)
     result = train(cfg, out / "run", overwrite=True, progress=False)
     figures, png = _two_sided_figures(out, map, res, result.nets, "distilled", evader_checkpoint, pursuer_checkpoint,
-                                      result.solution, cfg.horizon, test_games)
+                                      result.solution, cfg.horizon, test_games, search)
     return {"map": map, "res": res, "trainer": "distill", "preset": preset, "seconds": round(result.seconds, 1),
             "epochs": result.summary["epochs"], "best_epoch": result.best["epoch"], "test_games": test_games,
-            "policy": figures["policy"], "smp": figures.get("smp"),
+            "policy": figures["policy"], "smp": figures.get("smp"), "search_depth": search, "search": figures.get("search"),
             "figures": {"held_region": png, "curve": str((out / "run" / "curve.png").resolve())}}
 
 
 def step_minimax(out: Path, map: str, res: int, evader_checkpoint: str | None = None,
                  pursuer_checkpoint: str | None = None, preset: str | None = None, test_games: int = 32,
-                 settings: dict | None = None, seed: int | None = None, preset_settings: dict | None = None) -> dict:
+                 settings: dict | None = None, seed: int | None = None, preset_settings: dict | None = None,
+                 search: int = 0) -> dict:
     """Both players from play alone (``pe-game train minimax``: ``preset`` of
     ``learners/presets/minimax.toml``, then ``settings``, then ``seed``); its ``best/`` pair (the
     measured round of least population gap, chosen without the oracle) gets the same two-sided figures as the distilled one."""
@@ -238,10 +246,10 @@ def step_minimax(out: Path, map: str, res: int, evader_checkpoint: str | None = 
     result = train(cfg, out / "run", overwrite=True, progress=False)
     sol = solve(map, res, rule=cfg.rule, pursuer_stay=cfg.pursuer_stay)
     figures, png = _two_sided_figures(out, map, res, result.best_nets, "minimax", evader_checkpoint,
-                                      pursuer_checkpoint, sol, cfg.horizon, test_games)
+                                      pursuer_checkpoint, sol, cfg.horizon, test_games, search)
     return {"map": map, "res": res, "trainer": "minimax", "preset": preset, "seconds": round(result.seconds, 1),
             "rounds": cfg.rounds, "best_round": result.best["round"], "test_games": test_games,
-            "policy": figures["policy"], "smp": figures.get("smp"),
+            "policy": figures["policy"], "smp": figures.get("smp"), "search_depth": search, "search": figures.get("search"),
             "figures": {"held_region": png, "curve": str((out / "run" / "curve.png").resolve())}}
 
 
@@ -287,7 +295,7 @@ def _generalist_config(data: Path, val: Path, heldout: Path, preset: str | None,
 
 def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dict, offset_games: int = 2,
                     preset: str | None = None, settings: dict | None = None, preset_settings: dict | None = None,
-                    network_version: str | None = None) -> dict:
+                    network_version: str | None = None, search: int = 0) -> dict:
     """One map-conditioned network per player on generated maps (``pe-game maps generate``,
     ``pe-game dataset multimap``, ``pe-game train generalist``), in ``out``: ``maps/train``,
     ``maps/val``, ``maps/heldout`` (maps ``0 .. count - 1`` of each ``{"seed", "count"}``, sizes
@@ -295,9 +303,10 @@ def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dic
     ``offset_games`` shifted-lattice games per map, built inline), ``run/`` (the training run of
     ``preset`` (its ``preset_settings``) then ``settings``, with ``eval.json`` / ``eval.md``;
     ``network_version`` only keys the cache to the network's version). The pair is measured by
-    :func:`learners.generalist.cli.write_evaluation` on training, held-out and the four thesis maps;
-    returns each set's summary (``sets``, a list in the evaluation's order) and the per-thesis-map
-    rows (exact figures at the cell centres)."""
+    :func:`learners.generalist.cli.write_evaluation` on training, held-out and the four thesis maps,
+    as networks and (``search`` > 0) playing the search of that depth; returns each set's summary
+    (``sets``, a list in the evaluation's order) and the per-thesis-map rows (exact figures at the
+    cell centres; ``thesis_maps_search`` with the search)."""
     import torch
 
     from learners import multimap
@@ -315,7 +324,7 @@ def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dic
     res = train_generalist(cfg, out / "run", overwrite=True, progress=False)
     if res.interrupted:  # a Ctrl-C during training: stop the run rather than cache a shortened step
         raise KeyboardInterrupt("generalist: training interrupted")
-    report = write_evaluation(res, cfg, out / "run", thesis=True)
+    report = write_evaluation(res, cfg, out / "run", thesis=True, search=search)
     keep = ("map", "free_cells", "nash_conv", "evader_gap", "pursuer_gap", "hold", "leaks", "evader_optimal",
             "pursuer_optimal", "evader_optimal_nontrivial", "pursuer_optimal_nontrivial")
     return {"preset": preset, "maps": {k: {"seed": int(v["seed"]), "count": int(v["count"])}
@@ -324,4 +333,6 @@ def step_generalist(out: Path, sizes: list, train: dict, val: dict, heldout: dic
             "train_maps": report["train_maps"], "horizon": cfg.horizon, "best": res.best,
             "seconds": round(res.seconds, 1), "sets": [{"set": k, **v} for k, v in report["summary"].items()],
             "thesis_maps": [{k: r[k] for k in keep if k in r} for r in report["sets"]["thesis maps"]],
+            "search": search, "thesis_maps_search": [{k: r[k] for k in keep if k in r}
+                                                     for r in report["sets"].get(f"thesis maps, search {search}", [])],
             "figures": {"curve": str((out / "run" / "curve.png").resolve())}}

@@ -159,6 +159,20 @@ def test_command_writes_the_evaluation(setup, capsys):
     row = report["sets"]["training maps"][0]
     assert 0 <= row["evader_optimal"] <= 1 and row["nash_conv"] >= 0
     assert "## training maps" in (root / "cmd" / "eval.md").read_text()
+    assert report["search"] == 4 and report["summary"]["training maps, search 4"]["maps"] == 1
+    # a finished run measured again without training, with another search depth
+    before = (root / "cmd" / "best" / "evader.safetensors").read_bytes()
+    assert main(["train", "generalist", str(root / "data"), "--val", str(root / "val"), "--heldout", str(root / "val"),
+                 "--out", str(root / "cmd"), "--no-thesis", "--json", "--evaluate", "--search", "1", *sets]) == 0
+    again = json.loads((root / "cmd" / "eval.json").read_text())
+    assert set(again["summary"]) == {"training maps", "held-out generated maps", "thesis maps", "training maps, search 1",
+                                     "held-out generated maps, search 1", "thesis maps, search 1"}
+    assert again["sets"]["training maps"] == report["sets"]["training maps"]
+    assert again["best"] == report["best"] and (root / "cmd" / "best" / "evader.safetensors").read_bytes() == before
+    capsys.readouterr()
+    assert main(["train", "generalist", str(root / "data"), "--val", str(root / "val"), "--out", str(root / "cmd"),
+                 "--evaluate", *sets]) == 2
+    assert "holds a run of other settings (differs in: settings.heldout" in capsys.readouterr().err
 
 
 def test_scenario_file_plays_the_generalist_on_a_map_file(setup, capsys):

@@ -44,12 +44,12 @@ def test_quick_and_full_plan_the_generalist_step():
     assert quick.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 20}, "val": {"seed": 102, "count": 2},
                             "heldout": {"seed": 101, "count": 5}, "offset_games": 2, "preset": "quick",
                             "preset_settings": {"train_maps": 20, "epochs": 3, "steps": 60, "eval_train_maps": 3},
-                            "network_version": GENERALIST_VERSION}
+                            "network_version": GENERALIST_VERSION, "search": 4}
     (full,) = generalist_steps(FULL)
     assert full.kwargs == {"sizes": SIZES, "train": {"seed": 100, "count": 1000}, "val": {"seed": 102, "count": 6},
                            "heldout": {"seed": 101, "count": 20}, "offset_games": 2, "preset": "m1000",
                            "preset_settings": {"train_maps": 1000, "epochs": 8, "steps": 2400, "bfloat16": True},
-                           "network_version": GENERALIST_VERSION}
+                           "network_version": GENERALIST_VERSION, "search": 4}
     assert SIZES == [[5, 10], [8, 10], [8, 21], [10, 10], [10, 15], [15, 15]]
     # the lead's settings reach the step after the preset; none: no keyword (the digest stays)
     tuned = dataclasses.replace(FULL, generalist=FULL.generalist | {"settings": {"epochs": 12}})
@@ -64,11 +64,11 @@ def test_quick_and_full_plan_the_generalist_step():
 
 
 def test_the_quick_generalist_digest_is_pinned_and_the_other_steps_keep_theirs(tmp_path, monkeypatch):
-    # the quick step's digest (2026-12-15, with its preset's settings and the network's version 2): a changed
+    # the quick step's digest (2026-12-15, with its preset's settings, the network's version 2 and search 4): a changed
     # keyword, preset or network re-runs cached runs
-    assert Pipeline(tmp_path).digest(generalist_steps(QUICK)[0])[:16] == "fec43ca14c7d7316"
+    assert Pipeline(tmp_path).digest(generalist_steps(QUICK)[0])[:16] == "90c7937ae78347af"
     monkeypatch.setattr(generalist_model, "GENERALIST_VERSION", "3")
-    assert Pipeline(tmp_path).digest(generalist_steps(QUICK)[0])[:16] != "fec43ca14c7d7316"
+    assert Pipeline(tmp_path).digest(generalist_steps(QUICK)[0])[:16] != "90c7937ae78347af"
     # planned beside plan() and checkpoint_steps(), whose digests test_sweep_trainers pins
     for budget in (QUICK, FULL):
         first = plan(budget, None)
@@ -103,8 +103,10 @@ GENERALIST = {
     "preset": "m100", "train_maps": 100, "horizon": 100, "seconds": 1073.2, "best": {"epoch": 7, "val_nash_conv": 8.05},
     "sets": [{"set": "training maps"} | _set(20, 8.1666, 8.68, 0.96384, 0.99401, 1.0),
              {"set": "held-out generated maps"} | _set(20, 8.16499, 9.0, 0.95625, 0.99325, 0.95),
-             {"set": "thesis maps"} | _set(4, 7.06, 8.87, 0.9465, 0.9957, 1.0)],
+             {"set": "thesis maps"} | _set(4, 7.06, 8.87, 0.9465, 0.9957, 1.0),
+             {"set": "held-out generated maps, search 4"} | _set(20, 0.00012, 0.17, 0.999, 0.9999, 1.0)],
     "thesis_maps": [_thesis_map("env1", 0.71049), _thesis_map("env2", 3.823)],
+    "search": 4, "thesis_maps_search": [_thesis_map("env1", 0.0)],
     "figures": {},
 }
 
@@ -113,28 +115,31 @@ def test_the_generalist_sections_render_beside_the_thesis_and_this_runs_smp_pair
     exploit = {"map": "env1", "res": 1, "pairs": {"SMP": {"exploit/nash_conv": 53.312456}, "DMP": {}}}
     report = build_report(QUICK, {"generalist": GENERALIST, "exploit/env1/res1": exploit}, {"generalist": "ran"}, 1.0)
     sets = report["sections"]["generalist"]
-    assert [r["set"] for r in sets] == ["training maps", "held-out generated maps", "thesis maps"]
+    assert [r["set"] for r in sets] == ["training maps", "held-out generated maps", "thesis maps",
+                                        "held-out generated maps, search 4"]
     assert sets[1] == {"set": "held-out generated maps", "maps": 20, "nash_conv_median": 8.165, "nash_conv_mean": 9.0,
                        "evader_optimal": 95.62, "pursuer_optimal": 99.33, "hold90_share": 95.0}  # 95.625: a tie, to even
     assert (sets[0]["train_maps"], sets[0]["best_epoch"], sets[0]["seconds"]) == (100, 7, 1073.2)
     env1, env2 = report["sections"]["generalist_maps"]
     assert env1 == {"map": "env1", "free_cells": 45, "evader_optimal": 100.0, "thesis_evader_acc": 85.89,
                     "pursuer_optimal": 99.72, "thesis_pursuer_acc": 86.62, "nash_conv": 0.7105,
-                    "smp_nash_conv": 53.3125, "hold": 98.61}
-    assert env2["smp_nash_conv"] is None and env2["thesis_pursuer_acc"] == thesis.smp_training()[("env2", 1, "pursuer")]["val_acc"]
+                    "smp_nash_conv": 53.3125, "hold": 98.61, "search_evader_optimal": 100.0,
+                    "search_pursuer_optimal": 99.72, "search_nash_conv": 0.0, "search_hold": 98.61}
+    assert env2["search_nash_conv"] is None and env2["smp_nash_conv"] is None and env2["thesis_pursuer_acc"] == thesis.smp_training()[("env2", 1, "pursuer")]["val_acc"]
     md = render_markdown(report)
     assert f"## {SECTION_TITLES['generalist']}" in md
     assert "| held-out generated maps | 20 | 8.165 | 9 | 95.62 | 99.33 | 95 |  |  |  |" in md
-    assert "| env1 | 45 | 100 | 85.89 | 99.72 | 86.62 | 53.31 | 0.7105 | 98.61 |" in md
-    assert "| env2 | 45 | 100 | 90.11 | 99.72 | 97.29 |  | 3.823 | 98.61 |" in md
+    assert "| env1 | 45 | 100 | 85.89 | 99.72 | 86.62 | 53.31 | 0.7105 | 98.61 | 100 | 99.72 | 0 | 98.61 |" in md
+    assert "| env2 | 45 | 100 | 90.11 | 99.72 | 97.29 |  | 3.823 | 98.61 |  |  |  |  |" in md
     html = render_html(report)
     assert "<td class=''>53.31</td><td class=''>0.7105</td>" in html
     summary = {r["what"].split(":")[0]: r for r in report["summary"]}
-    assert summary["20 unseen generated maps"]["ours"] == "8.165; 95"
-    assert summary["env1 res 1 (a map it never trained on)"]["ours"] == "100 / 99.72; 53.31 -> 0.7105"
+    assert [r["ours"] for r in report["summary"] if r["what"].startswith("20 unseen")] == ["8.165; 95", "0.0001; 100"]
+    assert "playing the search 4" in [r for r in report["summary"] if r["what"].startswith("20 unseen")][1]["what"]
+    assert summary["env1 res 1 (a map it never trained on)"]["ours"] == "100 / 99.72; 53.31 -> 0.7105 -> 0"
     assert summary["env1 res 1 (a map it never trained on)"]["thesis"] == "85.89 / 86.62"
     assert summary["env2 res 1 (a map it never trained on)"]["ours"] == "100 / 99.72; 3.823"
-    assert [c for c, _ in SECTION_COLUMNS["generalist_maps"]][-3:] == ["smp_nash_conv", "nash_conv", "hold"]
+    assert [c for c, _ in SECTION_COLUMNS["generalist_maps"]][-7:-4] == ["smp_nash_conv", "nash_conv", "hold"]
 
 
 def test_a_run_without_the_step_shows_the_sections_empty():

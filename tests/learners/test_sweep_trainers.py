@@ -39,8 +39,8 @@ def test_the_plans_keep_their_digests_so_earlier_run_folders_are_reused(tmp_path
     # Every step's digest (its function, keywords and dependencies) as pe-game 2026-12-15 planned
     # them: a changed keyword, name or function makes every cached run of the plan run again.
     # A step with a named preset carries the preset's settings, so an edited preset runs it again.
-    assert _fingerprint(_plan(QUICK), tmp_path) == "38e71389aaa46c0a"
-    assert _fingerprint(_plan(FULL), tmp_path) == "86037bacce15cab6"  # --full distils each thesis pair with its preset
+    assert _fingerprint(_plan(QUICK), tmp_path) == "7cd57995ec4b9fcc"
+    assert _fingerprint(_plan(FULL), tmp_path) == "1e65324a6f4bd512"  # --full distils each thesis pair with its preset
 
 
 def _training_steps():
