@@ -42,10 +42,13 @@ from pe_game.visibility import ContinuousVisibility
 #: (deeper searches cost little more: the networks are read once per lattice either way).
 DEFAULT_SEARCH = 4
 #: Most search depth and roll-out length (time steps) a policy accepts.
-MAX_DEPTH = 6
+MAX_DEPTH = 32
 MAX_ROLLOUT = 1000
-#: Offset pairs whose lattice tables stay cached.
-CACHED_LATTICES = 64
+#: Memory the cached lattice tables of one pair may take (bytes; 2 bytes a state), and the most
+#: lattices kept: a batch of games from perturbed starts has a lattice per game, and a cache
+#: smaller than the batch would rebuild every lattice at every step.
+CACHE_BYTES = 512 << 20
+MAX_CACHED = 4096
 
 
 @dataclass(frozen=True)
@@ -62,15 +65,6 @@ class SearchSettings:
             if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
                 raise ValueError(f"{source}: field {name!r} = {value!r}: must be an integer from {low} to {high}")
         return self
-
-
-@dataclass
-class Lattice:
-    """One shifted lattice: ``visible`` ``(n, n)`` bool ``[e, p]``, and each player's search action
-    ``(n, n)`` int64 (evader at ``(e, p)``, pursuer at ``(e', p)``)."""
-
-    visible: np.ndarray
-    actions: dict[str, np.ndarray]
 
 
 def _legal_masks(grid: Grid, pursuer_stay: bool) -> dict[str, np.ndarray]:
@@ -146,7 +140,8 @@ class SearchPair:
         self.continuous = ContinuousVisibility(grid.map, rule, sight_range)
         self.moves, self.replies = grid.evader_next, pursuer_replies(grid, pursuer_stay)
         self.legal = _legal_masks(grid, pursuer_stay)
-        self._cache: OrderedDict[tuple, Lattice] = OrderedDict()
+        self._cache: OrderedDict[tuple, dict[str, np.ndarray]] = OrderedDict()
+        self.max_cached = int(min(MAX_CACHED, max(1, CACHE_BYTES // (2 * grid.n * grid.n))))
 
     def _network_tables(self, visible: np.ndarray, d_e: np.ndarray, d_p: np.ndarray) -> tuple[dict, dict]:
         """Each network's greedy actions and logits at every state of the lattice (evader: the visible ones)."""
@@ -169,8 +164,9 @@ class SearchPair:
             logits[agent], greedy[agent] = lg, lg.argmax(axis=-1)
         return greedy, logits
 
-    def lattice(self, d_e: np.ndarray, d_p: np.ndarray) -> Lattice:
-        """The search tables of the lattice shifted by ``d_e`` / ``d_p`` (unit coordinates; cached)."""
+    def lattice(self, d_e: np.ndarray, d_p: np.ndarray) -> dict[str, np.ndarray]:
+        """Each player's search action ``(n, n)`` int8 on the lattice shifted by ``d_e`` / ``d_p``
+        (unit coordinates; evader at ``(e, p)``, pursuer at ``(e', p)``; cached)."""
         key = tuple(np.round(np.concatenate([d_e, d_p]), OFFSET_DECIMALS).tolist())
         hit = self._cache.get(key)
         if hit is not None:
@@ -180,9 +176,10 @@ class SearchPair:
         visible = self.visible if not any(key) else shifted_visibility(self.grid, self.continuous, d_e, d_p)
         greedy, logits = self._network_tables(visible, d_e, d_p)
         s = self.settings
-        out = Lattice(visible, search_actions(visible, self.moves, self.replies, greedy, logits, s.depth, s.rollout))
+        found = search_actions(visible, self.moves, self.replies, greedy, logits, s.depth, s.rollout)
+        out = {a: found[a].astype(np.int8) for a in AGENTS}
         self._cache[key] = out
-        if len(self._cache) > CACHED_LATTICES:
+        if len(self._cache) > self.max_cached:
             self._cache.popitem(last=False)
         return out
 
@@ -199,7 +196,7 @@ class SearchPair:
         out = np.empty(len(cells), dtype=np.int64)
         for g, row in enumerate(uniq):
             sel = np.flatnonzero(inverse.reshape(-1) == g)
-            table = self.lattice(row[:2], row[2:]).actions[agent]
+            table = self.lattice(row[:2], row[2:])[agent]
             out[sel] = table[cells[sel, 0], cells[sel, 1]]
         return out
 

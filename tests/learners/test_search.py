@@ -145,9 +145,9 @@ def test_search_field_plays_a_distilled_pair(distill_pair):
 
 
 @pytest.mark.parametrize("fields, match", [
-    ({"search": -1}, "field 'search' = -1: must be an integer from 0 to 6"),
+    ({"search": -1}, "field 'search' = -1: must be an integer from 0 to 32"),
     ({"search": "3"}, "field 'search' = '3'"),
-    ({"search": 7}, "from 0 to 6"),
+    ({"search": 33}, "from 0 to 32"),
     ({"search": 2, "rollout": 0}, "field 'rollout' = 0: must be an integer from 1 to 1000"),
 ])
 def test_bad_search_fields_are_one_line(distill_pair, fields, match):
