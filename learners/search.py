@@ -38,8 +38,8 @@ from pe_game.policies.base import AGENTS, N_ACTIONS
 from pe_game.solver import pursuer_replies
 from pe_game.visibility import ContinuousVisibility
 
-#: The depth the evaluations use: the best measured on held-out generated maps and the thesis maps
-#: (deeper searches cost little more: the networks are read once per lattice either way).
+#: The depth the evaluations use at resolution 1: the best measured on held-out generated maps and
+#: the thesis maps (deeper searches cost little more: the networks are read once per lattice).
 DEFAULT_SEARCH = 4
 #: Most search depth and roll-out length (time steps) a policy accepts.
 MAX_DEPTH = 32
@@ -49,6 +49,12 @@ MAX_ROLLOUT = 1000
 #: smaller than the batch would rebuild every lattice at every step.
 CACHE_BYTES = 512 << 20
 MAX_CACHED = 4096
+
+
+def default_depth(res: int) -> int:
+    """The evaluations' depth at resolution ``res``: :data:`DEFAULT_SEARCH` plies per unit of
+    resolution (a move is ``1 / res`` of a unit cell, so the same look-ahead in distance)."""
+    return DEFAULT_SEARCH * int(res)
 
 
 @dataclass(frozen=True)

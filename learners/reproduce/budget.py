@@ -67,7 +67,7 @@ class Budget:
             ``offset_games`` (shifted-lattice games per training map in the data set), ``preset``
             (of ``learners/presets/generalist.toml``), ``settings`` (``GeneralistConfig`` keys,
             applied after the preset) and ``search`` (depth of the second evaluation, default
-            ``learners.search.DEFAULT_SEARCH``).
+            ``learners.search.DEFAULT_SEARCH``; the two-sided steps use :func:`learners.search.default_depth`).
         note: the budget in words, printed at the top of the report.
     """
 

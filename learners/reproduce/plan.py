@@ -136,8 +136,8 @@ def _policy_steps(results: dict, budget: Budget, m: str) -> list[Step]:
 
 def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step]:
     """The two-sided section's steps of one (map, res): each trainer of both players beside the SMP
-    pair, measured as networks and playing the search of depth ``DEFAULT_SEARCH``."""
-    from learners.search import DEFAULT_SEARCH
+    pair, measured as networks and playing the search (:func:`learners.search.default_depth`)."""
+    from learners.search import default_depth
 
     if (m, r) not in set(budget.distill_pairs) | {(mm, rr) for mm, rr, _ in budget.minimax_runs}:
         return []
@@ -147,14 +147,14 @@ def _two_sided_steps(results: dict, budget: Budget, m: str, r: int) -> list[Step
     steps = []
     if (m, r) in budget.distill_pairs:
         kwargs = {"map": m, "res": r, **smp, "preset": budget.distill_presets.get((m, r), budget.distill_preset),
-                  "test_games": budget.two_sided_games, "search": DEFAULT_SEARCH}
+                  "test_games": budget.two_sided_games, "search": default_depth(r)}
         if budget.distill_settings:
             kwargs["settings"] = dict(budget.distill_settings)
         steps.append(training_step("distill", f"distill/{m}/res{r}", kwargs, deps))
     for map_name, res, preset in budget.minimax_runs:
         if (map_name, res) == (m, r):
             kwargs = {"map": m, "res": r, **smp, "preset": preset, "test_games": budget.two_sided_games,
-                      "search": DEFAULT_SEARCH}
+                      "search": default_depth(r)}
             if budget.minimax_settings:
                 kwargs["settings"] = dict(budget.minimax_settings)
             steps.append(training_step("minimax", f"minimax/{m}/res{r}", kwargs, deps))
