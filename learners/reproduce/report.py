@@ -439,7 +439,10 @@ SECTION_NOTES = {
     "exploitability": "The SMP row plays the unmasked argmax (as the `smp` policy kind acts in the scenarios).",
     "two_sided": "Each row: a trainer of both players (`distill`: `pe-game train distill`, networks trained on the "
                  "exact solution; `minimax`: `pe-game train minimax`, min-max RL from play alone, whose kept round "
-                 "is the one of least population gap, chosen without the oracle) and the SMP pair of the same game, measured exactly on the cell game and on held-out shifted-lattice games from perturbed "
+                 "is the one of least population gap, chosen without the oracle) and the SMP pair of the same game; "
+                 "a row `+ search D`: the same two networks playing the search of depth D at play time (a "
+                 "full-width minimax over both players' next D moves with the networks playing out the leaves; "
+                 "it never reads E). All measured exactly on the cell game and on held-out shifted-lattice games from perturbed "
                  "starts (`pe-game exploit --offsets`). *Held*: share of the infinite-E states the pursuer keeps "
                  "in sight forever against the evader's best response; *>= 99 % games*: share of the offset games "
                  "where it holds at least 99 % of them; *leaks*: pursuer decisions that leave the infinite-E "
@@ -448,7 +451,9 @@ SECTION_NOTES = {
     "generalist": "One network per player that reads the map (`pe-game train generalist`), trained on generated "
                   "maps (`pe-game maps generate`, `pe-game dataset multimap`), the checkpoint chosen by exact NashConv "
                   "on generated validation maps, measured exactly at the cell centres (H = 100) on the first training "
-                  "maps, on held-out generated maps and on the thesis maps, none of which it trained or was selected on. "
+                  "maps, on held-out generated maps and on the thesis maps, none of which it trained or was selected on; "
+                  "each set again with both players playing the search of depth D (`, search D`: a full-width minimax "
+                  "over their next D moves, the networks playing out the leaves). "
                   "*Optimal %*: share of decision states where the greedy action (over legal moves) keeps the exact "
                   "value; *maps held >= 90 %*: share of the maps where the pursuer keeps >= 90 % of the infinite-E "
                   "states in sight forever against the evader's best response.",
