@@ -141,6 +141,8 @@ class SearchPair:
         if grid.moves != 4:
             raise ValueError(f"search plays the game of 4 moves (moves stay on a shifted lattice); this one has {grid.moves}")
         self.grid, self.settings = grid, settings.check()
+        if settings.depth < 1:
+            raise ValueError("search: depth 0 is the networks alone; a search needs depth >= 1")
         self.nets = {a: nets[a].eval() for a in AGENTS}
         self.visible = np.asarray(visible, dtype=bool)
         self.continuous = ContinuousVisibility(grid.map, rule, sight_range)
