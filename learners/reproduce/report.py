@@ -355,18 +355,17 @@ def _generalist_summary(sections: dict) -> list[dict]:
     for r in sections.get("generalist", []):
         name, _, search = r["set"].partition(", ")
         if name == "held-out generated maps":
-            how = f"playing the {search}" if search else "one map-conditioned network per player"
+            how = f"the map-conditioned pair with {search}" if search else "one map-conditioned network per player"
             rows.append({"what": f"{r['maps']} unseen generated maps: {how}, median NashConv; maps held >= 90 % (%)",
                          "ours": f"{_cell(r['nash_conv_median'])}; {_cell(r['hold90_share'])}",
                          "thesis": "(not measured)"})
     for r in sections.get("generalist_maps", []):
         pair = "" if r["smp_nash_conv"] is None else f"{_cell(r['smp_nash_conv'])} -> "
-        searched = "" if r["search_nash_conv"] is None else f" -> {_cell(r['search_nash_conv'])} with search"
+        after = "" if r["search_nash_conv"] is None else f" -> {_cell(r['search_nash_conv'])}"
         rows.append({"what": f"{r['map']} res 1 (a map it never trained on): map-conditioned pair, optimal % evader / "
                              f"pursuer (thesis: SMP accuracy %); NashConv{' (SMP pair -> map-conditioned)' if pair else ''}"
-                             f"{' -> with search' if searched else ''}",
-                     "ours": f"{_slash((r['evader_optimal'], r['pursuer_optimal']))}; {pair}{_cell(r['nash_conv'])}"
-                             f"{searched.replace(' with search', '')}",
+                             f"{' -> with search' if after else ''}",
+                     "ours": f"{_slash((r['evader_optimal'], r['pursuer_optimal']))}; {pair}{_cell(r['nash_conv'])}{after}",
                      "thesis": _slash((r["thesis_evader_acc"], r["thesis_pursuer_acc"]))})
     return rows
 

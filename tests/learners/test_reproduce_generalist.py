@@ -135,7 +135,7 @@ def test_the_generalist_sections_render_beside_the_thesis_and_this_runs_smp_pair
     assert "<td class=''>53.31</td><td class=''>0.7105</td>" in html
     summary = {r["what"].split(":")[0]: r for r in report["summary"]}
     assert [r["ours"] for r in report["summary"] if r["what"].startswith("20 unseen")] == ["8.165; 95", "0.0001; 100"]
-    assert "playing the search 4" in [r for r in report["summary"] if r["what"].startswith("20 unseen")][1]["what"]
+    assert "the map-conditioned pair with search 4" in [r for r in report["summary"] if r["what"].startswith("20 unseen")][1]["what"]
     assert summary["env1 res 1 (a map it never trained on)"]["ours"] == "100 / 99.72; 53.31 -> 0.7105 -> 0"
     assert summary["env1 res 1 (a map it never trained on)"]["thesis"] == "85.89 / 86.62"
     assert summary["env2 res 1 (a map it never trained on)"]["ours"] == "100 / 99.72; 3.823"
