@@ -688,7 +688,7 @@ def _load_network(kind: str, path: Path, given, ctx: PolicyContext, agent: str) 
 
 
 def make_smp_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
-    """A supervised motion policy (``checkpoint``, ``mask_illegal`` = false, ``name``)."""
+    """A supervised motion policy (``checkpoint``, ``mask_illegal`` = false, ``name``, ``search``, ``rollout``)."""
     return network_policy("smp", params, ctx)
 
 
@@ -698,7 +698,8 @@ def make_rl_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
 
 
 def make_distill_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
-    """A player distilled from the exact solution: a file or a run's ``best/`` folder (``checkpoint``, ``name``)."""
+    """A player distilled from the exact solution: a file or a run's ``best/`` folder (``checkpoint``, ``name``,
+    ``search``, ``rollout``)."""
     return network_policy("distill", params, ctx)
 
 
@@ -712,5 +713,5 @@ def removed_selfplay_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
 
 def make_minimax_policy(params: dict, ctx: PolicyContext) -> NetPolicy:
     """A min-max RL player (``pe-game train minimax``): a file or a run's ``best/`` or ``final/``
-    folder (``checkpoint``, ``mask_illegal`` = true, ``name``)."""
+    folder (``checkpoint``, ``mask_illegal`` = true, ``name``, ``search``, ``rollout``)."""
     return network_policy("minimax", params, ctx)
