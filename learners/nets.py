@@ -43,7 +43,7 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 from torch import nn
 
-from learners.search import SearchNet, partner_checkpoint, search_settings, shared_pair
+from learners.search import SearchNet, checkpoint_files, partner_hint, search_settings, shared_pair
 from pe_game.atomic import write_bytes_atomic
 from pe_game.grid import EvaderAction, PursuerAction
 from pe_game.limits import check_memory
@@ -641,28 +641,29 @@ def network_policy(kind: str, params: Mapping, ctx: PolicyContext) -> NetPolicy:
         raise PolicyError(str(exc)) from None
     if search.depth and spec["agents"] != AGENTS:
         raise PolicyError(f"{ctx.source}: field 'search' = {search.depth}: kind {kind!r} has no network for both players")
-    root = ctx.resolve(given)
-    own = root / f"{ctx.agent}.safetensors" if root.is_dir() else root
-    agents = AGENTS if search.depth else (ctx.agent,)
-    loaded = {a: _load_network(kind, own if a == ctx.agent else partner_checkpoint(root, a), given, ctx, a) for a in agents}
+    files = checkpoint_files(ctx.resolve(given), ctx.agent, bool(search.depth))
+    loaded = {a: _load_network(kind, path, given, ctx, a) for a, path in files.items()}
     net, meta = loaded[ctx.agent]
     name = params.get("name") or _default_name(kind, ctx.agent, meta, masked) + (f"-search{search.depth}" if search.depth else "")
     n_actions = len(encoding(ctx.agent, ctx.game_rules.moves))
     if not search.depth:
         return NetPolicy(net, ctx.agent, name, masked, n_actions)
-    rules = ctx.game_rules
-    visible = ctx.game.solution.visible if ctx.game is not None else visibility_of(ctx.grid, rules)
-    key = tuple(loaded[a][1].get("sha256", str(own)) for a in AGENTS)
+    key = tuple(loaded[a][1].get("sha256", str(files[a])) for a in AGENTS)
     try:
-        pair = shared_pair({a: v[0] for a, v in loaded.items()}, key, ctx.grid, visible, rules, ctx.pursuer_stay, search)
+        pair = shared_pair({a: v[0] for a, v in loaded.items()}, key, ctx.grid, game_visibility(ctx), ctx.game_rules,
+                           ctx.pursuer_stay, search)
     except ValueError as exc:
         raise PolicyError(f"{ctx.source}: field 'search' = {search.depth}: {exc}") from None
     return NetPolicy(SearchNet(pair, ctx.agent), ctx.agent, name, masked, n_actions)
 
 
-def visibility_of(grid, rules) -> np.ndarray:
-    """The cell game's ``(n, n)`` visibility of ``grid`` under ``rules`` (rule and sight range)."""
-    return visibility_table(grid, rules.rule, rules.sight_range).visible
+def game_visibility(ctx: PolicyContext) -> np.ndarray:
+    """The ``(n, n)`` cell visibility of the context's game: its solution's when it plays one, else
+    computed under its rules (rule and sight range)."""
+    if ctx.game is not None:
+        return ctx.game.solution.visible
+    rules = ctx.game_rules
+    return visibility_table(ctx.grid, rules.rule, rules.sight_range).visible
 
 
 def _load_network(kind: str, path: Path, given, ctx: PolicyContext, agent: str) -> tuple[nn.Module, dict]:
@@ -670,8 +671,8 @@ def _load_network(kind: str, path: Path, given, ctx: PolicyContext, agent: str) 
     spec = KINDS[kind]
     if not path.exists():
         how = spec["train"].format(map=ctx.grid.map.name, agent=agent, res=ctx.res)
-        why = "" if agent == ctx.agent else f" (search reads the {agent}'s network, kept beside the {ctx.agent}'s)"
-        raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: {path} not found{why}; train it with '{how}'")
+        raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: {path} not found"
+                          f"{partner_hint(agent, ctx.agent)}; train it with '{how}'")
     try:
         expect = game_fields(ctx.game_map, ctx.res, agent=agent, rules=ctx.game_rules)
         if "pursuer_stay" not in read_metadata(path):

@@ -35,7 +35,7 @@ from torch import nn
 from pe_game.grid import Grid
 from pe_game.offset_game import OFFSET_DECIMALS, shifted_visibility
 from pe_game.policies.base import AGENTS, N_ACTIONS
-from pe_game.solver import pursuer_replies
+from pe_game.solver import Solution, pursuer_replies
 from pe_game.visibility import ContinuousVisibility
 
 #: The depth the evaluations use at resolution 1: the best measured on held-out generated maps and
@@ -115,7 +115,8 @@ def search_actions(visible: np.ndarray, moves: np.ndarray, replies: np.ndarray, 
 
     for _ in range(depth - 1):
         U = np.where(visible, 1.0 + after_move(after_reply(U).max(axis=-1)).min(axis=-1), 0.0)
-    q = {"evader": -after_move(after_reply(U).max(axis=-1)), "pursuer": after_reply(U)}  # both maximise q
+    replied = after_reply(U)
+    q = {"evader": -after_move(replied.max(axis=-1)), "pursuer": replied}  # both maximise q
     out = {}
     for agent in AGENTS:
         best = q[agent] == q[agent].max(axis=-1, keepdims=True)
@@ -233,9 +234,23 @@ def search_settings(params: Mapping, source: str) -> SearchSettings:
     return SearchSettings(params.get("search", 0), params.get("rollout", 20)).check(source)
 
 
-def partner_checkpoint(path: Path, agent: str) -> Path:
-    """The other player's checkpoint: ``AGENT.safetensors`` beside ``path`` (a file) or in it (a folder)."""
-    return path / f"{agent}.safetensors" if path.is_dir() else path.with_name(f"{agent}.safetensors")
+def checkpoint_files(root: Path, agent: str, both: bool) -> dict[str, Path]:
+    """The checkpoint of each player that ``agent``'s policy reads: ``AGENT.safetensors`` in
+    ``root`` (a folder) or ``root`` itself (a file); with ``both`` also the other player's,
+    ``OTHER.safetensors`` beside it."""
+    own = root / f"{agent}.safetensors" if root.is_dir() else root
+    return {a: own if a == agent else own.with_name(f"{a}.safetensors") for a in AGENTS if both or a == agent}
+
+
+def partner_hint(agent: str, player: str) -> str:
+    """The words a missing-checkpoint error adds when ``agent``'s file is the partner of ``player``'s."""
+    return "" if agent == player else f" (search reads the {agent}'s network, kept beside the {player}'s)"
+
+
+def solution_players(nets: Mapping[str, nn.Module], sol: Solution, settings: SearchSettings) -> dict[str, SearchNet]:
+    """Both players of ``nets`` playing the search on the game of ``sol`` (its grid, visibility and rules)."""
+    pair = SearchPair(nets, sol.grid, sol.visible, sol.rule, sol.sight_range, sol.pursuer_stay, settings)
+    return {a: SearchNet(pair, a) for a in AGENTS}
 
 
 def shared_pair(nets: Mapping[str, nn.Module], key: tuple, grid: Grid, visible: np.ndarray, rules, pursuer_stay: bool,

@@ -18,7 +18,7 @@ import json
 from pathlib import Path
 
 from learners.config import add_config_arguments, config_from_args
-from learners.generalist.config import GeneralistConfig, GeneralistError
+from learners.generalist.config import GeneralistConfig
 from learners.generalist.measure import map_figures, markdown, set_figures
 from learners.generalist.model import load_generalist
 from learners.generalist.training import (
@@ -30,7 +30,7 @@ from learners.generalist.training import (
     train,
 )
 from learners.runs import RunDirError, RunFolder, identity_diff
-from learners.search import DEFAULT_SEARCH, MAX_DEPTH, SearchNet, SearchPair, SearchSettings
+from learners.search import DEFAULT_SEARCH, SearchSettings, solution_players
 from pe_game.atomic import write_json_atomic, write_text_atomic
 from pe_game.policies.base import AGENTS
 from pe_game.solver import solve
@@ -56,13 +56,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
-def searched(nets: dict, sol, depth: int) -> dict[str, SearchNet]:
-    """Both players of ``nets`` on ``sol``'s map playing the search of depth ``depth`` (:mod:`learners.search`)."""
-    pair = SearchPair(bound(nets, sol), sol.grid, sol.visible, sol.rule, sol.sight_range, sol.pursuer_stay,
-                      SearchSettings(depth))
-    return {a: SearchNet(pair, a) for a in AGENTS}
-
-
 def evaluate(res, cfg: GeneralistConfig, thesis: bool, search: int = 0) -> dict:
     """The evaluation report of a trained pair (training, held-out and thesis maps); with ``search``
     > 0 each set also as ``"SET, search D"``, both players playing the search of that depth."""
@@ -75,7 +68,8 @@ def evaluate(res, cfg: GeneralistConfig, thesis: bool, search: int = 0) -> dict:
             if thesis else []}
     rows = {name: [map_figures(sol, bound(nets, sol), cfg.horizon) for sol in sols] for name, sols in sets.items()}
     if search:
-        rows |= {f"{name}, search {search}": [map_figures(sol, searched(nets, sol, search), cfg.horizon) for sol in sols]
+        rows |= {f"{name}, search {search}": [map_figures(sol, solution_players(bound(nets, sol), sol, SearchSettings(search)), cfg.horizon)
+                                                 for sol in sols]
                  for name, sols in sets.items()}
     return {"train_maps": len(data.grids), "horizon": cfg.horizon, "game": data.game, "best": res.best,
             "seconds": round(res.seconds, 2), "search": search, "sets": rows,
@@ -112,8 +106,7 @@ def finished_run(cfg: GeneralistConfig, out: Path) -> GeneralistResult:
 
 def run(args: argparse.Namespace) -> int:
     cfg = dataclasses.replace(config_from_args(GeneralistConfig, args), data=str(args.data)).validate()
-    if not 0 <= args.search <= MAX_DEPTH:
-        raise GeneralistError(f"--search {args.search}: must be from 0 to {MAX_DEPTH}")
+    SearchSettings(args.search).check("--search")
     out = args.out or Path("runs") / "generalist" / f"{Path(cfg.data).name}-n{cfg.train_maps or 'all'}"
     res = finished_run(cfg, out) if args.evaluate else train(cfg, out, overwrite=args.overwrite,
                                                               progress=not args.no_progress)

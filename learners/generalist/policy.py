@@ -15,8 +15,8 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from learners.generalist.model import BoundNet, RasterError, check_fits, load_generalist
-from learners.nets import KINDS, NetPolicy, visibility_of
-from learners.search import SearchNet, partner_checkpoint, search_settings, shared_pair
+from learners.nets import KINDS, NetPolicy, game_visibility
+from learners.search import SearchNet, checkpoint_files, partner_hint, search_settings, shared_pair
 from pe_game.policies.base import AGENTS, PolicyContext, PolicyError
 
 PARAMS = ("checkpoint", "name", "search", "rollout")
@@ -25,9 +25,8 @@ PARAMS = ("checkpoint", "name", "search", "rollout")
 def _load(path: Path, given, ctx: PolicyContext, agent: str):
     """``(net, metadata)`` of ``agent``'s checkpoint at ``path``, checked against the game; one-line PolicyError."""
     if not path.exists():
-        why = "" if agent == ctx.agent else f" (search reads the {agent}'s network, kept beside the {ctx.agent}'s)"
-        raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: {path} not found{why}; train it with "
-                          f"'{KINDS['generalist']['train']}'")
+        raise PolicyError(f"{ctx.source}: field 'checkpoint' = {str(given)!r}: {path} not found"
+                          f"{partner_hint(agent, ctx.agent)}; train it with '{KINDS['generalist']['train']}'")
     expect = {"res": ctx.res, "rule": ctx.rule, "pursuer_stay": bool(ctx.pursuer_stay), "agent": agent}
     try:
         net, meta = load_generalist(path, expect)
@@ -50,19 +49,16 @@ def generalist_policy(params: Mapping, ctx: PolicyContext) -> NetPolicy:
         settings = search_settings(params, ctx.source)
     except ValueError as exc:
         raise PolicyError(str(exc)) from None
-    path = ctx.resolve(given)
-    own = path / f"{ctx.agent}.safetensors" if path.is_dir() else path
-    paths = {a: own if a == ctx.agent else partner_checkpoint(path, a) for a in (AGENTS if settings.depth else (ctx.agent,))}
-    loaded = {a: _load(p, given, ctx, a) for a, p in paths.items()}
-    rules = ctx.game_rules
-    visible = ctx.game.solution.visible if ctx.game is not None else visibility_of(ctx.grid, rules)
+    files = checkpoint_files(ctx.resolve(given), ctx.agent, bool(settings.depth))
+    loaded = {a: _load(path, given, ctx, a) for a, path in files.items()}
+    visible = game_visibility(ctx)
     bound = {a: BoundNet(net, ctx.grid, visible, bool(ctx.pursuer_stay)) for a, (net, _) in loaded.items()}
     name = params.get("name") or f"generalist-{ctx.agent}" + (f"-search{settings.depth}" if settings.depth else "")
     if not settings.depth:
         return NetPolicy(bound[ctx.agent], ctx.agent, name, KINDS["generalist"]["masked"])
     key = tuple(loaded[a][1]["sha256"] for a in AGENTS)
     try:
-        pair = shared_pair(bound, key, ctx.grid, visible, rules, bool(ctx.pursuer_stay), settings)
+        pair = shared_pair(bound, key, ctx.grid, visible, ctx.game_rules, bool(ctx.pursuer_stay), settings)
     except ValueError as exc:
         raise PolicyError(f"{ctx.source}: field 'search' = {settings.depth}: {exc}") from None
     return NetPolicy(SearchNet(pair, ctx.agent), ctx.agent, name, KINDS["generalist"]["masked"])

@@ -176,7 +176,7 @@ def _two_sided_figures(out: Path, map: str, res: int, nets: dict, label: str, ev
     (if any) and of the trained one."""
     from learners.distill import pair_figures
     from learners.nets import NetPolicy
-    from learners.search import SearchNet, SearchPair, SearchSettings
+    from learners.search import SearchSettings, solution_players
     from pe_game.analysis.exploit import exploitability
     from pe_game.analysis.exploit_plots import plot_held_region
     from pe_game.analysis.plots import save_figure
@@ -191,8 +191,8 @@ def _two_sided_figures(out: Path, map: str, res: int, nets: dict, label: str, ev
         pairs["smp"] = {a: make_policy({"kind": "smp", "checkpoint": ck}, PolicyContext(a, game_map, res))
                         for a, ck in (("evader", evader_checkpoint), ("pursuer", pursuer_checkpoint))}
     if search:
-        pair = SearchPair(nets, sol.grid, sol.visible, sol.rule, sol.sight_range, sol.pursuer_stay, SearchSettings(search))
-        pairs["search"] = {a: NetPolicy(SearchNet(pair, a), a, f"{label}-{a}-search{search}") for a in nets}
+        players = solution_players(nets, sol, SearchSettings(search))
+        pairs["search"] = {a: NetPolicy(net, a, f"{label}-{a}-search{search}") for a, net in players.items()}
     figures = {k: pair_figures(sol, p["evader"], p["pursuer"], test_games, horizon) for k, p in pairs.items()}
     shown = [k for k in ("smp", "policy") if k in pairs]
     held = [exploitability(sol, pairs[k]["evader"], pairs[k]["pursuer"], horizon=horizon) for k in shown]
