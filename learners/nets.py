@@ -43,6 +43,7 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 from torch import nn
 
+from learners.batching import EVAL_BATCH
 from learners.search import SearchNet, checkpoint_files, partner_hint, search_settings, shared_pair
 from pe_game.atomic import write_bytes_atomic
 from pe_game.grid import EvaderAction, PursuerAction
@@ -523,9 +524,8 @@ def load_checkpoint(path: str | Path, expect: Mapping | None = None) -> tuple[Th
 
 # -- the greedy network policy and the learned policy kinds -------------------------------------
 
-
 def greedy_actions(
-    net: nn.Module, obs: np.ndarray, mask: np.ndarray, masked: bool = True, batch: int = 1 << 16,
+    net: nn.Module, obs: np.ndarray, mask: np.ndarray, masked: bool = True, batch: int = EVAL_BATCH,
     bfloat16: bool = False,
 ) -> np.ndarray:
     """Greedy actions ``(N,)`` int64: the argmax of ``net``'s logits, lowest index on ties.

@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from learners.batching import batched_logits
 from pe_game.grid import Grid
 from pe_game.offset_game import OFFSET_DECIMALS, shifted_visibility
 from pe_game.policies.base import AGENTS, N_ACTIONS
@@ -163,8 +164,7 @@ class SearchPair:
             e, p = np.nonzero(where)
             obs = np.concatenate([c[e] + d_e, c[p] + d_p], axis=1).astype(np.float32)
             mask = legal[e] if agent == "evader" else legal[p]
-            with torch.no_grad():
-                raw = self.nets[agent](torch.from_numpy(obs)).numpy().astype(np.float64) if len(obs) else np.zeros((0, A))
+            raw = batched_logits(self.nets[agent], torch.from_numpy(obs))
             lg = np.full((n, n, A), -np.inf)
             lg[e, p] = np.where(mask, raw, -np.inf)
             # unfilled rows (invisible evader states): any legal move, so the roll-out indices stay valid

@@ -30,7 +30,7 @@ MAY_IMPORT = {
     "cli": set(LAYERS),
 }
 #: The shared layer of the learners: it imports no trainer.
-LEARNERS_BASE = ("learners.nets", "learners.runs", "learners.config", "learners.search")
+LEARNERS_BASE = ("learners.nets", "learners.runs", "learners.config", "learners.search", "learners.batching")
 
 
 def _modules() -> dict[str, Path]:

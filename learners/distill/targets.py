@@ -51,7 +51,7 @@ class Targets:
     regret: np.ndarray
 
     def subset(self, idx: np.ndarray) -> Targets:
-        """The states ``idx`` (an index array or a boolean mask)."""
+        """The states ``idx`` (an index array, a boolean mask, or a slice: then views)."""
         return Targets(self.states[idx], self.obs[idx], self.mask[idx], self.optimal[idx], self.regret[idx])
 
 

@@ -73,14 +73,30 @@ class Pool:
     extra_weight: np.ndarray
     cells: int = 0
 
-    def tensors(self, cfg: DistillConfig) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, np.ndarray]:
-        """``(obs, mask, optimal, sampling weights)`` of all states."""
-        cat = np.concatenate
-        regret = cat([self.base.regret, self.extra.regret]).astype(np.float64)
-        weight = (1.0 + cfg.regret_weight * regret / cfg.horizon) * cat([self.weight, self.extra_weight])
+    def sampling_weights(self, cfg: DistillConfig) -> np.ndarray:
+        """``(N,)`` float64 sampling weights of the base states, then the aggregated ones."""
+        regret = np.concatenate([self.base.regret, self.extra.regret]).astype(np.float64)
+        weight = (1.0 + cfg.regret_weight * regret / cfg.horizon) * np.concatenate([self.weight, self.extra_weight])
         weight[: self.cells] *= cfg.cell_weight
-        return (torch.from_numpy(cat([self.base.obs, self.extra.obs])), torch.from_numpy(cat([self.base.mask, self.extra.mask])),
-                torch.from_numpy(cat([self.base.optimal, self.extra.optimal])), weight)
+        return weight
+
+    def rows(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(obs, mask, optimal)`` of the states ``idx`` (int64, in :meth:`sampling_weights`'
+        order), gathered from the base and the aggregated arrays without joining them."""
+        n = len(self.base.obs)
+        in_base = idx < n
+        whole = bool(in_base.all())
+        out = []
+        for f in ("obs", "mask", "optimal"):
+            base = torch.from_numpy(getattr(self.base, f))
+            if whole:
+                out.append(base[idx])
+                continue
+            rows = base.new_empty((len(idx),) + base.shape[1:])
+            rows[in_base] = base[idx[in_base]]
+            rows[~in_base] = torch.from_numpy(getattr(self.extra, f))[idx[~in_base] - n]
+            out.append(rows)
+        return out[0], out[1], out[2]
 
     def add(self, t: Targets, w: float) -> None:
         self.extra = merge([self.extra, t])
@@ -217,7 +233,7 @@ def _open(cfg: DistillConfig, out, resume: bool, overwrite: bool, progress: bool
     counts = {}
     for a in AGENTS:
         base = pools[a].base
-        sub = base if cfg.screen_every == 1 else base.subset(screened(len(base.obs), 0, cfg.screen_every))
+        sub = base.subset(screened(0, cfg.screen_every))
         counts[a] = int(wrong(nets[a], sub, cfg.bfloat16).sum())
     row = _measure_row(run, 0, {a: 0.0 for a in AGENTS}, counts)
     run.seconds = time.perf_counter() - t0
@@ -231,16 +247,17 @@ def _open(cfg: DistillConfig, out, resume: bool, overwrite: bool, progress: bool
 def _pass(net: nn.Module, opt: torch.optim.Optimizer, pool: Pool, cfg: DistillConfig, rng: np.random.Generator) -> float:
     """``cfg.steps`` Adam steps on minibatches drawn from ``pool`` with probability proportional
     to the states' weights; the mean loss."""
-    obs, mask, optimal, p = pool.tensors(cfg)
-    if not len(obs):
+    p = pool.sampling_weights(cfg)
+    if not len(p):
         return 0.0
-    draws = torch.from_numpy(rng.choice(len(obs), size=(cfg.steps, cfg.minibatch), p=p / p.sum()))
+    draws = torch.from_numpy(rng.choice(len(p), size=(cfg.steps, cfg.minibatch), p=p / p.sum()))
     ones = torch.ones(cfg.minibatch)
     losses = []
     net.train()
     for b in draws:
-        logits = net.forward_bfloat16(obs[b]) if cfg.bfloat16 else net(obs[b])
-        loss = set_loss(logits, mask[b], optimal[b], ones)
+        obs, mask, optimal = pool.rows(b)
+        logits = net.forward_bfloat16(obs) if cfg.bfloat16 else net(obs)
+        loss = set_loss(logits, mask, optimal, ones)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -249,10 +266,10 @@ def _pass(net: nn.Module, opt: torch.optim.Optimizer, pool: Pool, cfg: DistillCo
     return float(np.mean(losses))
 
 
-def screened(n: int, k: int, every: int) -> np.ndarray:
-    """Indices of the base states epoch ``k`` screens: those ``i < n`` with ``i = k (mod every)``
-    (``every = 1``: all), so each is screened once in ``every`` epochs."""
-    return np.arange(k % every, n, every)
+def screened(k: int, every: int) -> slice:
+    """The base states epoch ``k`` screens: those of index ``i = k (mod every)`` (``every = 1``:
+    all), so each is screened once in ``every`` epochs; a slice, so the arrays it selects are views."""
+    return slice(k % every, None, every)
 
 
 def _aggregate(run: _Run, k: int) -> dict[str, int]:
@@ -266,8 +283,8 @@ def _aggregate(run: _Run, k: int) -> dict[str, int]:
     for a in AGENTS:
         pool, net = run.pools[a], run.nets[a]
         cap = cfg.max_weight
-        idx = screened(len(pool.base.obs), k, cfg.screen_every)
-        bad = idx[wrong(net, pool.base if cfg.screen_every == 1 else pool.base.subset(idx), cfg.bfloat16)]
+        sel = screened(k, cfg.screen_every)
+        bad = np.arange(len(pool.base.obs))[sel][wrong(net, pool.base.subset(sel), cfg.bfloat16)]
         pool.weight[bad] = np.minimum(pool.weight[bad] * cfg.growth, cap)
         bad_extra = wrong(net, pool.extra, cfg.bfloat16)
         pool.extra_weight = np.where(bad_extra, np.minimum(pool.extra_weight * cfg.growth, cap), pool.extra_weight)

@@ -37,6 +37,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from learners.batching import batched_logits
 from pe_game.grid import Grid
 from pe_game.solver import evader_moves, pursuer_replies
 from pe_game.visibility import ContinuousVisibility, visibility_table
@@ -99,12 +100,6 @@ class CellModel:
         return torch.cat([self.e_pos[states[:, 0]], self.p_pos[states[:, 1]]], dim=1)
 
 
-def forward(net: nn.Module, x: torch.Tensor, batch: int = 1 << 14) -> np.ndarray:
-    """The network's outputs on ``x`` as float64 numpy, in batches, without gradients."""
-    with torch.no_grad():
-        return torch.cat([net(x[s : s + batch]) for s in range(0, len(x), batch)]).double().numpy()
-
-
 @dataclass
 class Greedy:
     """Both networks read once on all decision states: greedy actions ``(n, n)`` int64 (evader on
@@ -121,10 +116,10 @@ class Greedy:
         es, ps = model.evader_states, model.pursuer_states
         ge, gp = np.zeros((n, n), dtype=np.int64), np.zeros((n, n), dtype=np.int64)
         value = np.zeros((n, n))
-        out = np.where(model.e_next[es[:, 0]] >= 0, forward(evader, model.obs(es)), -np.inf)
+        out = np.where(model.e_next[es[:, 0]] >= 0, batched_logits(evader, model.obs(es)), -np.inf)
         ge[es[:, 0], es[:, 1]] = out.argmax(1)
         value[es[:, 0], es[:, 1]] = np.clip(-out.max(1), 0.0, 1.0)
-        out = np.where(model.p_next[ps[:, 1]] >= 0, forward(pursuer, model.obs(ps)), -np.inf)
+        out = np.where(model.p_next[ps[:, 1]] >= 0, batched_logits(pursuer, model.obs(ps)), -np.inf)
         gp[ps[:, 0], ps[:, 1]] = out.argmax(1)
         return cls(ge, gp, value)
 

@@ -189,9 +189,38 @@ def test_screening_in_turn_covers_each_state_once_per_cycle():
     from learners.distill.training import screened
 
     for n, every in ((10, 1), (10, 3), (7, 8)):
-        seen = np.concatenate([screened(n, k, every) for k in range(5, 5 + every)])
+        seen = np.concatenate([np.arange(n)[screened(k, every)] for k in range(5, 5 + every)])
         assert sorted(seen.tolist()) == list(range(n))
-    assert screened(10, 4, 3).tolist() == [1, 4, 7]
+    assert np.arange(10)[screened(4, 3)].tolist() == [1, 4, 7]
+
+
+def test_a_pool_gathers_base_and_aggregated_rows_as_if_joined(sol):
+    """Drawn minibatches read the base and the aggregated states in place of one joined array."""
+    from learners.distill.targets import targets
+    from learners.distill.training import Pool, merge
+
+    games = [cell_game(sol)] + shifted_games(sol, draw_offsets(1, 2, np.random.default_rng(5), 0.25))
+    base, extra = targets(games[0], "pursuer", 100), merge([targets(g, "pursuer", 100) for g in games[1:]])
+    pool = Pool(base, np.ones(len(base.obs)), extra, np.ones(len(extra.obs)), len(base.obs))
+    n = len(base.obs) + len(extra.obs)
+    for idx in (torch.arange(len(base.obs)), torch.from_numpy(np.random.default_rng(0).integers(0, n, 300))):
+        for got, field in zip(pool.rows(idx), ("obs", "mask", "optimal"), strict=True):
+            joined = np.concatenate([getattr(base, field), getattr(extra, field)])
+            assert np.array_equal(got.numpy(), joined[idx.numpy()])
+    assert len(pool.sampling_weights(DistillConfig())) == n
+
+
+def test_batched_logits_do_not_depend_on_the_batch():
+    from learners.batching import batched_logits
+    from learners.nets import ThesisMLP
+
+    torch.manual_seed(0)
+    net = ThesisMLP(5, 32, 4).eval()
+    x = torch.rand(1000, 4) * 8
+    whole = batched_logits(net, x, batch=4096)
+    assert whole.dtype == np.float64 and whole.shape == (1000, 5)
+    assert np.array_equal(batched_logits(net, x, batch=77), whole)
+    assert batched_logits(net, x[:0]).shape == (0, 5)
 
 
 def test_bfloat16_and_screening_in_turn_keep_seeding_and_resume_exact(tmp_path):
