@@ -42,6 +42,10 @@ from pe_game.visibility import ContinuousVisibility
 #: The depth the evaluations use at resolution 1: the best measured on held-out generated maps and
 #: the thesis maps (deeper searches cost little more: the networks are read once per lattice).
 DEFAULT_SEARCH = 4
+#: Plies per unit of resolution above resolution 1. At res 2 the distilled pairs' cell-game
+#: NashConv on env4 was 0.143 / 0.020 / 0.130 / 0.000 at depth 8 / 12 / 16 / 20, and 0.000 on env1
+#: and env2 and 0.0001 on env3 at depth 20.
+DEPTH_PER_RES = 10
 #: Most search depth and roll-out length (time steps) a policy accepts.
 MAX_DEPTH = 32
 MAX_ROLLOUT = 1000
@@ -53,9 +57,10 @@ MAX_CACHED = 4096
 
 
 def default_depth(res: int) -> int:
-    """The evaluations' depth at resolution ``res``: :data:`DEFAULT_SEARCH` plies per unit of
-    resolution (a move is ``1 / res`` of a unit cell, so the same look-ahead in distance)."""
-    return DEFAULT_SEARCH * int(res)
+    """The evaluations' depth at resolution ``res``: :data:`DEFAULT_SEARCH` at res 1,
+    :data:`DEPTH_PER_RES` plies per unit of resolution above (20 at res 2; a move is ``1 / res`` of
+    a unit cell, so a look-ahead in distance needs more moves), at most :data:`MAX_DEPTH`."""
+    return DEFAULT_SEARCH if int(res) <= 1 else min(MAX_DEPTH, DEPTH_PER_RES * int(res))
 
 
 @dataclass(frozen=True)

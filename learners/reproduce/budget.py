@@ -147,7 +147,7 @@ FULL = Budget(
                          ("env1", 2): (32, 15, "adam")},
     distill_pairs=tuple((m, r) for m, r in THESIS_PAIRS if r <= 2),
     distill_presets={("env1", 1): "many-offsets", ("env2", 1): "env2", ("env3", 1): "env3", ("env4", 1): "env2",
-                     **{(m, 2): "res2" for m in ("env1", "env2", "env3", "env4")}},
+                     **{(m, 2): "res2" for m in ("env1", "env2", "env4")}, ("env3", 2): "env3-res2"},
     minimax_runs=(("env1", 1, "quick"),),
     league_maps=("env1", "env3"),
     generalist={"sizes": GENERALIST_SIZES, "train": {"seed": 100, "count": 1000}, "val": {"seed": 102, "count": 6},

@@ -162,7 +162,8 @@ def test_checkpoint_steps_of_the_quick_plan():
     # --full distils each pair with the preset measured for it, the defaults elsewhere
     every = {s.name: s for s in checkpoint_steps(_fake_results(plan(FULL, None)), FULL, None)}
     assert every["distill/env1/res1"].kwargs["preset"] == "many-offsets"
-    assert every["distill/env2/res1"].kwargs["preset"] == "env2" and every["distill/env3/res2"].kwargs["preset"] == "res2"
+    assert every["distill/env2/res1"].kwargs["preset"] == "env2" and every["distill/env4/res2"].kwargs["preset"] == "res2"
+    assert every["distill/env3/res2"].kwargs["preset"] == "env3-res2"
 
 
 def test_full_plan_budgets():

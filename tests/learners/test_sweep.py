@@ -38,7 +38,7 @@ def _file(tmp_path, text: str):
     ('trainer = "rl"\nmaps = ["env2"]\n', r"maps: .*env2"),
     ('trainer = "distill"\nmaps = ["env1"]\nagents = ["evader"]\n', r"unknown key 'agents' for trainer 'distill'"),
     ('trainer = "distill"\nmaps = ["env1"]\npresets = ["thesis"]\n',
-     r"presets: 'thesis' is not in distill.toml \(presets: defaults, env2, env3, many-offsets, quick, res2\)"),
+     r"presets: 'thesis' is not in distill.toml \(presets: defaults, env2, env3, env3-res2, many-offsets, quick, res2\)"),
     ('trainer = "minimax"\nmaps = ["env1"]\ntest_games = 0\n', r"test_games = 0: expected an integer >= 1"),
     ('trainer = "distill"\nmaps = ["env1"]\nres = [2]\n[set]\nepochs = 0\n',
      r"run distill/env1/res2/defaults/s0: epochs 0: must be an integer in \[1, 100000\]"),
