@@ -524,6 +524,7 @@ def load_checkpoint(path: str | Path, expect: Mapping | None = None) -> tuple[Th
 
 # -- the greedy network policy and the learned policy kinds -------------------------------------
 
+
 def greedy_actions(
     net: nn.Module, obs: np.ndarray, mask: np.ndarray, masked: bool = True, batch: int = EVAL_BATCH,
     bfloat16: bool = False,

@@ -12,7 +12,7 @@ from torch import nn
 from learners.distill.measure import measure
 from learners.distill.targets import cell_game
 from learners.nets import ThesisMLP, save_checkpoint
-from learners.search import SearchNet, SearchPair, SearchSettings
+from learners.search import MAX_DEPTH, SearchNet, SearchPair, SearchSettings, default_depth
 from pe_game import mapgen
 from pe_game.grid import Grid
 from pe_game.policies import PolicyContext, make_policy
@@ -167,3 +167,9 @@ def test_search_without_the_partner_network_names_it(distill_pair):
 def test_rl_pursuer_has_no_partner_for_search(tmp_path):
     with pytest.raises(PolicyError, match="kind 'rl' has no network for both players"):
         make_policy({"kind": "rl", "checkpoint": str(tmp_path), "search": 1}, PolicyContext("pursuer", "env1", 1))
+
+
+def test_the_evaluation_depth_grows_with_the_resolution_within_the_limit():
+    """Depth 4 at res 1 and 20 at res 2 (a move is half a cell there); never above the most a policy accepts."""
+    assert [default_depth(r) for r in (1, 2)] == [4, 20]
+    assert all(SearchSettings(default_depth(r)).check() for r in range(1, 9)) and default_depth(8) == MAX_DEPTH
