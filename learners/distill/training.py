@@ -72,11 +72,19 @@ class Pool:
     extra: Targets
     extra_weight: np.ndarray
     cells: int = 0
+    _regret_factor: tuple = field(default=(), repr=False)  # ((regret_weight, horizon), base factors)
 
     def sampling_weights(self, cfg: DistillConfig) -> np.ndarray:
-        """``(N,)`` float64 sampling weights of the base states, then the aggregated ones."""
-        regret = np.concatenate([self.base.regret, self.extra.regret]).astype(np.float64)
-        weight = (1.0 + cfg.regret_weight * regret / cfg.horizon) * np.concatenate([self.weight, self.extra_weight])
+        """``(N,)`` float64 sampling weights of the base states, then the aggregated ones. The base
+        states' regret factors are computed once: the arrays have tens of millions of states, and
+        each fresh one costs a page fault per 4 kB."""
+        key = (cfg.regret_weight, cfg.horizon)
+        if not self._regret_factor or self._regret_factor[0] != key:
+            self._regret_factor = (key, _regret_factor(self.base.regret, cfg))
+        nb = len(self.weight)
+        weight = np.empty(nb + len(self.extra_weight))
+        np.multiply(self._regret_factor[1], self.weight, out=weight[:nb])
+        weight[nb:] = _regret_factor(self.extra.regret, cfg) * self.extra_weight
         weight[: self.cells] *= cfg.cell_weight
         return weight
 
@@ -101,6 +109,11 @@ class Pool:
     def add(self, t: Targets, w: float) -> None:
         self.extra = merge([self.extra, t])
         self.extra_weight = np.concatenate([self.extra_weight, np.full(len(t.obs), w)])
+
+
+def _regret_factor(regret: np.ndarray, cfg: DistillConfig) -> np.ndarray:
+    """``1 + regret_weight * regret / H`` float64, the factor of each state's sampling weight."""
+    return 1.0 + cfg.regret_weight * regret.astype(np.float64) / cfg.horizon
 
 
 def merge(parts: list[Targets]) -> Targets:
@@ -250,7 +263,8 @@ def _pass(net: nn.Module, opt: torch.optim.Optimizer, pool: Pool, cfg: DistillCo
     p = pool.sampling_weights(cfg)
     if not len(p):
         return 0.0
-    draws = torch.from_numpy(rng.choice(len(p), size=(cfg.steps, cfg.minibatch), p=p / p.sum()))
+    p /= p.sum()
+    draws = torch.from_numpy(rng.choice(len(p), size=(cfg.steps, cfg.minibatch), p=p))
     ones = torch.ones(cfg.minibatch)
     losses = []
     net.train()
