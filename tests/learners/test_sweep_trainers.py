@@ -40,7 +40,7 @@ def test_the_plans_keep_their_digests_so_earlier_run_folders_are_reused(tmp_path
     # them: a changed keyword, name or function makes every cached run of the plan run again.
     # A step with a named preset carries the preset's settings, so an edited preset runs it again.
     assert _fingerprint(_plan(QUICK), tmp_path) == "7cd57995ec4b9fcc"
-    assert _fingerprint(_plan(FULL), tmp_path) == "ba29007bddce7bfa"  # --full distils each thesis pair with its preset
+    assert _fingerprint(_plan(FULL), tmp_path) == "c4f9b9b5fb052021"  # --full distils each thesis pair with its preset
 
 
 def _training_steps():
