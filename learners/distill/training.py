@@ -298,7 +298,7 @@ def _aggregate(run: _Run, k: int) -> dict[str, int]:
         pool, net = run.pools[a], run.nets[a]
         cap = cfg.max_weight
         sel = screened(k, cfg.screen_every)
-        bad = np.arange(len(pool.base.obs))[sel][wrong(net, pool.base.subset(sel), cfg.bfloat16)]
+        bad = sel.start + sel.step * np.flatnonzero(wrong(net, pool.base.subset(sel), cfg.bfloat16))
         pool.weight[bad] = np.minimum(pool.weight[bad] * cfg.growth, cap)
         bad_extra = wrong(net, pool.extra, cfg.bfloat16)
         pool.extra_weight = np.where(bad_extra, np.minimum(pool.extra_weight * cfg.growth, cap), pool.extra_weight)
